@@ -1,0 +1,162 @@
+"""Parameter profiles (``params/<profile>.yaml``) and the datasets they name.
+
+A profile is one flat YAML mapping shared by all notebooks: each notebook receives the keys its
+``parameters`` cell declares. Optional per-notebook overrides live in
+``params/<profile>/<notebook>.yaml`` (for example ``params/ci/00_dataset_overview.yaml``) and may
+only set keys that notebook declares.
+
+A few keys are read by the runner itself, to make sure the profile's dataset exists before any
+notebook runs (:data:`DATASET_KEYS`):
+
+``dataset_source``
+    ``external`` (a real download at ``dataset_root`` or ``$DREYEVE_ROOT``; never written),
+    ``synthetic`` (the synthetic DR(eye)VE world, generated when missing) or ``fixture`` (the
+    tiny test fixture of :mod:`dreyeve.fixture`).
+``synthetic_runs``, ``synthetic_frames_per_run``, ``synthetic_scale``, ``synthetic_workers``
+    the synthetic world's size (``seed`` is the profile's seed).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from . import paths
+
+DATASET_KEYS: frozenset[str] = frozenset({
+    "dataset_source",
+    "seed",
+    "synthetic_runs",
+    "synthetic_frames_per_run",
+    "synthetic_scale",
+    "synthetic_workers",
+})
+DATASET_SOURCES = ("external", "synthetic", "fixture")
+
+
+class ProfileError(ValueError):
+    """A profile or override file is missing or malformed."""
+
+
+def available_profiles(params_dir: Path = paths.PARAMS_DIR) -> list[str]:
+    return sorted(p.stem for p in params_dir.glob("*.yaml"))
+
+
+def _load_flat_yaml(path: Path) -> dict[str, Any]:
+    try:
+        content = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise ProfileError(f"{path}: not valid YAML: {exc}") from exc
+    if content is None:
+        return {}
+    if not isinstance(content, dict):
+        raise ProfileError(f"{path}: expected a mapping of parameter names to values")
+    for key, value in content.items():
+        if not isinstance(key, str) or not key.isidentifier():
+            raise ProfileError(f"{path}: parameter name {key!r} is not a Python identifier")
+        if isinstance(value, dict):
+            raise ProfileError(
+                f"{path}: parameter {key!r} is a nested mapping; profiles are flat (papermill "
+                f"merges parameters shallowly)")
+    return content
+
+
+def load_profile(profile: str, params_dir: Path = paths.PARAMS_DIR) -> dict[str, Any]:
+    """The flat parameter mapping of ``params/<profile>.yaml``."""
+    path = params_dir / f"{profile}.yaml"
+    if not path.is_file():
+        raise ProfileError(
+            f"{path}: no such profile (available: {', '.join(available_profiles(params_dir))})")
+    params = _load_flat_yaml(path)
+    if "profile" in params and params["profile"] != profile:
+        raise ProfileError(f"{path}: sets profile={params['profile']!r} but is profile {profile!r}")
+    params["profile"] = profile
+    source = params.get("dataset_source", "external")
+    if source not in DATASET_SOURCES:
+        raise ProfileError(f"{path}: dataset_source {source!r} is not one of "
+                           f"{', '.join(DATASET_SOURCES)}")
+    return params
+
+
+def load_overrides(profile: str, notebook: str,
+                   params_dir: Path = paths.PARAMS_DIR) -> tuple[Path | None, dict[str, Any]]:
+    """Per-notebook overrides ``params/<profile>/<notebook>.yaml`` (empty when absent)."""
+    path = params_dir / profile / f"{notebook}.yaml"
+    if not path.is_file():
+        return None, {}
+    return path, _load_flat_yaml(path)
+
+
+def dataset_root(params: dict[str, Any]) -> Path:
+    """Absolute dataset root of a profile (``dataset_root``, else ``$DREYEVE_ROOT``)."""
+    from .data import resolve_root
+
+    return resolve_root(params.get("dataset_root") or None)
+
+
+def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
+    """Make sure the profile's dataset exists; generate it when the profile says how.
+
+    Returns:
+        The dataset root.
+    """
+    source = params.get("dataset_source", "external")
+    root = dataset_root(params)
+    if source == "fixture":
+        from . import fixture
+
+        if not fixture.is_complete(root):
+            fixture.write_fixture(root)
+    elif source == "synthetic":
+        from . import synth  # noqa: PLC0415 - heavy, only when needed
+
+        synth.generate(
+            root,
+            runs=_run_list(params.get("synthetic_runs", "all")),
+            frames_per_run=int(params["synthetic_frames_per_run"]),
+            scale=float(params["synthetic_scale"]),
+            seed=int(params.get("seed", 0)),
+            workers=params.get("synthetic_workers") or None,
+            progress=progress,
+        )
+    else:
+        from .data import open_dataset
+
+        try:
+            open_dataset(root)
+        except FileNotFoundError as exc:
+            raise ProfileError(
+                f"{exc}\nThis profile reads a real DR(eye)VE download: set dataset_root in "
+                f"params/{params['profile']}.yaml or export {_env_name()}=/path/to/DREYEVE_DATA"
+            ) from exc
+    return root
+
+
+def _env_name() -> str:
+    from .data import ROOT_ENV_VAR
+
+    return ROOT_ENV_VAR
+
+
+def _run_list(value: Any) -> list[int]:
+    """``all``, a list of ints, or a string like ``1-37`` / ``1,2,38``."""
+    if value == "all":
+        return list(range(1, 75))
+    if isinstance(value, list | tuple):
+        return [int(v) for v in value]
+    runs: list[int] = []
+    for part in str(value).split(","):
+        part = part.strip()
+        if "-" in part:
+            lo, hi = part.split("-")
+            runs.extend(range(int(lo), int(hi) + 1))
+        elif part:
+            runs.append(int(part))
+    return runs
+
+
+def environment_root_hint() -> str:
+    return os.environ.get(_env_name(), "")

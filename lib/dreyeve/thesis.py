@@ -1,0 +1,115 @@
+"""Reference values quoted from the thesis, for display beside our results.
+
+Nothing here is ever written into a result column: notebooks show these numbers in columns
+labelled as thesis references. Sources are the thesis's Chapter 3 tables (shared/thesis).
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+#: Thesis Tables 3.3 (train, runs 1-37) and 3.4 (test, runs 38-74):
+#: (run, time of day, weather, landscape, driver, split).
+DESIGN_ROWS: tuple[tuple[int, str, str, str, str, str], ...] = (
+    (1, "Evening", "Sunny", "Countryside", "D8", "train"),
+    (2, "Morning", "Cloudy", "Highway", "D2", "train"),
+    (3, "Evening", "Sunny", "Highway", "D3", "train"),
+    (4, "Night", "Sunny", "Downtown", "D2", "train"),
+    (5, "Morning", "Cloudy", "Countryside", "D7", "train"),
+    (6, "Morning", "Sunny", "Downtown", "D7", "train"),
+    (7, "Evening", "Rainy", "Downtown", "D3", "train"),
+    (8, "Evening", "Sunny", "Countryside", "D1", "train"),
+    (9, "Night", "Sunny", "Highway", "D1", "train"),
+    (10, "Evening", "Rainy", "Downtown", "D2", "train"),
+    (11, "Evening", "Cloudy", "Downtown", "D5", "train"),
+    (12, "Evening", "Rainy", "Downtown", "D1", "train"),
+    (13, "Night", "Rainy", "Downtown", "D4", "train"),
+    (14, "Morning", "Rainy", "Highway", "D6", "train"),
+    (15, "Evening", "Sunny", "Countryside", "D5", "train"),
+    (16, "Night", "Cloudy", "Downtown", "D7", "train"),
+    (17, "Evening", "Rainy", "Countryside", "D4", "train"),
+    (18, "Night", "Sunny", "Downtown", "D1", "train"),
+    (19, "Night", "Sunny", "Downtown", "D6", "train"),
+    (20, "Evening", "Sunny", "Countryside", "D2", "train"),
+    (21, "Night", "Cloudy", "Countryside", "D3", "train"),
+    (22, "Morning", "Rainy", "Countryside", "D7", "train"),
+    (23, "Morning", "Sunny", "Countryside", "D5", "train"),
+    (24, "Night", "Rainy", "Countryside", "D6", "train"),
+    (25, "Morning", "Sunny", "Highway", "D4", "train"),
+    (26, "Morning", "Rainy", "Downtown", "D5", "train"),
+    (27, "Evening", "Rainy", "Downtown", "D6", "train"),
+    (28, "Night", "Cloudy", "Highway", "D5", "train"),
+    (29, "Night", "Cloudy", "Countryside", "D8", "train"),
+    (30, "Evening", "Cloudy", "Highway", "D7", "train"),
+    (31, "Morning", "Rainy", "Highway", "D8", "train"),
+    (32, "Morning", "Rainy", "Highway", "D1", "train"),
+    (33, "Evening", "Cloudy", "Highway", "D4", "train"),
+    (34, "Morning", "Sunny", "Countryside", "D3", "train"),
+    (35, "Morning", "Cloudy", "Downtown", "D3", "train"),
+    (36, "Evening", "Cloudy", "Countryside", "D1", "train"),
+    (37, "Morning", "Rainy", "Highway", "D8", "train"),
+    (38, "Night", "Sunny", "Downtown", "D8", "test"),
+    (39, "Night", "Rainy", "Downtown", "D4", "test"),
+    (40, "Morning", "Sunny", "Downtown", "D1", "test"),
+    (41, "Night", "Sunny", "Highway", "D1", "test"),
+    (42, "Evening", "Cloudy", "Highway", "D1", "test"),
+    (43, "Night", "Cloudy", "Countryside", "D2", "test"),
+    (44, "Morning", "Rainy", "Countryside", "D1", "test"),
+    (45, "Evening", "Sunny", "Countryside", "D4", "test"),
+    (46, "Evening", "Rainy", "Countryside", "D5", "test"),
+    (47, "Morning", "Rainy", "Downtown", "D7", "test"),
+    (48, "Morning", "Cloudy", "Countryside", "D8", "test"),
+    (49, "Morning", "Cloudy", "Highway", "D3", "test"),
+    (50, "Morning", "Rainy", "Highway", "D2", "test"),
+    (51, "Night", "Sunny", "Downtown", "D3", "test"),
+    (52, "Evening", "Sunny", "Highway", "D7", "test"),
+    (53, "Evening", "Cloudy", "Downtown", "D7", "test"),
+    (54, "Night", "Cloudy", "Highway", "D8", "test"),
+    (55, "Morning", "Sunny", "Countryside", "D6", "test"),
+    (56, "Night", "Rainy", "Countryside", "D6", "test"),
+    (57, "Evening", "Sunny", "Highway", "D5", "test"),
+    (58, "Night", "Cloudy", "Downtown", "D4", "test"),
+    (59, "Morning", "Cloudy", "Highway", "D7", "test"),
+    (60, "Morning", "Cloudy", "Downtown", "D5", "test"),
+    (61, "Night", "Sunny", "Downtown", "D5", "test"),
+    (62, "Night", "Cloudy", "Countryside", "D6", "test"),
+    (63, "Morning", "Rainy", "Countryside", "D8", "test"),
+    (64, "Evening", "Cloudy", "Downtown", "D8", "test"),
+    (65, "Morning", "Sunny", "Downtown", "D2", "test"),
+    (66, "Evening", "Sunny", "Highway", "D6", "test"),
+    (67, "Evening", "Cloudy", "Countryside", "D3", "test"),
+    (68, "Morning", "Cloudy", "Countryside", "D4", "test"),
+    (69, "Evening", "Rainy", "Highway", "D2", "test"),
+    (70, "Morning", "Rainy", "Downtown", "D3", "test"),
+    (71, "Night", "Cloudy", "Highway", "D6", "test"),
+    (72, "Evening", "Cloudy", "Downtown", "D2", "test"),
+    (73, "Night", "Sunny", "Countryside", "D7", "test"),
+    (74, "Morning", "Rainy", "Downtown", "D4", "test"),)
+
+#: Thesis Table 3.1 / Sec. 3.1.2: size of the release.
+RELEASE_SUMMARY = {
+    "videos": 74,
+    "frames": 555_000,
+    "drivers": 8,
+    "minutes_per_video": 5,
+    "annotated_subsequence_frames": 108_060,
+}
+
+#: Nominal sizes of the release (shared reference, section 1).
+GARMIN_FRAMES_PER_RUN = 7500
+ETG_FRAMES_PER_RUN = 9000
+GARMIN_SIZE = (1080, 1920)  # (height, width)
+ETG_SIZE = (720, 960)
+
+#: Thesis Table 3.5: car trajectory per landscape, percent of frames.
+TRAJECTORY_SHARES_PERCENT = {
+    "Countryside": {"still": 3, "straight": 92, "curving": 5},
+    "Downtown": {"still": 25, "straight": 69, "curving": 6},
+    "Highway": {"still": 1, "straight": 98, "curving": 1},
+}
+
+
+def design_table() -> pd.DataFrame:
+    """Thesis Tables 3.3/3.4 as a DataFrame (columns as :class:`dreyeve.data.RunDesign`)."""
+    return pd.DataFrame(list(DESIGN_ROWS),
+                        columns=["run", "time_of_day", "weather", "landscape", "driver", "split"])

@@ -1,0 +1,28 @@
+"""Shared fixtures: small datasets written in the public-release layout."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from dreyeve import fixture
+
+SPEC = fixture.FixtureSpec(runs=(1, 2, 38), n_frames=50)
+
+
+@pytest.fixture(scope="session")
+def _pristine_release(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("release") / "DREYEVE_DATA"
+    fixture.write_fixture(root, SPEC)
+    return root
+
+
+@pytest.fixture
+def release(_pristine_release, tmp_path) -> Path:
+    """A fresh copy of a 3-run fixture release (runs 1, 2, 38; 50 roof frames each) that a test
+    may corrupt."""
+    root = tmp_path / "DREYEVE_DATA"
+    shutil.copytree(_pristine_release, root)
+    return root
