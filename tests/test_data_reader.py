@@ -8,9 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import SPEC
 
 from dreyeve import data, fixture
+
+from conftest import SPEC
 
 
 def open_(root: Path) -> data.Dataset:

@@ -66,14 +66,14 @@ def release_summary(dataset: data.Dataset, stats: pd.DataFrame) -> pd.DataFrame:
     ours = {
         "videos": len(dataset.runs),
         "frames": total_frames,
-        "hours": total_frames / data.GARMIN_FPS / 3600,
+        "hours": round(total_frames / data.GARMIN_FPS / 3600, 4),
         "drivers": design["driver"].nunique(),
         "weathers": ", ".join(sorted(design["weather"].unique())),
         "lighting": ", ".join(sorted(design["time_of_day"].unique())),
         "landscapes": ", ".join(sorted(design["landscape"].unique())),
         "gaze_samples": int(stats["gaze_samples"].sum()),
         "annotated_subsequence_frames": annotated,
-        "annotated_share": annotated / total_frames if total_frames else np.nan,
+        "annotated_share": round(annotated / total_frames, 4) if total_frames else np.nan,
     }
     reference = {
         "videos": thesis.RELEASE_SUMMARY["videos"],
@@ -86,8 +86,8 @@ def release_summary(dataset: data.Dataset, stats: pd.DataFrame) -> pd.DataFrame:
         "landscapes": "Countryside, Downtown, Highway",
         "gaze_samples": np.nan,
         "annotated_subsequence_frames": thesis.RELEASE_SUMMARY["annotated_subsequence_frames"],
-        "annotated_share": thesis.RELEASE_SUMMARY["annotated_subsequence_frames"]
-        / thesis.RELEASE_SUMMARY["frames"],
+        "annotated_share": round(thesis.RELEASE_SUMMARY["annotated_subsequence_frames"]
+                                 / thesis.RELEASE_SUMMARY["frames"], 4),
     }
     return pd.DataFrame({"this_dataset": pd.Series(ours, dtype=object),
                          "thesis_reference": pd.Series(reference, dtype=object)})
@@ -180,6 +180,7 @@ def plot_sample_grid(dataset: data.Dataset, runs: list[int], *, frame_fraction: 
             near = gps.iloc[int(np.argmin(np.abs(gps["frame"].to_numpy() - i)))]
             row[3].plot(near["lon"], near["lat"], "o", color="red")
             row[3].set_aspect("equal", adjustable="datalim")
+            row[3].ticklabel_format(useOffset=False)
         row[3].set_title(f"GPS course ({speed_text(course, i)})", fontsize=9)
         for ax in row[:3]:
             ax.axis("off")

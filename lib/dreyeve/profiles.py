@@ -18,7 +18,6 @@ notebook runs (:data:`DATASET_KEYS`):
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Any
 
@@ -111,7 +110,7 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
         if not fixture.is_complete(root):
             fixture.write_fixture(root)
     elif source == "synthetic":
-        from . import synth  # noqa: PLC0415 - heavy, only when needed
+        from . import synth  # heavy: imported only when a profile needs it
 
         synth.generate(
             root,
@@ -156,7 +155,3 @@ def _run_list(value: Any) -> list[int]:
         elif part:
             runs.append(int(part))
     return runs
-
-
-def environment_root_hint() -> str:
-    return os.environ.get(_env_name(), "")
