@@ -11,3 +11,8 @@ seed: 0                            # one seed for everything random
 sample_runs: 2
 sample_frame_fraction: 0.5
 progress: false
+
+# 03_metrics_and_baselines
+n_bootstrap: 200
+gaussian_sigma_frac: 0.25
+mean_map_step: 5

@@ -11,3 +11,8 @@ seed: 0
 sample_runs: 4
 sample_frame_fraction: 0.5
 progress: false
+
+# 03_metrics_and_baselines
+n_bootstrap: 1000
+gaussian_sigma_frac: 0.25
+mean_map_step: 5

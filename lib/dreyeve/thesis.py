@@ -113,3 +113,28 @@ def design_table() -> pd.DataFrame:
     """Thesis Tables 3.3/3.4 as a DataFrame (columns as :class:`dreyeve.data.RunDesign`)."""
     return pd.DataFrame(list(DESIGN_ROWS),
                         columns=["run", "time_of_day", "weather", "landscape", "driver", "split"])
+
+
+#: Thesis Table 3.6 (baseline rows): test sequences and the CC(GT, MEAN) < 0.3 subset,
+#: mean ± standard deviation over frames.
+TABLE_3_6_BASELINES = pd.DataFrame(
+    {
+        "cc": [0.33, 0.48], "cc_sd": [0.13, 0.27],
+        "kld": [2.50, 1.65], "kld_sd": [0.63, 1.17],
+        "cc_drift": [0.22, 0.17], "cc_drift_sd": [0.15, 0.20],
+        "kld_drift": [2.70, 2.85], "kld_drift_sd": [0.74, 1.31],
+    },
+    index=pd.Index(["gaussian", "mean_train_gt"], name="baseline"),
+)
+
+#: Thesis Table 3.8 (baseline rows): test sequences and acting sub-sequences.
+TABLE_3_8_BASELINES = pd.DataFrame(
+    {
+        "cc": [0.40, 0.51], "kld": [2.16, 1.60], "ig": [-0.49, 0.00],
+        "cc_acting": [0.26, 0.22], "kld_acting": [2.41, 2.35], "ig_acting": [0.03, 0.00],
+    },
+    index=pd.Index(["gaussian", "mean_train_gt"], name="baseline"),
+)
+
+#: Thesis Sec. 3.3.3 (Fig. 3.21 discussion): D_KL by weather (rainy < cloudy < sunny).
+KLD_BY_WEATHER = {"Rainy": 1.53, "Cloudy": 1.61, "Sunny": 1.75}

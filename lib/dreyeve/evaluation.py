@@ -1,0 +1,358 @@
+"""The thesis's evaluation protocol (Secs. 3.2.3, 3.3.3; shared reference, section 4).
+
+* Test runs (split ``test``: 38-74), every 5th frame starting at 15 (15, 20, ..., the last
+  frame): the prediction for the 16-frame clip ending at frame ``t`` is compared with the ground
+  truth of frame ``t``, the release's ``video_saliency.avi``.
+* Metrics at the ground truth's resolution, predictions bilinearly resized to it
+  (``Protocol.resolution`` sets a documented working resolution instead, both maps resized).
+* Figures: the test-set figure is the per-frame mean over every evaluated frame; the *acting*
+  figure is the nan-mean over frames inside ``k`` sub-sequences within each run, then the
+  unweighted mean over runs; the *drift* subset of thesis Table 3.6 holds the frames whose ground
+  truth correlates with the run's mean ground truth by CC < 0.3 (per-frame mean over them).
+* 95% confidence intervals by bootstrap over runs (runs drawn with replacement, the statistic
+  recomputed on their frames).
+
+A predictor is anything with ``name``, ``version`` and ``predict(run, frame) -> (h, w) map``
+(any resolution; it is resized): :class:`ConstantPredictor` wraps a fixed map (the baselines),
+:class:`FunctionPredictor` a callable or a store of predicted maps. Per-frame tables are cached
+under ``data/cache/evaluation/`` keyed by the dataset, the predictor, the protocol and this code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Protocol as TypingProtocol
+
+import cv2
+import numpy as np
+import pandas as pd
+from tqdm.auto import tqdm
+
+from . import baselines, cache, data, metrics
+
+#: Columns of the per-frame table that hold metric values.
+METRIC_COLUMNS = ("cc", "kld", "ig", "kld_double_eps", "ig_weighted", "nss", "sim")
+#: CC(GT, run mean) below which a frame belongs to the drift subset (thesis Table 3.6).
+DRIFT_CC_THRESHOLD = 0.3
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Which frames are evaluated, and at which resolution.
+
+    Attributes:
+        runs: runs to evaluate; None = every test run present.
+        first_frame: first evaluated frame (15: the first full 16-frame clip ends there).
+        step: every ``step``-th frame from ``first_frame``.
+        resolution: (height, width) both maps are resized to; None = the ground truth's own.
+    """
+
+    runs: tuple[int, ...] | None = None
+    first_frame: int = 15
+    step: int = 5
+    resolution: tuple[int, int] | None = None
+
+    def frames(self, n_frames: int) -> range:
+        return range(self.first_frame, n_frames, self.step)
+
+    def select_runs(self, dataset: data.Dataset) -> list[int]:
+        if self.runs is not None:
+            return [r for r in self.runs if r in dataset.runs]
+        return [r for r in dataset.runs if dataset.run(r).design.split == "test"]
+
+
+class Predictor(TypingProtocol):
+    name: str
+    version: str
+
+    def predict(self, run: data.Run, frame: int) -> np.ndarray: ...
+
+
+def _resize_map(m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    m = np.asarray(m, dtype=np.float32)
+    if m.shape == tuple(size):
+        return m
+    return cv2.resize(m, (size[1], size[0]), interpolation=cv2.INTER_LINEAR)
+
+
+@dataclass
+class ConstantPredictor:
+    """The same map for every frame (centre Gaussian, mean training map)."""
+
+    name: str
+    saliency: np.ndarray
+    version: str = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.saliency = np.asarray(self.saliency, dtype=np.float32)
+        self.version = cache.array_digest(self.saliency)
+
+    def predict(self, run: data.Run, frame: int) -> np.ndarray:
+        return self.saliency
+
+
+@dataclass
+class FunctionPredictor:
+    """Predictions from a callable ``fn(run, frame) -> map`` (a model, or a store on disk).
+
+    ``version`` must change whenever the predictions do (it keys the cache).
+    """
+
+    name: str
+    fn: Callable[[data.Run, int], np.ndarray]
+    version: str
+
+    def predict(self, run: data.Run, frame: int) -> np.ndarray:
+        return self.fn(run, frame)
+
+
+def mean_training_map(dataset: data.Dataset, *, size: tuple[int, int] | None = None,
+                      step: int = 5, runs: Iterable[int] | None = None,
+                      progress: bool = True) -> np.ndarray:
+    """Mean of the released fixation maps of the training runs (baseline BM, IG's bias map).
+
+    Args:
+        size: (height, width) of the result; None = the maps' own.
+        step: every ``step``-th frame of each run is used.
+        runs: training runs to average; None = every training run present.
+    Returns:
+        float32 (H, W), sum 1. Cached under ``data/cache/mean_map/``.
+    """
+    chosen = sorted(runs) if runs is not None else [
+        r for r in dataset.runs if dataset.run(r).design.split == "train"]
+    if not chosen:
+        raise ValueError(f"{dataset.root}: no training runs to average")
+    key = cache.make_key(dataset=dataset.identity(), size=size, step=step, runs=chosen,
+                         code=cache.code_version(baselines, data))
+
+    def compute() -> np.ndarray:
+        def stream():
+            for number in tqdm(chosen, desc="mean training map", disable=not progress):
+                run = dataset.run(number)
+                for _, m in run.saliency_frames(0, None, step, size):
+                    yield m
+                run.close()
+
+        return baselines.mean_map(stream())
+
+    return cache.cached_array("mean_map", key, compute)
+
+
+def _frame_table(dataset: data.Dataset, number: int, frames: range) -> pd.DataFrame:
+    run = dataset.run(number)
+    d = run.design
+    subsequences = run.subsequences()
+    acting = np.zeros(len(frames), dtype=bool)
+    frame_arr = np.asarray(frames)
+    for row in subsequences[subsequences["type"] == "k"].itertuples():
+        acting |= (frame_arr >= row.start) & (frame_arr <= row.end)
+    return pd.DataFrame({
+        "run": number, "frame": frame_arr, "landscape": d.landscape,
+        "time_of_day": d.time_of_day, "weather": d.weather, "driver": d.driver,
+        "acting": acting,
+    })
+
+
+def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.ndarray,
+             protocol: Protocol = Protocol(), use_cache: bool = True,
+             progress: bool = True) -> pd.DataFrame:
+    """Score ``predictor`` on the protocol's frames.
+
+    Args:
+        baseline_map: the bias map B of the information gain (the mean training map), any size.
+    Returns:
+        One row per evaluated frame: ``run, frame, landscape, time_of_day, weather, driver,
+        acting`` (inside a ``k`` sub-sequence), ``cc_to_run_mean``, ``drift``
+        (``cc_to_run_mean < 0.3``) and the metrics of :data:`METRIC_COLUMNS`.
+    """
+    runs = protocol.select_runs(dataset)
+    if not runs:
+        raise ValueError(f"{dataset.root}: none of the protocol's runs is present")
+    key = cache.make_key(dataset=dataset.identity(), predictor=predictor.name,
+                         version=predictor.version, protocol=asdict(protocol),
+                         baseline=cache.array_digest(np.asarray(baseline_map, np.float32)),
+                         code=cache.code_version(metrics, data))
+
+    def compute() -> pd.DataFrame:
+        parts = []
+        for number in tqdm(runs, desc=f"evaluating {predictor.name}", disable=not progress):
+            parts.append(_evaluate_run(dataset, number, predictor, baseline_map, protocol))
+        return pd.concat(parts, ignore_index=True)
+
+    if not use_cache:
+        return compute()
+    return cache.cached_table("evaluation", key, compute)
+
+
+def _evaluate_run(dataset: data.Dataset, number: int, predictor: Predictor,
+                  baseline_map: np.ndarray, protocol: Protocol) -> pd.DataFrame:
+    run = dataset.run(number)
+    frames = protocol.frames(run.n_frames)
+    table = _frame_table(dataset, number, frames)
+    gts, preds = [], []
+    for t, gt in run.saliency_frames(frames.start, frames.stop, frames.step):
+        size = protocol.resolution or gt.shape
+        gts.append(_resize_map(gt, size))
+        preds.append(_resize_map(predictor.predict(run, t), size))
+    gt_stack = np.stack(gts)
+    pred_stack = np.stack(preds)
+    size = gt_stack.shape[1:]
+    base = _resize_map(baseline_map, size)
+    run_mean = _resize_map(run.mean_gt(), size)
+    fixations = metrics.fixations_from_dense(gt_stack, method="max")
+    table["cc_to_run_mean"] = metrics.cc(gt_stack, np.broadcast_to(run_mean, gt_stack.shape))
+    table["drift"] = table["cc_to_run_mean"] < DRIFT_CC_THRESHOLD
+    table["cc"] = metrics.cc(gt_stack, pred_stack)
+    table["kld"] = metrics.kld(gt_stack, pred_stack)
+    table["ig"] = metrics.ig(gt_stack, pred_stack, base)
+    table["kld_double_eps"] = metrics.kld_double_eps(gt_stack, pred_stack)
+    table["ig_weighted"] = metrics.ig_weighted(gt_stack, pred_stack, base, normalise="weights")
+    table["nss"] = metrics.nss(fixations, pred_stack)
+    table["sim"] = metrics.sim(gt_stack, pred_stack)
+    run.close()
+    return table
+
+
+# --------------------------------------------------------------------------------------------
+# aggregation
+
+
+def test_set_mean(table: pd.DataFrame, metric: str) -> float:
+    """The test-set figure: per-frame mean over every evaluated frame."""
+    return float(np.nanmean(table[metric].to_numpy()))
+
+
+def acting_mean(table: pd.DataFrame, metric: str) -> float:
+    """The acting figure: nan-mean over ``k`` frames within each run, then mean over runs."""
+    acting = table[table["acting"]]
+    if acting.empty:
+        return float("nan")
+    per_run = acting.groupby("run")[metric].apply(lambda s: np.nanmean(s.to_numpy()))
+    return float(per_run.mean())
+
+
+def drift_mean(table: pd.DataFrame, metric: str) -> float:
+    """Per-frame mean over the CC(GT, run mean) < 0.3 subset (thesis Table 3.6)."""
+    subset = table[table["drift"]]
+    return float(np.nanmean(subset[metric].to_numpy())) if len(subset) else float("nan")
+
+
+STATISTICS: dict[str, Callable[[pd.DataFrame, str], float]] = {
+    "test": test_set_mean, "acting": acting_mean, "drift": drift_mean,
+}
+
+
+def _per_run_sums(table: pd.DataFrame, metric: str, subset: str
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Runs, and per run the sum and count of the finite ``metric`` values in ``subset``."""
+    runs = np.array(sorted(table["run"].unique()))
+    rows = table if subset == "test" else table[table[subset]]
+    values = rows[metric].to_numpy(dtype=np.float64)
+    finite = np.isfinite(values)
+    index = np.searchsorted(runs, rows["run"].to_numpy())
+    sums = np.bincount(index[finite], weights=values[finite], minlength=len(runs))
+    counts = np.bincount(index[finite], minlength=len(runs)).astype(np.float64)
+    return runs, sums, counts
+
+
+def bootstrap_ci(table: pd.DataFrame, metric: str, statistic: str = "test", *,
+                 n_boot: int = 1000, seed: int = 0, level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap interval of a statistic, resampling runs with replacement.
+
+    Works on per-run sums and counts, so each of the ``n_boot`` draws costs O(runs): the
+    test-set and drift figures are pooled per-frame means of the drawn runs, the acting figure
+    the mean of the drawn runs' acting means.
+    """
+    if statistic not in STATISTICS:
+        raise ValueError(f"unknown statistic {statistic!r}")
+    runs, sums, counts = _per_run_sums(table, metric, statistic)
+    draws = np.random.default_rng(seed).integers(0, len(runs), size=(n_boot, len(runs)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        if statistic == "acting":
+            run_means = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+            drawn = run_means[draws]
+            ok = np.isfinite(drawn)
+            values = np.where(ok, drawn, 0).sum(axis=1) / ok.sum(axis=1)
+        else:
+            values = sums[draws].sum(axis=1) / counts[draws].sum(axis=1)
+    values = values[np.isfinite(values)]
+    if values.size == 0:
+        return float("nan"), float("nan")
+    alpha = (1 - level) / 2
+    return float(np.quantile(values, alpha)), float(np.quantile(values, 1 - alpha))
+
+
+def summary_row(table: pd.DataFrame, metrics_and_subsets: Iterable[tuple[str, str]], *,
+                n_boot: int = 1000, seed: int = 0) -> dict[str, float]:
+    """One results row: for each (metric, subset) the value and its ``_lo``/``_hi`` interval.
+
+    Column names: ``<metric>`` for the test set, ``<metric>_acting``, ``<metric>_drift``.
+    """
+    row: dict[str, float] = {}
+    for metric, subset in metrics_and_subsets:
+        name = metric if subset == "test" else f"{metric}_{subset}"
+        row[name] = STATISTICS[subset](table, metric)
+        row[f"{name}_lo"], row[f"{name}_hi"] = bootstrap_ci(table, metric, subset,
+                                                            n_boot=n_boot, seed=seed)
+    return row
+
+
+def per_run_means(table: pd.DataFrame, metrics_: Iterable[str] = METRIC_COLUMNS) -> pd.DataFrame:
+    """Per-run nan-means of the metrics, with the run's conditions."""
+    conditions = table.groupby("run")[["landscape", "time_of_day", "weather", "driver"]].first()
+    means = table.groupby("run")[list(metrics_)].agg(lambda s: np.nanmean(s.to_numpy()))
+    return conditions.join(means)
+
+
+def by_condition(table: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """Per-frame mean of ``metric`` per landscape, time of day and weather (thesis Fig. 3.21)."""
+    parts = []
+    for column in ("landscape", "time_of_day", "weather"):
+        grouped = table.groupby(column)[metric].agg(["mean", "std", "size"])
+        grouped.index = pd.MultiIndex.from_product([[column], grouped.index],
+                                                   names=["condition", "value"])
+        parts.append(grouped)
+    return pd.concat(parts).rename(columns={"size": "frames"})
+
+
+# --------------------------------------------------------------------------------------------
+# the baselines' rows of thesis Tables 3.6 and 3.8
+
+#: (metric, subset) pairs of each table's columns.
+TABLE_3_6_COLUMNS = (("cc", "test"), ("kld", "test"), ("ig", "test"),
+                     ("cc", "drift"), ("kld", "drift"))
+TABLE_3_8_COLUMNS = (("cc", "test"), ("kld", "test"), ("ig", "test"),
+                     ("cc", "acting"), ("kld", "acting"), ("ig", "acting"))
+
+
+def baseline_predictors(dataset: data.Dataset, *, sigma_frac: float = 0.25,
+                        mean_map_step: int = 5, progress: bool = True
+                        ) -> tuple[dict[str, ConstantPredictor], np.ndarray]:
+    """The two baselines at the ground truth's resolution, and the mean training map (B)."""
+    mean_map = mean_training_map(dataset, step=mean_map_step, progress=progress)
+    gaussian = baselines.centre_gaussian(*mean_map.shape, sigma_frac=sigma_frac)
+    return ({"gaussian": ConstantPredictor("gaussian", gaussian),
+             "mean_train_gt": ConstantPredictor("mean_train_gt", mean_map)}, mean_map)
+
+
+def results_table(per_frame: dict[str, pd.DataFrame], columns: Iterable[tuple[str, str]], *,
+                  n_boot: int = 1000, seed: int = 0) -> pd.DataFrame:
+    """One row per predictor: each column's value with its 95% ``_lo``/``_hi`` interval."""
+    rows = {name: summary_row(table, columns, n_boot=n_boot, seed=seed)
+            for name, table in per_frame.items()}
+    frame = pd.DataFrame.from_dict(rows, orient="index")
+    frame.index.name = "baseline"
+    return frame
+
+
+def beside_reference(ours: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFrame:
+    """Our values next to the thesis's, column by column (``<col>`` and ``<col>_thesis``)."""
+    parts = {}
+    for column in reference.columns:
+        if column.endswith("_sd"):
+            continue
+        if column in ours:
+            parts[column] = ours[column]
+        parts[f"{column}_thesis"] = reference[column]
+    return pd.DataFrame(parts).reindex(ours.index)

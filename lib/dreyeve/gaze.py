@@ -1,0 +1,393 @@
+"""Gaze registration and fixation maps from the raw release (thesis Sec. 3.1.2).
+
+The pipeline the original project never released, from the files every user has
+(``video_etg.avi``, ``etg_samples.txt``, ``video_garmin.avi``):
+
+1. **ETG -> roof homography per garmin frame** (:func:`register_run`): SIFT on the glasses frame
+   that belongs to the garmin frame (the median ``frame_etg`` of its gaze samples) and on the roof
+   frame, ratio test, RANSAC (:mod:`dreyeve.registration`, the original settings). A frame with
+   fewer than 8 inliers has no projection: its samples are dropped, and it is reported
+   (``RunRegistration.etg_ok``).
+2. **Roof -> roof homographies** between consecutive roof frames, *composed* into
+   ``H_{t+i -> t}`` for |i| <= 12 (:func:`window_homographies`). Composition was kept over
+   direct estimation between t and t+i: see ``notebooks/02_fixation_maps.ipynb`` for the measured
+   comparison against the synthetic truth.
+3. **Projection** (:func:`project_samples`): every non-NaN sample (saccades included, as the
+   original) goes to its own roof frame; samples below the run's lower bound (in that frame's
+   coordinates) are dropped as projection errors; then each is moved into every frame t of the
+   window with ``H_{s -> t}``.
+4. **Maps** (:func:`fixation_maps`): Eq. 3.1 by :mod:`dreyeve.fixmaps` at any working size.
+
+**Lower bound.** The original clicked, on each run's mean frame, a row below which gaze was
+discarded (road just ahead and bonnet; 795-1029 px at 1080p). Here it is derived from the run's
+own projected gaze: ``bound_y = median(y) + 6 * 1.4826 * MAD(y)`` of the registered samples'
+roof-frame rows, clipped to [0.70, 1.0] of the frame height (:func:`lower_bound`). Gaze that far
+below the bulk of a run's fixations is what the manual bound removed.
+
+Everything per run is cached under ``data/cache/gaze/`` keyed by the run's input files, the
+parameters and this code (:mod:`dreyeve.cache`).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from . import cache, data, fixmaps, registration, report
+
+WINDOW = 25  # frames, centred on t (thesis k = 25)
+
+
+@dataclass(frozen=True)
+class GazeParams:
+    """Every setting of the pipeline; part of the cache key."""
+
+    registration: registration.RegistrationParams = field(
+        default_factory=registration.RegistrationParams)
+    window: int = WINDOW
+    sigma_full_px: float = fixmaps.SIGMA_FULL_RES_PX
+    cutoff: float = fixmaps.CUTOFF
+    lower_bound_mads: float = 6.0  # robust standard deviations below the median gaze row
+    lower_bound_min_fraction: float = 0.70  # never above this fraction of the frame height
+
+    @property
+    def half_window(self) -> int:
+        return self.window // 2
+
+
+@dataclass
+class RunRegistration:
+    """Registration results of one run (all pixel coordinates are those of the run's videos).
+
+    Attributes:
+        etg_index: (N,) glasses frame used for each garmin frame.
+        H_etg2roof: (N, 3, 3) glasses -> roof homography of each garmin frame (NaN: failed).
+        etg_matches, etg_inliers: (N,) ratio-test matches and RANSAC inliers.
+        H_next: (N - 1, 3, 3) roof frame t -> roof frame t + 1 (NaN: failed).
+        next_inliers: (N - 1,) inliers of those.
+        roof_size, etg_size: (height, width) of the videos.
+    """
+
+    run: int
+    etg_index: np.ndarray
+    H_etg2roof: np.ndarray
+    etg_matches: np.ndarray
+    etg_inliers: np.ndarray
+    H_next: np.ndarray
+    next_inliers: np.ndarray
+    roof_size: tuple[int, int]
+    etg_size: tuple[int, int]
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.etg_index)
+
+    @property
+    def etg_ok(self) -> np.ndarray:
+        return np.isfinite(self.H_etg2roof[:, 0, 0])
+
+    def save(self, path: Path) -> None:
+        import io
+
+        buf = io.BytesIO()
+        np.savez_compressed(buf, run=self.run, etg_index=self.etg_index,
+                            H_etg2roof=self.H_etg2roof, etg_matches=self.etg_matches,
+                            etg_inliers=self.etg_inliers, H_next=self.H_next,
+                            next_inliers=self.next_inliers, roof_size=self.roof_size,
+                            etg_size=self.etg_size)
+        report.atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: Path) -> RunRegistration:
+        with np.load(path) as z:
+            return cls(run=int(z["run"]), etg_index=z["etg_index"], H_etg2roof=z["H_etg2roof"],
+                       etg_matches=z["etg_matches"], etg_inliers=z["etg_inliers"],
+                       H_next=z["H_next"], next_inliers=z["next_inliers"],
+                       roof_size=tuple(int(v) for v in z["roof_size"]),
+                       etg_size=tuple(int(v) for v in z["etg_size"]))
+
+
+def etg_index_per_garmin(gaze, n_frames: int, n_etg: int) -> np.ndarray:
+    """Glasses frame of each garmin frame: the median ``frame_etg`` of its samples; frames
+    without samples by the nominal 30/25 clock, interpolated between neighbours."""
+    index = np.full(n_frames, -1, dtype=np.int64)
+    frames = gaze["frame_gar"].to_numpy()
+    etg = gaze["frame_etg"].to_numpy()
+    inside = frames < n_frames
+    order = np.argsort(frames[inside], kind="stable")
+    f_sorted, e_sorted = frames[inside][order], etg[inside][order]
+    starts = np.searchsorted(f_sorted, np.arange(n_frames))
+    stops = np.searchsorted(f_sorted, np.arange(n_frames), side="right")
+    for t in np.flatnonzero(stops > starts):
+        index[t] = int(np.median(e_sorted[starts[t]:stops[t]]))
+    missing = index < 0
+    if missing.all():
+        index = np.rint(np.arange(n_frames) * n_etg / max(n_frames, 1)).astype(np.int64)
+    elif missing.any():
+        known = np.flatnonzero(~missing)
+        index[missing] = np.rint(np.interp(np.flatnonzero(missing), known, index[known]))
+    return np.clip(index, 0, n_etg - 1)
+
+
+def register_run(run: data.Run, params: GazeParams = GazeParams(), *,
+                 progress: bool = False) -> RunRegistration:
+    """Compute every homography of a run (sequential reads of both videos)."""
+    rp = params.registration
+    n = run.n_frames
+    etg_index = etg_index_per_garmin(run.gaze(), n, run.n_etg_frames)
+    nan_h = np.full((3, 3), np.nan)
+    H_etg = np.tile(nan_h, (n, 1, 1))
+    H_next = np.tile(nan_h, (max(n - 1, 0), 1, 1))
+    etg_matches = np.zeros(n, np.int32)
+    etg_inliers = np.zeros(n, np.int32)
+    next_inliers = np.zeros(max(n - 1, 0), np.int32)
+    previous = None
+    etg_video = run.video(data.ETG_VIDEO)
+    for t, roof in tqdm(run.garmin_frames(), total=n, desc=f"run {run.number:02d}",
+                        disable=not progress, leave=False):
+        roof_features = registration.detect(roof, rp)
+        glasses = etg_video.read(int(etg_index[t]))
+        est = registration.register(registration.detect(glasses, rp), roof_features, rp)
+        etg_matches[t], etg_inliers[t] = est.matches, est.inliers
+        if est.ok:
+            H_etg[t] = est.H
+        if previous is not None:
+            step = registration.register(previous, roof_features, rp)
+            next_inliers[t - 1] = step.inliers
+            if step.ok:
+                H_next[t - 1] = step.H
+        previous = roof_features
+    roof_video = run.video(data.GARMIN_VIDEO)
+    return RunRegistration(
+        run=run.number, etg_index=etg_index, H_etg2roof=H_etg, etg_matches=etg_matches,
+        etg_inliers=etg_inliers, H_next=H_next, next_inliers=next_inliers,
+        roof_size=(roof_video.height, roof_video.width),
+        etg_size=(etg_video.height, etg_video.width),
+    )
+
+
+def window_homographies(H_next: np.ndarray, half_window: int) -> np.ndarray:
+    """``H_{t+i -> t}`` for every frame t and offset i in [-half_window, half_window].
+
+    Args:
+        H_next: (N - 1, 3, 3), roof t -> roof t + 1 (NaN rows where estimation failed).
+    Returns:
+        (2 * half_window + 1, N, 3, 3); entry [i + half_window, t] maps roof frame t + i into
+        roof frame t; NaN outside the run or across a failed link.
+    """
+    n = len(H_next) + 1
+    out = np.full((2 * half_window + 1, n, 3, 3), np.nan)
+    out[half_window] = np.eye(3)
+    with np.errstate(invalid="ignore", over="ignore"):
+        inv_next = np.linalg.inv(np.where(np.isfinite(H_next), H_next, np.eye(3)))
+    inv_next[~np.isfinite(H_next[:, 0, 0])] = np.nan
+    for i in range(1, half_window + 1):
+        # forward: H_{t+i->t} = H_{t+i-1->t} @ inv(H_{t+i-1 -> t+i})
+        prev = out[half_window + i - 1, : n - i]
+        out[half_window + i, : n - i] = prev @ inv_next[i - 1: n - 1]
+        # backward: H_{t-i->t} = H_{t-i+1->t} @ H_{t-i -> t-i+1}
+        prev = out[half_window - i + 1, i:]
+        out[half_window - i, i:] = prev @ H_next[: n - i]
+    return out
+
+
+def lower_bound(y_roof: np.ndarray, height: int, params: GazeParams = GazeParams()) -> float:
+    """The run's lower image bound on valid gaze (pixel row of the roof video); see the module
+    docstring for the rule."""
+    y = y_roof[np.isfinite(y_roof)]
+    if y.size == 0:
+        return float(height)
+    median = float(np.median(y))
+    mad = float(np.median(np.abs(y - median))) * 1.4826
+    bound = median + params.lower_bound_mads * mad
+    return float(np.clip(bound, params.lower_bound_min_fraction * height, height))
+
+
+@dataclass
+class ProjectedGaze:
+    """Gaze samples of a run in roof-frame coordinates.
+
+    Attributes:
+        source_frame: (S,) garmin frame each registered sample belongs to.
+        points: (S, 2) the sample in its own roof frame (pixels of the roof video).
+        dropped_unregistered: samples lost to a failed ETG->roof registration.
+        dropped_below_bound: samples below the lower bound.
+        bound_y: the lower bound (roof pixel row).
+    """
+
+    source_frame: np.ndarray
+    points: np.ndarray
+    dropped_unregistered: int
+    dropped_below_bound: int
+    bound_y: float
+
+
+def project_samples(run: data.Run, reg: RunRegistration,
+                    params: GazeParams = GazeParams()) -> ProjectedGaze:
+    """Every non-NaN gaze sample projected into its own roof frame, lower bound applied."""
+    gaze = run.gaze()
+    frames = gaze["frame_gar"].to_numpy()
+    xy = gaze[["x", "y"]].to_numpy(np.float64)
+    keep = np.isfinite(xy).all(axis=1) & (frames < reg.n_frames)
+    frames, xy = frames[keep], xy[keep]
+    roof = registration.apply(reg.H_etg2roof[frames], xy)
+    registered = np.isfinite(roof).all(axis=1)
+    bound = lower_bound(roof[registered, 1], reg.roof_size[0], params)
+    valid = registered & (roof[:, 1] <= bound)
+    return ProjectedGaze(source_frame=frames[valid], points=roof[valid],
+                         dropped_unregistered=int((~registered).sum()),
+                         dropped_below_bound=int((registered & ~valid).sum()), bound_y=bound)
+
+
+def window_points(projected: ProjectedGaze, reg: RunRegistration,
+                  params: GazeParams = GazeParams()) -> list[np.ndarray]:
+    """Per garmin frame t, the (P_t, 2) points of the window's samples moved into frame t."""
+    hw = params.half_window
+    W = window_homographies(reg.H_next, hw)
+    n = reg.n_frames
+    src = projected.source_frame
+    all_t, all_points = [], []
+    for i in range(-hw, hw + 1):
+        targets = src - i  # a sample of frame s = t + i lands in frame t
+        inside = (targets >= 0) & (targets < n)
+        t = targets[inside]
+        moved = registration.apply(W[i + hw, t], projected.points[inside])
+        ok = np.isfinite(moved).all(axis=1)
+        all_t.append(t[ok])
+        all_points.append(moved[ok])
+    t = np.concatenate(all_t)
+    points = np.concatenate(all_points).reshape(-1, 2)
+    order = np.argsort(t, kind="stable")
+    bounds = np.searchsorted(t[order], np.arange(1, n))
+    return np.split(points[order], bounds)
+
+
+# --------------------------------------------------------------------------------------------
+# cached, parallel access
+
+
+def _input_identity(run: data.Run) -> dict[str, tuple[int, int]]:
+    out = {}
+    for name in (data.ETG_VIDEO, data.GARMIN_VIDEO, data.GAZE_FILE):
+        stat = run.file(name).stat()
+        out[name] = (stat.st_size, stat.st_mtime_ns)
+    return out
+
+
+def _params_dict(params: GazeParams) -> dict:
+    return asdict(params)
+
+
+def registration_key(run: data.Run, params: GazeParams) -> str:
+    """Cache key of a run's registration: its input files, the parameters, the code."""
+    from . import gaze as this_module
+
+    return cache.make_key(root=str(run.dataset.root), run=run.number,
+                          inputs=_input_identity(run), params=_params_dict(params),
+                          code=cache.code_version(registration, this_module))
+
+
+def registration_path(run: data.Run, params: GazeParams = GazeParams()) -> Path:
+    return cache.entry_path("gaze/registration", registration_key(run, params), ".npz")
+
+
+def registration_for(run: data.Run, params: GazeParams = GazeParams(), *,
+                     progress: bool = False) -> RunRegistration:
+    """The run's registration, from the cache or computed (and cached) now."""
+    path = registration_path(run, params)
+    if path.is_file():
+        return RunRegistration.load(path)
+    reg = register_run(run, params, progress=progress)
+    reg.save(path)
+    return reg
+
+
+def _register_worker(root: str, number: int, params: GazeParams) -> int:
+    dataset = data.open_dataset(root)
+    registration_for(dataset.run(number), params)
+    return number
+
+
+def register_dataset(dataset: data.Dataset, runs: Iterable[int] | None = None,
+                     params: GazeParams = GazeParams(), *, workers: int | None = None,
+                     progress: bool = True) -> list[int]:
+    """Register every run not yet in the cache, in parallel processes, with a progress bar.
+
+    An interrupted call resumes: finished runs are cached (written atomically) and skipped.
+
+    Returns:
+        The runs that were computed now.
+    """
+    chosen = list(runs) if runs is not None else list(dataset.runs)
+    todo = [r for r in chosen if not registration_path(dataset.run(r), params).is_file()]
+    if not todo:
+        return []
+    workers = workers or min(len(todo), os.cpu_count() or 1)
+    bar = tqdm(total=len(todo), desc="registering runs", disable=not progress)
+    if workers == 1:
+        for number in todo:
+            registration_for(dataset.run(number), params)
+            bar.update()
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_register_worker, str(dataset.root), r, params)
+                       for r in todo]
+            for future in as_completed(futures):
+                future.result()
+                bar.update()
+    bar.close()
+    return todo
+
+
+def run_window_points(run: data.Run, params: GazeParams = GazeParams()
+                      ) -> tuple[list[np.ndarray], ProjectedGaze, RunRegistration]:
+    """Per frame, the window's gaze points in that roof frame (roof-video pixels)."""
+    reg = registration_for(run, params)
+    projected = project_samples(run, reg, params)
+    return window_points(projected, reg, params), projected, reg
+
+
+def maps_from_points(points: Sequence[np.ndarray], video_size: tuple[int, int],
+                     size: tuple[int, int], params: GazeParams = GazeParams()) -> np.ndarray:
+    """Eq. 3.1 maps at working ``size`` from points in roof-video pixels."""
+    sy, sx = size[0] / video_size[0], size[1] / video_size[1]
+    scaled = [np.column_stack([(p[:, 0] + 0.5) * sx - 0.5, (p[:, 1] + 0.5) * sy - 0.5])
+              if len(p) else p for p in points]
+    return fixmaps.render_maps(scaled, size,
+                               sigma=fixmaps.sigma_at(size, params.sigma_full_px),
+                               cutoff=params.cutoff)
+
+
+def fixation_maps(run: data.Run, frames: Iterable[int] | None = None,
+                  size: tuple[int, int] | None = None,
+                  params: GazeParams = GazeParams()) -> np.ndarray:
+    """Pipeline fixation maps of ``frames`` (0-based garmin indices; None = all) at ``size``.
+
+    Computes and caches what is missing: the run's registration, and the run's whole map
+    stack at this size (``data/cache/gaze/maps``, 16-bit, max 1 = 65535).
+
+    Returns:
+        float32 (N, height, width), each map normalised to max 1 (all zero: no valid gaze).
+    """
+    from . import gaze as this_module
+
+    reg_key = registration_key(run, params)
+    video = run.video(data.GARMIN_VIDEO)
+    size = tuple(size) if size is not None else (video.height, video.width)
+    key = cache.make_key(registration=reg_key, size=size,
+                         code=cache.code_version(fixmaps, this_module))
+
+    def compute() -> np.ndarray:
+        points, _, reg = run_window_points(run, params)
+        maps = maps_from_points(points, reg.roof_size, size, params)
+        return np.rint(maps * 65535).astype(np.uint16)
+
+    stack = cache.cached_array("gaze/maps", key, compute)
+    index = np.arange(run.n_frames) if frames is None else np.asarray(list(frames), np.int64)
+    return stack[index].astype(np.float32) / 65535

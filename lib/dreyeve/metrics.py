@@ -1,0 +1,591 @@
+"""Saliency metrics: the original DR(eye)VE evaluation's KLD, CC and IG, corrected variants,
+and the MIT saliency benchmark's NSS, SIM, AUC-Judd and shuffled AUC.
+
+Shapes and return values
+------------------------
+Every metric takes maps of shape ``(H, W)`` (one map) or ``(N, H, W)`` (a batch of N maps that
+share H and W). It returns a Python ``float`` when all map arguments are 2-D, otherwise an
+``(N,)`` float64 array with one value per map. The baseline ``B`` of :func:`ig` and the
+``other_fixations`` of :func:`auc_shuffled` may be a single ``(H, W)`` map broadcast over a batch.
+Maps are pixel grids in any non-negative unit (8-bit ground truth, densities, network outputs);
+they are never modified in place.
+
+Names: ``gt`` is the dense ground-truth fixation map (thesis Eq. 3.1, ``Q``/``Y``), ``pred`` the
+predicted map (``P``), ``baseline`` the bias map (``B``, the mean training fixation map).
+``fixations`` are binary fixation masks of shape ``(H, W)``/``(N, H, W)`` (nonzero = fixated
+pixel); :func:`fixations_from_dense` derives them from a dense DR(eye)VE map.
+
+The original evaluation (headline numbers, thesis Tabs. 3.6-3.9)
+-----------------------------------------------------------------
+``eps`` is float32 machine epsilon, 1.1920929e-07, and the original cast every map to float32
+and computed in float32 throughout (NumPy's float32 reductions), so :func:`kld` and :func:`ig`
+do the same, operation by operation:
+
+* ``kld(gt, pred)``: ``P <- P / (eps + sum P)``, ``Q <- Q / (eps + sum Q)``,
+  ``KLD = sum Q * ln(eps + Q / (eps + P))`` (nats).
+* ``cc(gt, pred)``: Pearson's correlation coefficient. The original min-max normalised and
+  z-scored both maps before ``np.corrcoef``; neither step changes Pearson's r, so this computes
+  r directly. A constant map gives NaN (as the original's ``corrcoef`` of a zero-variance map did;
+  the per-run means are nan-means).
+* ``ig(gt, pred, baseline)``: ``P`` and ``B`` min-max normalised to [0, 1], then
+  ``P <- P / (eps + sum P)`` (same for ``B``); ``IG = mean over pixels with gt > 0 of
+  log2(eps + P) - log2(eps + B)`` (bits). This is the code's version, an unweighted mean over the
+  support of the ground truth, not the thesis's Eq. 3.6 (see :func:`ig_weighted`).
+
+What float32 eps does to KLD
+----------------------------
+``eps`` sits inside the log and next to ``P`` in the quotient, at the scale of one pixel's
+probability: a 1080x1920 map has 2,073,600 pixels, so a uniform map puts 4.8e-07 = 4 eps on each.
+Wherever ``Q`` is small against eps the term ``Q ln(eps + Q/(eps + Q))`` is far below zero, so the
+original KLD of a map with itself is not 0 but negative, and by an amount set by how much of the
+map's mass lies on pixels of probability near or below eps. Measured with this module
+(tests/test_metrics.py::test_kld_float32_self_divergence_is_not_zero pins these):
+
+* uniform 1080x1920 map: ``kld(P, P) = ln(1 / (1 + M eps) + eps) = -0.2209`` nats
+  (M eps = 0.247);
+* DR(eye)VE-like 1080p ground truths (25 gaze points, max of Gaussians of variance 40 on the
+  1/5 grid, upscaled, divided by the maximum, values below 1e-4 zeroed, 8-bit; 2-17 % of the
+  pixels nonzero): ``kld(Q, Q)`` = -0.006 to -0.036 nats, growing with the spread;
+* the same with :func:`kld_double_eps` (float64, eps = 2.22e-16): |KLD(P, P)| < 1e-9.
+
+The bias also lowers the original KLD of a prediction against a ground truth: for the maps above
+against a broad centred Gaussian, ``kld`` was 0.09-0.11 nats below ``kld_double_eps``
+(e.g. 2.38 vs 2.47), a shift of the size of the differences between models in thesis Tab. 3.8,
+so original-code figures are only comparable to original-code figures. :func:`kld_double_eps` is the corrected value (the MIT benchmark's
+regularisation, in float64); it agrees with pysaliency's ``MIT_KLDiv``.
+
+MIT saliency benchmark metrics (Bylinskii et al., "What do different evaluation metrics tell us
+about saliency models?", TPAMI 2019)
+---------------------------------------------------------------------------------------------
+* ``nss(fixations, pred)``: mean of the z-scored prediction over fixated pixels (standard
+  deviation with ddof=0 as NumPy and pysaliency; MATLAB's ``std`` uses N-1, a relative
+  difference of 1/(2 H W) = 2.4e-07 at 1080p). A constant map gives NaN (pysaliency: 0).
+* ``sim(gt, pred)``: both maps min-max normalised, then divided by their sums; SIM is the sum of
+  the pixel-wise minimum. pysaliency's ``SIM`` skips the min-max step (it only shifts maps that
+  have negative values), so the two agree only for maps whose minimum is 0.
+* ``auc_judd(fixations, pred)``: thresholds at the prediction's values at the fixated pixels;
+  true-positive rate over fixated pixels, false-positive rate over the non-fixated ones,
+  trapezoidal area with (0, 0) and (1, 1) added. The MIT code breaks ties by adding uniform noise
+  of amplitude 1e-7 (``jitter``); here the noise is added after min-max normalisation and drawn
+  from a seeded generator (``jitter=True``, ``seed``), so results are reproducible.
+* ``auc_shuffled(fixations, pred, other_fixations)``: negatives are the prediction's values at
+  fixations of other images (``other_fixations``; for DR(eye)VE, e.g. the union of the binary
+  fixation maps of other frames or runs). For each of ``n_splits`` splits, ``min(#fix, #other)``
+  other fixations are drawn without replacement; thresholds run from the maximum down to 0 in
+  steps of ``step`` (0.1) on the min-max-normalised map; the score is the mean area. MATLAB's
+  ``randperm`` draws cannot be reproduced: splits use ``numpy.random.default_rng(seed)``, re-seeded
+  for every map so a batch gives the same values as map-by-map calls.
+
+Binary fixations from a DR(eye)VE dense map
+-------------------------------------------
+The DR(eye)VE ground truth (Eq. 3.1) is a pixel-wise MAX of equal-height Gaussians centred on the
+projected gaze points of a 25-frame window, divided by its maximum. Each gaze point is therefore
+a pixel where the map reaches its maximum, and ``map == map.max()`` recovers them (method
+``"max"``, the default of :func:`fixations_from_dense`); ``"top_k"`` keeps the k highest pixels
+and ``"peaks"`` the local maxima above a fraction of the maximum, for maps (e.g. resampled ones)
+where the peaks are no longer exactly equal.
+
+Precision of the other metrics: computed in float64 when any map argument is float64, otherwise
+in float32 with pairwise or row-blocked summation (relative error of the sums about 1e-7).
+
+Speed: maps are processed one per task (temporaries of one frame), and the frames of a batch are
+spread over up to 8 threads (NumPy releases the GIL); results do not depend on the thread
+count. ``benchmarks/bench_metrics.py`` compares against pysaliency.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+__all__ = [
+    "EPS32",
+    "EPS64",
+    "kld",
+    "kld_double_eps",
+    "cc",
+    "ig",
+    "ig_weighted",
+    "nss",
+    "sim",
+    "auc_judd",
+    "auc_shuffled",
+    "fixations_from_dense",
+]
+
+#: float32 machine epsilon, the ``eps`` of the original evaluation code.
+EPS32: float = float(np.finfo(np.float32).eps)  # 1.1920929e-07
+#: float64 machine epsilon, the ``eps`` of :func:`kld_double_eps` (and of the MIT benchmark).
+EPS64: float = float(np.finfo(np.float64).eps)  # 2.220446049250313e-16
+
+_E32 = np.float32(EPS32)
+
+
+# --------------------------------------------------------------------------------------- helpers
+
+
+def _stack(x: ArrayLike, name: str) -> np.ndarray:
+    """``(H, W)`` or ``(N, H, W)`` -> ``(N, H, W)`` view."""
+    a = np.asarray(x)
+    if a.ndim == 2:
+        return a[None]
+    if a.ndim != 3:
+        raise ValueError(f"{name} must have shape (H, W) or (N, H, W), got {a.shape}")
+    return a
+
+
+def _single(*xs: ArrayLike) -> bool:
+    return all(np.ndim(x) == 2 for x in xs)
+
+
+def _dtype(*xs: ArrayLike) -> type:
+    """float64 if any input is float64, else float32."""
+    return np.float64 if any(np.asarray(x).dtype == np.float64 for x in xs) else np.float32
+
+
+#: Batches of maps of at least this many pixels are spread over up to _MAX_THREADS threads,
+#: one map per task (results do not depend on the number of threads).
+_THREAD_MIN_PIXELS = 1 << 16
+_MAX_THREADS = 8
+
+
+def _per_map(kernel, args: dict, shared: tuple[str, ...] = (), name: str = ""):
+    """``kernel(*maps) -> float`` for each map of the (N, H, W)-or-(H, W) arguments, in order.
+
+    Each map reaches the kernel as an ``(H, W)`` array. One map at a time keeps temporaries at
+    one frame (8 MiB of float32 at 1080p), below glibc's mmap threshold, so they are recycled
+    instead of page-faulted anew (a batch-wide temporary costs more than the arithmetic).
+    Arguments named in ``shared`` may hold a single map used for the whole batch.
+    Returns a float if the non-shared arguments are all ``(H, W)``, else an ``(N,)`` array.
+    """
+    stacks = [_stack(v, k) for k, v in args.items()]
+    shape = stacks[0].shape[1:]
+    n = max(a.shape[0] for a in stacks)
+    for k, a in zip(args, stacks, strict=True):
+        if a.shape[1:] != shape or (a.shape[0] != n and not (k in shared and a.shape[0] == 1)):
+            raise ValueError(f"{name}: {k} has shape {a.shape}, expected {(n, *shape)}")
+
+    def run(i: int) -> float:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return kernel(*(a[0] if a.shape[0] == 1 else a[i] for a in stacks))
+
+    workers = min(n, os.cpu_count() or 1, _MAX_THREADS)
+    if workers > 1 and shape[0] * shape[1] >= _THREAD_MIN_PIXELS:
+        with ThreadPoolExecutor(workers) as pool:  # NumPy releases the GIL in its loops
+            out = np.fromiter(pool.map(run, range(n)), dtype=np.float64, count=n)
+    else:
+        out = np.fromiter(map(run, range(n)), dtype=np.float64, count=n)
+    single = all(np.ndim(v) == 2 for k, v in args.items() if k not in shared)
+    return float(out[0]) if single else out
+
+
+def _minmax(a: np.ndarray, dtype) -> np.ndarray:
+    """Min-max normalisation to [0, 1] into a new ``dtype`` array (constant map -> NaN, 0/0)."""
+    out = np.subtract(a, a.min(), dtype=dtype)
+    out /= out.max()
+    return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.float64:
+    """``sum(a * b)`` of two (H, W) maps: per-row dot products in the maps' dtype (SIMD,
+    no temporary), summed in float64 (relative error ~1e-7 for float32 rows of 2,000)."""
+    return np.einsum("ij,ij->i", a, b).sum(dtype=np.float64)
+
+
+def _centred(a: np.ndarray, dtype) -> tuple[np.ndarray, np.float64]:
+    """Centred ``dtype`` copy of an (H, W) map and its standard deviation (ddof=0)."""
+    c = np.subtract(a, a.sum(dtype=dtype) / dtype(a.size), dtype=dtype)
+    return c, np.sqrt(_dot(c, c) / c.size)
+
+
+def _kld_one(q: np.ndarray, p: np.ndarray, dtype, eps) -> float:
+    """``sum Q ln(eps + Q / (eps + P))`` after ``X <- X / (eps + sum X)``, in ``dtype``.
+
+    Only pixels with Q != 0 are evaluated (a term with Q = 0 is exactly 0); their terms are
+    accumulated in float64.
+    """
+    qs = eps + q.sum(dtype=dtype)
+    ps = eps + p.sum(dtype=dtype)
+    m = q != 0
+    qn = q[m].astype(dtype) / qs
+    t = p[m].astype(dtype) / ps
+    t += eps  # eps + P
+    np.divide(qn, t, out=t)  # Q / (eps + P)
+    t += eps
+    np.log(t, out=t)
+    t *= qn
+    return t.sum(dtype=np.float64)
+
+
+def _log2_prob(x: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """``log2(eps + P)`` (float32), ``P`` min-max normalised then ``P / (eps + sum P)``.
+
+    With ``mask``, only at the masked pixels (the normalisation still uses the whole map).
+    """
+    p = _minmax(x, np.float32)
+    s = _E32 + p.sum()
+    p = p[mask] if mask is not None else p
+    p /= s
+    p += _E32
+    np.log2(p, out=p)
+    return p
+
+
+# ------------------------------------------------------------------------ original DR(eye)VE code
+
+
+def kld(gt: ArrayLike, pred: ArrayLike):
+    """KL divergence D(gt || pred) as the original DR(eye)VE evaluation computed it (nats).
+
+    Float32 throughout, ``eps`` = float32 epsilon: ``P = pred / (eps + sum pred)``,
+    ``Q = gt / (eps + sum gt)``, ``sum Q * ln(eps + Q / (eps + P))``. Not 0 for ``gt == pred``
+    (negative; see the module docstring). Lower is better. The element-wise arithmetic is the
+    original's, in float32; the final sum runs over the pixels with Q > 0 only (the others add
+    exactly 0) and accumulates in float64, so it matches the original's float32 sum to ~1e-7.
+
+    Args:
+        gt: ground-truth map(s), ``(H, W)`` or ``(N, H, W)``, non-negative.
+        pred: predicted map(s), same shape as ``gt``.
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+    return _per_map(
+        lambda q, p: _kld_one(q, p, np.float32, _E32), {"gt": gt, "pred": pred}, name="kld"
+    )
+
+
+def kld_double_eps(gt: ArrayLike, pred: ArrayLike):
+    """KL divergence D(gt || pred) with float64 arithmetic and float64 eps (2.22e-16), in nats.
+
+    Same formula as :func:`kld`; with eps 2^-52 instead of 2^-23 the regulariser only matters
+    where ``P`` is (numerically) zero, so ``kld_double_eps(P, P)`` is ~0 and the value agrees with
+    pysaliency's ``MIT_KLDiv(pred, gt)`` on float64 maps (which normalises by ``sum`` without
+    eps and uses eps = 2.2204e-16; the differences are of relative order 1e-16).
+
+    Args/returns: as :func:`kld`.
+    """
+    return _per_map(
+        lambda q, p: _kld_one(q, p, np.float64, EPS64),
+        {"gt": gt, "pred": pred},
+        name="kld_double_eps",
+    )
+
+
+def cc(gt: ArrayLike, pred: ArrayLike):
+    """Pearson's linear correlation coefficient between two maps (unitless, in [-1, 1]).
+
+    Invariant to positive scaling and shifts of either map, so equal to the original code's
+    min-max + z-score + ``np.corrcoef`` (up to float32 rounding, ~1e-7). NaN where either map is
+    constant. Higher is better.
+
+    Args:
+        gt: ground-truth map(s), ``(H, W)`` or ``(N, H, W)``.
+        pred: predicted map(s), same shape.
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+    dt = _dtype(gt, pred)
+
+    def one(a, b):
+        ac, sa = _centred(a, dt)
+        bc, sb = _centred(b, dt)
+        return _dot(ac, bc) / ac.size / (sa * sb)
+
+    return _per_map(one, {"gt": gt, "pred": pred}, name="cc")
+
+
+class _Shared:
+    """Remembers ``fn(x)`` for the last ``x`` seen (a baseline map shared by a whole batch)."""
+
+    def __init__(self, fn):
+        self.fn, self.key, self.value = fn, None, None
+        self.lock = threading.Lock()
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        key = (x.__array_interface__["data"][0], x.shape, x.strides)
+        with self.lock:
+            if key != self.key:
+                self.key, self.value = key, self.fn(x)
+            return self.value
+
+
+def ig(gt: ArrayLike, pred: ArrayLike, baseline: ArrayLike):
+    """Information gain of ``pred`` over ``baseline`` as the original code computed it (bits).
+
+    Float32; ``P`` and ``B`` min-max normalised then divided by ``eps + sum``;
+    ``mean over pixels with gt > 0 of log2(eps + P) - log2(eps + B)``. ``ig(gt, B, B) == 0``.
+    NaN if ``gt`` has no positive pixel or ``pred``/``baseline`` is constant. Higher is better.
+    The mean is accumulated in float64 (the original: float32 pairwise; difference ~1e-7).
+
+    Args:
+        gt: ground-truth map(s), ``(H, W)`` or ``(N, H, W)``; only its support (gt > 0) is used.
+        pred: predicted map(s), same shape.
+        baseline: bias map, ``(H, W)`` (shared by the batch) or ``(N, H, W)``.
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+    log2_b = _Shared(_log2_prob)
+
+    def one(y, p, b):
+        m = y > 0
+        d = _log2_prob(p, m)
+        d -= log2_b(b)[m]
+        return d.sum(dtype=np.float64) / d.size
+
+    return _per_map(one, {"gt": gt, "pred": pred, "baseline": baseline}, ("baseline",), "ig")
+
+
+def ig_weighted(
+    gt: ArrayLike,
+    pred: ArrayLike,
+    baseline: ArrayLike,
+    *,
+    normalise: Literal["pixels", "weights"] = "pixels",
+):
+    """Information gain as thesis Eq. 3.6 writes it: ``1/N sum_i Y_i [log2(eps+P_i) - log2(eps+B_i)]``.
+
+    ``P`` and ``B`` are normalised and ``eps`` is float32 epsilon exactly as in :func:`ig`;
+    ``Y`` is the ground truth as a distribution (Eq. 3.1's map, normalised to sum 1, thesis
+    Sec. 3.1), and ``N`` the number of pixels. The weighted sum is accumulated in float64.
+
+    How it differs from :func:`ig` (the code's version): Eq. 3.6 weights every pixel by the
+    ground-truth probability, :func:`ig` averages with equal weight over the pixels where the
+    ground truth is positive (so low-probability fringe pixels count as much as the peaks).
+    With ``normalise="pixels"`` (as written) the result is the ``Y``-expected gain divided by
+    ``N`` (2,073,600 at 1080p), so it depends on the resolution and is tiny;
+    ``normalise="weights"`` divides by ``sum Y`` (= 1) instead, giving the expected gain per
+    fixation in bits (Kuemmerer et al.'s image-based information gain), the comparable,
+    resolution-free number. Both are 0 for ``pred == baseline``.
+
+    Args:
+        gt, pred, baseline: as :func:`ig`.
+        normalise: ``"pixels"`` (Eq. 3.6 as written, divide by N) or ``"weights"``.
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+    if normalise not in ("pixels", "weights"):
+        raise ValueError(f"normalise must be 'pixels' or 'weights', got {normalise!r}")
+    log2_b = _Shared(_log2_prob)
+
+    def one(y, p, b):
+        m = y != 0
+        w = y[m].astype(np.float64)
+        d = (_log2_prob(p, m) - log2_b(b)[m]).astype(np.float64)
+        v = np.dot(w, d) / w.sum()
+        return v / y.size if normalise == "pixels" else v
+
+    return _per_map(
+        one, {"gt": gt, "pred": pred, "baseline": baseline}, ("baseline",), "ig_weighted"
+    )
+
+
+# ----------------------------------------------------------------------------- MIT benchmark
+
+
+def nss(fixations: ArrayLike, pred: ArrayLike):
+    """Normalized Scanpath Saliency: mean z-scored prediction over fixated pixels (unitless).
+
+    ``z = (pred - mean) / std`` (ddof=0), ``NSS = mean of z where fixations != 0``. NaN if there
+    is no fixation or the prediction is constant. Each fixated pixel counts once (a mask cannot
+    hold repeated fixations). Higher is better.
+
+    Args:
+        fixations: binary fixation mask(s), ``(H, W)`` or ``(N, H, W)``.
+        pred: predicted map(s), same shape.
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+    dt = _dtype(pred)
+
+    def one(f, x):
+        xc, sd = _centred(x, dt)
+        v = xc[f != 0]
+        return v.sum(dtype=np.float64) / v.size / sd
+
+    return _per_map(one, {"fixations": fixations, "pred": pred}, name="nss")
+
+
+def sim(gt: ArrayLike, pred: ArrayLike):
+    """Similarity (histogram intersection) of two maps, in [0, 1].
+
+    MIT definition: each map min-max normalised, then divided by its sum;
+    ``SIM = sum_i min(P_i, Q_i)``. NaN if either map is constant. Higher is better.
+
+    Args:
+        gt: ground-truth map(s), ``(H, W)`` or ``(N, H, W)``.
+        pred: predicted map(s), same shape.
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+    dt = _dtype(gt, pred)
+
+    def one(a, b):
+        # min-max then /sum is (x - min) / sum(x - min): the range cancels. With
+        # sa = sum(a - min a), sb likewise: SIM = sum min(a', b' * sa / sb) / sa.
+        p = np.subtract(a, a.min(), dtype=dt)
+        q = np.subtract(b, b.min(), dtype=dt)
+        sa = np.float64(p.sum())  # pairwise sums in dt: as accurate as float64 here, 2x faster
+        sb = np.float64(q.sum())
+        if not (sa > 0 and sb > 0):
+            return np.nan
+        q *= dt(sa / sb)
+        np.minimum(p, q, out=p)
+        return np.float64(p.sum()) / sa
+
+    return _per_map(one, {"gt": gt, "pred": pred}, name="sim")
+
+
+def auc_judd(fixations: ArrayLike, pred: ArrayLike, *, jitter: bool = True, seed: int = 0):
+    """AUC-Judd (MIT benchmark): area under the ROC of fixated vs non-fixated pixels, in [0, 1].
+
+    Thresholds are the prediction's values at the fixated pixels; at threshold ``t_i`` (the i-th
+    highest) ``TPR = i / #fix`` and ``FPR = (#{pred >= t_i} - i) / (#pixels - #fix)``; the curve
+    gets (0, 0) and (1, 1) and is integrated with the trapezoidal rule. Computed in float64 on the
+    min-max-normalised prediction. ``jitter`` adds uniform noise in [0, 1e-7) (seeded with
+    ``seed``, per map) to break ties as the MIT code does; without it tied values are ranked
+    pessimistically: FPR counts every pixel tied with ``t_i``, fixated ones included, so even a
+    binary map equal to the fixations scores below 1. NaN without fixations, when
+    every pixel is fixated, or for a constant map. Higher is better.
+
+    Args:
+        fixations: binary fixation mask(s), ``(H, W)`` or ``(N, H, W)``.
+        pred: predicted map(s), same shape.
+        jitter: add tie-breaking noise.
+        seed: seed of the noise.
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+
+    def one(f, x):
+        s = _minmax(x, np.float64).ravel()
+        if jitter:
+            s += np.random.default_rng(seed).random(s.size) * 1e-7
+        fix = np.sort(s[f.ravel() != 0])  # ascending thresholds
+        n_fix, n_pix = fix.size, s.size
+        if n_fix == 0 or n_fix == n_pix or not np.isfinite(fix[0]):
+            return float("nan")
+        # s >= fix[a]  <=>  searchsorted(fix, s, "right") > a, so count_ge[a] = #{s >= fix[a]}
+        hist = np.bincount(np.searchsorted(fix, s, side="right"), minlength=n_fix + 1)
+        count_ge = np.cumsum(hist[::-1])[::-1][1:]
+        i = np.arange(1, n_fix + 1)  # the i-th highest threshold is fix[n_fix - i]
+        tp = np.concatenate(([0.0], i / n_fix, [1.0]))
+        fp = np.concatenate(([0.0], (count_ge[::-1] - i) / (n_pix - n_fix), [1.0]))
+        return float(np.trapezoid(tp, fp))
+
+    return _per_map(one, {"fixations": fixations, "pred": pred}, name="auc_judd")
+
+
+def auc_shuffled(
+    fixations: ArrayLike,
+    pred: ArrayLike,
+    other_fixations: ArrayLike,
+    n_splits: int = 100,
+    seed: int = 0,
+    *,
+    step: float = 0.1,
+):
+    """Shuffled AUC (MIT benchmark): fixated pixels vs fixations of other images, in [0, 1].
+
+    On the min-max-normalised prediction ``S``: positives ``S[fixations]``; for each of
+    ``n_splits`` splits, ``min(#fix, #other)`` locations drawn without replacement from
+    ``other_fixations`` are the negatives; thresholds ``step * k`` from the largest value not
+    above the maximum of both down to 0; TPR/FPR are the fractions of positives/negatives at or
+    above each threshold, (0, 0) and (1, 1) are added, trapezoidal area; the mean over splits is
+    returned. A centre-biased prediction scores ~0.5 when the other fixations share the bias.
+    NaN without fixations, without other fixations, or for a constant map. Higher is better.
+
+    Args:
+        fixations: binary fixation mask(s), ``(H, W)`` or ``(N, H, W)``.
+        pred: predicted map(s), same shape.
+        other_fixations: binary mask(s) of other images' fixations, ``(H, W)`` shared by the
+            batch or ``(N, H, W)``.
+        n_splits: number of random draws of negatives.
+        seed: seed of ``numpy.random.default_rng``, re-seeded for every map.
+        step: threshold step on the [0, 1] map (MIT: 0.1).
+    Returns:
+        float, or ``(N,)`` float64 array.
+    """
+
+    def one(f, x, o):
+        s = _minmax(x, np.float64).ravel()
+        pos = np.sort(s[f.ravel() != 0])
+        oth = s[o.ravel() != 0]
+        n_pos, n_oth = pos.size, oth.size
+        if n_pos == 0 or n_oth == 0 or not np.isfinite(s[0]):
+            return float("nan")
+        n_neg = min(n_pos, n_oth)
+        rng = np.random.default_rng(seed)
+        aucs = np.empty(n_splits)
+        for j in range(n_splits):
+            neg = np.sort(oth[rng.choice(n_oth, size=n_neg, replace=False)])
+            top = max(pos[-1], neg[-1])
+            th = step * np.arange(int(np.floor(top / step + 1e-10)), -1, -1)
+            tp = (n_pos - np.searchsorted(pos, th, side="left")) / n_pos
+            fp = (n_neg - np.searchsorted(neg, th, side="left")) / n_neg
+            aucs[j] = np.trapezoid(np.r_[0.0, tp, 1.0], np.r_[0.0, fp, 1.0])
+        return float(aucs.mean())
+
+    return _per_map(
+        one,
+        {"fixations": fixations, "pred": pred, "other_fixations": other_fixations},
+        ("other_fixations",),
+        "auc_shuffled",
+    )
+
+
+# ------------------------------------------------------------------------- fixation extraction
+
+
+def fixations_from_dense(
+    gt: ArrayLike,
+    *,
+    method: Literal["max", "top_k", "peaks"] = "max",
+    k: int = 25,
+    rel_height: float = 0.5,
+    size: int = 5,
+) -> np.ndarray:
+    """Binary fixation mask(s) from dense DR(eye)VE ground-truth map(s).
+
+    Methods:
+        ``"max"``: pixels equal to the map's maximum. Eq. 3.1 takes the pixel-wise max of
+            equal-height Gaussians, so these are the projected gaze points of the window (as
+            pixels of the map's grid; plateaus where the map was upscaled).
+        ``"top_k"``: the ``k`` highest pixels (ties broken arbitrarily; default 25, the window).
+        ``"peaks"``: local maxima over a ``size`` x ``size`` neighbourhood that reach
+            ``rel_height`` times the map's maximum.
+    An all-zero map gives an empty mask.
+
+    Args:
+        gt: dense map(s), ``(H, W)`` or ``(N, H, W)``.
+    Returns:
+        bool array of the input's shape.
+    """
+    a = np.asarray(gt)
+    single = a.ndim == 2
+    x3 = _stack(a, "gt")
+    shape = x3.shape[1:]
+    x = x3.reshape(x3.shape[0], -1)
+    mx = x.max(axis=1, keepdims=True)
+    if method == "max":
+        m = x == mx
+    elif method == "top_k":
+        kk = min(int(k), x.shape[1])
+        m = np.zeros(x.shape, dtype=bool)
+        idx = np.argpartition(x, x.shape[1] - kk, axis=1)[:, x.shape[1] - kk :]
+        np.put_along_axis(m, idx, True, axis=1)
+    elif method == "peaks":
+        from scipy.ndimage import maximum_filter
+
+        x3 = x.reshape(-1, *shape)
+        local = maximum_filter(x3, size=(1, size, size), mode="nearest")
+        m = ((x3 == local) & (x3 >= rel_height * mx.reshape(-1, 1, 1))).reshape(x.shape)
+    else:
+        raise ValueError(f"unknown method {method!r}")
+    m &= mx > 0
+    m = m.reshape(-1, *shape)
+    return m[0] if single else m

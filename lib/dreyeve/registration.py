@@ -1,0 +1,145 @@
+"""Homographies between views by SIFT, ratio-test matching and RANSAC (OpenCV).
+
+Defaults are the original pipeline's (shared reference, section 3): SIFT on frames at half the
+full 1080p resolution (at most 540 rows: a smaller video is used as it is), matches kept when
+the best descriptor distance is below 1/1.5 of the second best (VLFeat's ratio 1.5), RANSAC on
+Hartley-normalised coordinates with a 0.05 threshold in normalised units, p = 0.99, at most 1000
+trials, then a least-squares refit on the inliers; a homography needs at least 8 inliers.
+
+One deviation, for using OpenCV's well-tested RANSAC instead of a hand-written one: OpenCV scores
+a hypothesis by the one-way transfer error ``|H p - q|`` rather than the symmetric transfer
+error; in normalised units both sides have unit scale, so the threshold means the same.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RegistrationParams:
+    """Settings of one homography estimate (defaults: the original pipeline's)."""
+
+    max_height: int = 540  # SIFT runs on frames at most this many rows tall (half of 1080p)
+    ratio: float = 1 / 1.5  # Lowe ratio: best / second-best descriptor distance below this
+    ransac_threshold: float = 0.05  # in Hartley-normalised units
+    ransac_confidence: float = 0.99
+    ransac_max_iters: int = 1000
+    min_inliers: int = 8
+    sift_features: int = 0  # 0 = OpenCV's default (no cap)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Features:
+    """SIFT keypoints of one image, in the image's own pixel coordinates."""
+
+    points: np.ndarray  # (K, 2) float32, (x, y) pixels of the input image
+    descriptors: np.ndarray | None  # (K, 128) float32
+
+
+@dataclass(frozen=True)
+class HomographyEstimate:
+    """A homography from source to destination pixels, or None when the gate failed."""
+
+    H: np.ndarray | None  # (3, 3) float64
+    matches: int
+    inliers: int
+
+    @property
+    def ok(self) -> bool:
+        return self.H is not None
+
+
+_SIFT_CACHE: dict[int, cv2.SIFT] = {}
+
+
+def _sift(n_features: int) -> cv2.SIFT:
+    if n_features not in _SIFT_CACHE:
+        _SIFT_CACHE[n_features] = cv2.SIFT_create(nfeatures=n_features)
+    return _SIFT_CACHE[n_features]
+
+
+def detect(image: np.ndarray, params: RegistrationParams = RegistrationParams()) -> Features:
+    """SIFT keypoints and descriptors of an RGB or grey uint8 image.
+
+    The image is shrunk to at most ``params.max_height`` rows for detection; the points are
+    returned in the input image's pixel coordinates.
+    """
+    grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+    scale = min(1.0, params.max_height / grey.shape[0])
+    if scale < 1.0:
+        grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    keypoints, descriptors = _sift(params.sift_features).detectAndCompute(grey, None)
+    points = np.array([k.pt for k in keypoints], dtype=np.float32).reshape(-1, 2)
+    if scale < 1.0:
+        points = (points + 0.5) / scale - 0.5
+    return Features(points, descriptors)
+
+
+def match(a: Features, b: Features, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Ratio-test matches between two feature sets: matched points (M, 2) of ``a`` and ``b``."""
+    if a.descriptors is None or b.descriptors is None or len(a.points) < 2 or len(b.points) < 2:
+        return np.zeros((0, 2), np.float32), np.zeros((0, 2), np.float32)
+    pairs = cv2.BFMatcher(cv2.NORM_L2).knnMatch(a.descriptors, b.descriptors, k=2)
+    good = [p[0] for p in pairs if len(p) == 2 and p[0].distance < ratio * p[1].distance]
+    src = np.array([a.points[m.queryIdx] for m in good], np.float32).reshape(-1, 2)
+    dst = np.array([b.points[m.trainIdx] for m in good], np.float32).reshape(-1, 2)
+    return src, dst
+
+
+def normalisation(points: np.ndarray) -> np.ndarray:
+    """Hartley's similarity: centroid to the origin, mean distance sqrt(2). (3, 3)."""
+    centre = points.mean(axis=0)
+    spread = np.sqrt(((points - centre) ** 2).sum(axis=1)).mean()
+    s = np.sqrt(2) / spread if spread > 0 else 1.0
+    return np.array([[s, 0, -s * centre[0]], [0, s, -s * centre[1]], [0, 0, 1]], np.float64)
+
+
+def apply(H: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Apply a homography to (N, 2) points (NaN rows stay NaN); a batch (N, 3, 3) applies
+    one homography per point."""
+    p = np.asarray(points, np.float64)
+    homog = np.concatenate([p, np.ones((len(p), 1))], axis=1)
+    if H.ndim == 3:
+        out = np.einsum("nij,nj->ni", H, homog)
+    else:
+        out = homog @ H.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return out[:, :2] / out[:, 2:3]
+
+
+def estimate(src: np.ndarray, dst: np.ndarray,
+             params: RegistrationParams = RegistrationParams()) -> HomographyEstimate:
+    """Homography mapping ``src`` points onto ``dst`` points (pixels), with the quality gate."""
+    n = len(src)
+    if n < max(4, params.min_inliers):
+        return HomographyEstimate(None, n, 0)
+    t_src, t_dst = normalisation(src), normalisation(dst)
+    src_n = apply(t_src, src).astype(np.float32)
+    dst_n = apply(t_dst, dst).astype(np.float32)
+    H_n, mask = cv2.findHomography(src_n, dst_n, cv2.RANSAC, params.ransac_threshold,
+                                   maxIters=params.ransac_max_iters,
+                                   confidence=params.ransac_confidence)
+    if H_n is None or mask is None:
+        return HomographyEstimate(None, n, 0)
+    inliers = mask.ravel().astype(bool)
+    if inliers.sum() < params.min_inliers:
+        return HomographyEstimate(None, n, int(inliers.sum()))
+    refit, _ = cv2.findHomography(src_n[inliers], dst_n[inliers], 0)  # least squares
+    if refit is not None:
+        H_n = refit
+    H = np.linalg.inv(t_dst) @ H_n @ t_src
+    return HomographyEstimate(H / H[2, 2], n, int(inliers.sum()))
+
+
+def register(a: Features, b: Features,
+             params: RegistrationParams = RegistrationParams()) -> HomographyEstimate:
+    """Match two feature sets and estimate the homography from ``a``'s image to ``b``'s."""
+    src, dst = match(a, b, params.ratio)
+    return estimate(src, dst, params)
