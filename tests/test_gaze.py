@@ -107,3 +107,31 @@ def test_sigma_follows_the_working_resolution():
     assert fixmaps.sigma_at((270, 480)) == pytest.approx((31.62 / 4, 31.62 / 4), abs=0.01)
     sy, sx = fixmaps.sigma_at((448, 448))
     assert sy == pytest.approx(31.62 * 448 / 1080, abs=0.01) and sx < sy
+
+
+def test_drift_detection_on_constructed_cc():
+    from dreyeve import drifts
+
+    cc = np.full(40, 0.8)
+    cc[5:12] = 0.1  # a drift
+    cc[13:15] = 0.2  # bridged by the 1-frame gap at 12
+    cc[30] = 0.1  # a single-frame dip: dropped
+    cc[20] = np.nan  # no map: not a drift
+    mask = drifts.detect(cc, min_length=3, merge_gap=2)
+    assert drifts.segments(mask) == [(5, 14)]
+    annotated = np.zeros(40, bool)
+    annotated[8:20] = True
+    scores = drifts.agreement(mask, annotated)
+    assert scores["precision"] == pytest.approx(7 / 10) and scores["recall"] == pytest.approx(7 / 12)
+    assert scores["detected_share"] == pytest.approx(10 / 40)
+    table = pd.DataFrame({"run": [1, 1], "start": [2, 30], "end": [4, 45], "type": ["k", "u"]})
+    assert drifts.annotated_mask(table, 40).sum() == 3  # `u` is not a drift type; clipped
+
+
+def test_cc_to_mean():
+    from dreyeve import drifts
+
+    maps = np.zeros((4, 10, 10), np.float32)
+    maps[0, 2, 2] = maps[1, 2, 2] = maps[2, 7, 7] = 1
+    cc = drifts.cc_to_mean(maps)
+    assert np.isnan(cc[3]) and cc[0] == pytest.approx(cc[1]) and cc[2] < cc[0]

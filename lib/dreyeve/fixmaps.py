@@ -60,24 +60,26 @@ def render_maps(points: list[np.ndarray], size: tuple[int, int], *,
     reach = math.sqrt(2 * math.log(1 / cutoff)) + 0.05
     patch = (2 * math.ceil(reach * sigma[0]) + 1) * (2 * math.ceil(reach * sigma[1]) + 1)
     per_group = max(1, max_patch_elements // patch)
-    groups, current, load = [], [], 0
-    for p in points:
-        if current and load + len(p) > per_group:
-            groups.append(current)
-            current, load = [], 0
-        current.append(p)
+    maps = np.zeros((len(points), *size), np.float32)
+    first, load = 0, 0
+    for i, p in enumerate(points):
+        if i > first and load + len(p) > per_group:
+            _render_group(points[first:i], maps[first:i], sigma, reach)
+            first, load = i, 0
         load += len(p)
-    groups.append(current)
-    maps = np.concatenate([_render_group(g, size, sigma, reach, normalise)
-                           for g in groups if g])
+    _render_group(points[first:], maps[first:], sigma, reach)
     if normalise:
         # A map whose points all lie outside the image peaks below 1: its relative cut reaches
         # further out than the patches did, so render it again with a wide enough reach.
         peaks = np.array([_peak(p, size, sigma) for p in points])
         for i in np.flatnonzero((peaks > 0) & (peaks < 0.99)):
             wide = math.sqrt(2 * math.log(1 / (cutoff * peaks[i]))) + 0.05
-            maps[i] = _render_group([points[i]], size, sigma, wide, True)[0]
-        maps[maps < cutoff] = 0
+            maps[i] = 0
+            _render_group([points[i]], maps[i:i + 1], sigma, wide)
+        view = torch.from_numpy(maps)
+        peak = view.amax(dim=(1, 2), keepdim=True)
+        view.div_(torch.where(peak > 0, peak, torch.ones_like(peak)))
+        view.masked_fill_(view < cutoff, 0.0)
     return maps
 
 
@@ -91,41 +93,34 @@ def _peak(points: np.ndarray, size: tuple[int, int], sigma: tuple[float, float])
     return float(np.exp(-0.5 * ((dx / sigma[1]) ** 2 + (dy / sigma[0]) ** 2)).max())
 
 
-def _render_group(points: list[np.ndarray], size: tuple[int, int],
-                  sigma: tuple[float, float], reach: float, normalise: bool) -> np.ndarray:
-    """Scatter-max of truncated Gaussians (``reach`` in sigmas) for a group of frames."""
-    height, width = size
-    n = len(points)
-    out = torch.zeros(n * height * width, dtype=torch.float32)
+def _render_group(points: list[np.ndarray], out: np.ndarray, sigma: tuple[float, float],
+                  reach: float) -> None:
+    """Scatter-max of truncated Gaussians (``reach`` in sigmas) of a group of frames into
+    ``out`` (n, H, W), which must be zero and contiguous."""
+    n, height, width = out.shape
     counts = [len(p) for p in points]
     if sum(counts) == 0:
-        return out.reshape(n, height, width).numpy()
+        return
+    target = torch.from_numpy(out).view(-1)
     pts = torch.from_numpy(np.concatenate([np.asarray(p, np.float64).reshape(-1, 2)
                                            for p in points]))
     frame_of = torch.repeat_interleave(torch.arange(n), torch.tensor(counts))
     sy, sx = sigma
     ry, rx = int(math.ceil(reach * sy)), int(math.ceil(reach * sx))
-    # Patch origin: the integer pixel nearest the point, minus the reach.
+    # Patches are centred on the integer pixel nearest each point.
     cx = torch.round(pts[:, 0]).long()
     cy = torch.round(pts[:, 1]).long()
-    dx = torch.arange(-rx, rx + 1)
-    dy = torch.arange(-ry, ry + 1)
-    xs = cx[:, None] + dx[None, :]  # (P, 2rx+1)
-    ys = cy[:, None] + dy[None, :]  # (P, 2ry+1)
+    xs = cx[:, None] + torch.arange(-rx, rx + 1)[None, :]  # (P, 2rx+1)
+    ys = cy[:, None] + torch.arange(-ry, ry + 1)[None, :]  # (P, 2ry+1)
     gx = torch.exp(-0.5 * ((xs - pts[:, :1]) / sx) ** 2).float()
     gy = torch.exp(-0.5 * ((ys - pts[:, 1:]) / sy) ** 2).float()
-    gx = gx * ((xs >= 0) & (xs < width))  # off-image columns contribute nothing
-    gy = gy * ((ys >= 0) & (ys < height))
+    gx *= (xs >= 0) & (xs < width)  # off-image columns and rows contribute nothing
+    gy *= (ys >= 0) & (ys < height)
     values = gy[:, :, None] * gx[:, None, :]  # (P, 2ry+1, 2rx+1)
-    flat = (frame_of[:, None, None] * (height * width)
-            + ys.clamp(0, height - 1)[:, :, None] * width
+    flat = ((frame_of * (height * width))[:, None, None]
+            + (ys.clamp(0, height - 1) * width)[:, :, None]
             + xs.clamp(0, width - 1)[:, None, :])
-    out.scatter_reduce_(0, flat.reshape(-1), values.reshape(-1), reduce="amax")
-    maps = out.reshape(n, height, width)
-    if normalise:
-        peak = maps.amax(dim=(1, 2), keepdim=True)
-        maps = torch.where(peak > 0, maps / peak.clamp_min(1e-30), maps)
-    return maps.numpy()
+    target.scatter_reduce_(0, flat.reshape(-1), values.reshape(-1), reduce="amax")
 
 
 def render_maps_reference(points: list[np.ndarray], size: tuple[int, int], *,

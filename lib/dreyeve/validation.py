@@ -1,0 +1,201 @@
+"""The fixation-map pipeline measured against the synthetic world's truth (``_truth/``).
+
+Only validation reads the truth folder (the real release has none). Per run it holds
+``frames.npz`` (roof and glasses cameras, true homographies, vanishing point, episodes) and
+``gaze.npz`` (per gaze sample: the true roof-frame point ``roof_xy``, the true glasses point
+``etg_xy``, the written measurement ``written_xy``, the 3-D point ``world``); see
+:mod:`dreyeve.synth` for the full format.
+
+Errors are in pixels of the roof video (the working resolution of the dataset).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import data, drifts, gaze, metrics, registration
+
+TRUTH_DIR = "_truth"
+
+
+@dataclass
+class RunTruth:
+    """The parts of a run's truth the validation uses."""
+
+    frame_gar: np.ndarray  # (S,) garmin frame of each sample
+    etg_xy: np.ndarray  # (S, 2) true gaze point in glasses pixels (NaN: blink / lost)
+    written_xy: np.ndarray  # (S, 2) what etg_samples.txt holds (with measurement error)
+    roof_xy: np.ndarray  # (S, 2) true gaze point in its own roof frame
+    world: np.ndarray  # (S, 3) 3-D gaze point
+    roof_K: np.ndarray  # (3, 3)
+    roof_R: np.ndarray  # (N, 3, 3) world -> camera rotation per garmin frame
+    roof_C: np.ndarray  # (N, 3) camera centre per garmin frame
+    H_roof_next: np.ndarray  # (N, 3, 3) best-fit true roof t -> t+1 homography
+
+    def project_into(self, samples: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """True position of the samples' 3-D points as seen by the roof camera of ``frames``."""
+        P = self.world[samples]
+        R, C = self.roof_R[frames], self.roof_C[frames]
+        cam = np.einsum("nij,nj->ni", R, P - C)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            uv = cam @ self.roof_K.T
+            out = uv[:, :2] / uv[:, 2:3]
+        out[cam[:, 2] <= 0] = np.nan
+        return out
+
+
+def truth_available(dataset: data.Dataset) -> bool:
+    return (dataset.root / TRUTH_DIR).is_dir()
+
+
+def load_truth(dataset: data.Dataset, number: int) -> RunTruth:
+    folder = Path(dataset.root) / TRUTH_DIR / f"{number:02d}"
+    with np.load(folder / "frames.npz") as f, np.load(folder / "gaze.npz") as g:
+        return RunTruth(frame_gar=g["frame_gar"], etg_xy=g["etg_xy"].astype(np.float64),
+                        written_xy=g["written_xy"].astype(np.float64),
+                        roof_xy=g["roof_xy"].astype(np.float64), world=g["world"],
+                        roof_K=f["roof_K"], roof_R=f["roof_R"], roof_C=f["roof_C"],
+                        H_roof_next=f["H_roof_next"])
+
+
+def projection_errors(dataset: data.Dataset, number: int,
+                      params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+    """Per gaze sample with a true point: the pipeline's projection into its own roof frame
+    against the truth.
+
+    Columns: ``frame, registered, error_px`` (the true glasses point through the estimated
+    homography: the registration's own error) and ``error_measured_px`` (the written,
+    noisy sample: what the fixation maps actually use).
+    """
+    run = dataset.run(number)
+    reg = gaze.registration_for(run, params)
+    truth = load_truth(dataset, number)
+    ok = np.isfinite(truth.etg_xy).all(axis=1) & np.isfinite(truth.roof_xy).all(axis=1)
+    frames = truth.frame_gar[ok]
+    H = reg.H_etg2roof[frames]
+    est_true = registration.apply(H, truth.etg_xy[ok])
+    est_written = registration.apply(H, truth.written_xy[ok])
+    target = truth.roof_xy[ok]
+    return pd.DataFrame({
+        "run": number,
+        "frame": frames,
+        "registered": np.isfinite(H[:, 0, 0]),
+        "error_px": np.linalg.norm(est_true - target, axis=1),
+        "error_measured_px": np.linalg.norm(est_written - target, axis=1),
+    })
+
+
+def registration_error_table(errors: pd.DataFrame, design: pd.DataFrame,
+                             failed: pd.DataFrame) -> pd.DataFrame:
+    """Rows ``overall`` and one per landscape and per light; columns ``median_px``,
+    ``p95_px`` (over registered samples) and ``failed_share`` (garmin frames whose ETG -> roof
+    registration failed).
+
+    Args:
+        errors: concatenated :func:`projection_errors` tables.
+        design: ``Dataset.design_table()``.
+        failed: one row per garmin frame: ``run``, ``failed`` (bool).
+    """
+    cond = design.set_index("run")[["landscape", "time_of_day"]]
+    e = errors[errors["registered"]].join(cond, on="run")
+    f = failed.join(cond, on="run")
+    rows = {"overall": _stats(e, f)}
+    for column in ("landscape", "time_of_day"):
+        for value in sorted(cond[column].unique()):
+            rows[f"{column}={value}"] = _stats(e[e[column] == value], f[f[column] == value])
+    table = pd.DataFrame(rows).T
+    table.index.name = "group"
+    return table
+
+
+def _stats(e: pd.DataFrame, f: pd.DataFrame) -> dict[str, float]:
+    err = e["error_px"].to_numpy()
+    meas = e["error_measured_px"].to_numpy()
+    return {
+        "median_px": float(np.median(err)) if err.size else np.nan,
+        "p95_px": float(np.percentile(err, 95)) if err.size else np.nan,
+        "median_measured_px": float(np.median(meas)) if meas.size else np.nan,
+        "p95_measured_px": float(np.percentile(meas, 95)) if meas.size else np.nan,
+        "failed_share": float(f["failed"].mean()) if len(f) else np.nan,
+        "samples": int(err.size),
+    }
+
+
+def roof_transfer_errors(dataset: data.Dataset, number: int, *, offsets=(1, 4, 8, 12),
+                         every: int = 10,
+                         params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+    """Composed versus directly estimated roof(t+i) -> roof(t) homographies, against the truth.
+
+    For target frames t = every-th frame and each offset i (both signs), the true gaze points of
+    frame t+i (true roof positions) are moved into frame t with (a) the composed window
+    homography of the pipeline and (b) a homography estimated directly between roof frames t+i
+    and t; the error is the distance to the true position of the same 3-D point in frame t.
+
+    Returns:
+        Rows ``offset, method, error_px`` (one per point).
+    """
+    run = dataset.run(number)
+    reg = gaze.registration_for(run, params)
+    truth = load_truth(dataset, number)
+    n = reg.n_frames
+    W = gaze.window_homographies(reg.H_next, max(offsets))
+    hw = max(offsets)
+    valid = np.isfinite(truth.roof_xy).all(axis=1)
+    features: dict[int, registration.Features] = {}
+
+    def feats(frame: int) -> registration.Features:
+        if frame not in features:
+            features[frame] = registration.detect(run.garmin_frame(frame), params.registration)
+        return features[frame]
+
+    rows = []
+    for t in range(hw, n - hw, every):
+        for i in [o * s for o in offsets for s in (1, -1)]:
+            source = t + i
+            samples = np.flatnonzero(valid & (truth.frame_gar == source))
+            if samples.size == 0:
+                continue
+            target = truth.project_into(samples, np.full(samples.size, t))
+            start = truth.roof_xy[samples]
+            composed = registration.apply(W[i + hw, t], start)
+            direct_est = registration.register(feats(source), feats(t), params.registration)
+            direct = (registration.apply(direct_est.H, start) if direct_est.ok
+                      else np.full_like(start, np.nan))
+            for method, moved in (("composed", composed), ("direct", direct)):
+                err = np.linalg.norm(moved - target, axis=1)
+                rows.extend({"run": number, "t": t, "offset": i, "method": method,
+                             "error_px": float(v)} for v in err)
+    return pd.DataFrame(rows)
+
+
+def maps_vs_oracle(dataset: data.Dataset, number: int, *, step: int = 5,
+                   params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+    """CC and KLD (original definitions) between the pipeline's maps and the release's
+    (oracle) maps, every ``step``-th frame, at the release maps' resolution."""
+    run = dataset.run(number)
+    frames = np.arange(0, run.n_frames, step)
+    ours = gaze.fixation_maps(run, frames, params=params)
+    oracle = np.stack([m for _, m in run.saliency_frames(0, None, step)]).astype(np.float32)
+    has = ours.reshape(len(frames), -1).any(axis=1) & oracle.reshape(len(frames), -1).any(axis=1)
+    out = pd.DataFrame({"run": number, "frame": frames, "cc": np.nan, "kld": np.nan})
+    if has.any():
+        out.loc[has, "cc"] = metrics.cc(oracle[has], ours[has])
+        out.loc[has, "kld"] = metrics.kld(oracle[has], ours[has])
+    return out
+
+
+def drift_agreement(dataset: data.Dataset, number: int, *,
+                    params: gaze.GazeParams = gaze.GazeParams(),
+                    types: tuple[str, ...] = ("k", "i", "e")) -> dict[str, object]:
+    """Drifts detected on the pipeline's maps of a run, against the run's annotated episodes."""
+    run = dataset.run(number)
+    maps = gaze.fixation_maps(run, params=params)
+    cc = drifts.cc_to_mean(maps)
+    detected = drifts.detect(cc)
+    annotated = drifts.annotated_mask(run.subsequences(), run.n_frames, types)
+    return {"run": number, "cc": cc, "detected": detected, "annotated": annotated,
+            **drifts.agreement(detected, annotated)}
