@@ -135,3 +135,18 @@ def test_cc_to_mean():
     maps[0, 2, 2] = maps[1, 2, 2] = maps[2, 7, 7] = 1
     cc = drifts.cc_to_mean(maps)
     assert np.isnan(cc[3]) and cc[0] == pytest.approx(cc[1]) and cc[2] < cc[0]
+
+
+def test_equalisation_rescues_a_dark_pair():
+    image = textured(seed=5)
+    H = np.array([[0.95, 0.02, 10.0], [-0.02, 0.97, 6.0], [0.0, 0.0, 1.0]])
+    dark = (image.astype(np.float32) * 0.1 + 2).astype(np.uint8)  # a night frame
+    warped = cv2.warpPerspective(dark, H, (480, 270))
+    plain = registration.RegistrationParams()
+    equalised = registration.RegistrationParams(equalise=True)
+    n_plain = len(registration.detect(dark, plain).points)
+    n_eq = len(registration.detect(dark, equalised).points)
+    assert n_plain < 20 < 500 < n_eq
+    est = registration.register(registration.detect(dark, equalised),
+                                registration.detect(warped, equalised), equalised)
+    assert est.ok

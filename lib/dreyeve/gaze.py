@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 from tqdm.auto import tqdm
 
 from . import cache, data, fixmaps, registration, report
@@ -51,6 +52,10 @@ class GazeParams:
     registration: registration.RegistrationParams = field(
         default_factory=registration.RegistrationParams)
     window: int = WINDOW
+    #: "direct": roof(t-i) -> roof(t) estimated by SIFT for every |i| <= window // 2, falling
+    #: back on the composed chain where a direct estimate fails; "composed": consecutive
+    #: homographies only, chained.
+    roof_homographies: str = "direct"
     sigma_full_px: float = fixmaps.SIGMA_FULL_RES_PX
     cutoff: float = fixmaps.CUTOFF
     lower_bound_mads: float = 6.0  # robust standard deviations below the median gaze row
@@ -71,6 +76,8 @@ class RunRegistration:
         etg_matches, etg_inliers: (N,) ratio-test matches and RANSAC inliers.
         H_next: (N - 1, 3, 3) roof frame t -> roof frame t + 1 (NaN: failed).
         next_inliers: (N - 1,) inliers of those.
+        H_back: (N, K, 3, 3) direct estimates roof frame t - i -> roof frame t for i = 1..K
+            (K = 0 when only consecutive homographies were estimated; NaN: failed or outside).
         roof_size, etg_size: (height, width) of the videos.
     """
 
@@ -83,6 +90,7 @@ class RunRegistration:
     next_inliers: np.ndarray
     roof_size: tuple[int, int]
     etg_size: tuple[int, int]
+    H_back: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3, 3)))
 
     @property
     def n_frames(self) -> int:
@@ -100,7 +108,7 @@ class RunRegistration:
                             H_etg2roof=self.H_etg2roof, etg_matches=self.etg_matches,
                             etg_inliers=self.etg_inliers, H_next=self.H_next,
                             next_inliers=self.next_inliers, roof_size=self.roof_size,
-                            etg_size=self.etg_size)
+                            etg_size=self.etg_size, H_back=self.H_back)
         report.atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
@@ -110,7 +118,7 @@ class RunRegistration:
                        etg_matches=z["etg_matches"], etg_inliers=z["etg_inliers"],
                        H_next=z["H_next"], next_inliers=z["next_inliers"],
                        roof_size=tuple(int(v) for v in z["roof_size"]),
-                       etg_size=tuple(int(v) for v in z["etg_size"]))
+                       etg_size=tuple(int(v) for v in z["etg_size"]), H_back=z["H_back"])
 
 
 def etg_index_per_garmin(gaze, n_frames: int, n_etg: int) -> np.ndarray:
@@ -147,7 +155,12 @@ def register_run(run: data.Run, params: GazeParams = GazeParams(), *,
     etg_matches = np.zeros(n, np.int32)
     etg_inliers = np.zeros(n, np.int32)
     next_inliers = np.zeros(max(n - 1, 0), np.int32)
-    previous = None
+    k = params.half_window if params.roof_homographies == "direct" else 0
+    if params.roof_homographies not in ("direct", "composed"):
+        raise ValueError(f"roof_homographies must be 'direct' or 'composed', "
+                         f"got {params.roof_homographies!r}")
+    H_back = np.full((n, k, 3, 3), np.nan)
+    recent: list[registration.Features] = []  # features of frames t-1, t-2, ... t-max(k,1)
     etg_video = run.video(data.ETG_VIDEO)
     for t, roof in tqdm(run.garmin_frames(), total=n, desc=f"run {run.number:02d}",
                         disable=not progress, leave=False):
@@ -157,18 +170,21 @@ def register_run(run: data.Run, params: GazeParams = GazeParams(), *,
         etg_matches[t], etg_inliers[t] = est.matches, est.inliers
         if est.ok:
             H_etg[t] = est.H
-        if previous is not None:
-            step = registration.register(previous, roof_features, rp)
-            next_inliers[t - 1] = step.inliers
-            if step.ok:
-                H_next[t - 1] = step.H
-        previous = roof_features
+        for i, earlier in enumerate(recent, start=1):
+            step = registration.register(earlier, roof_features, rp)
+            if i == 1:
+                next_inliers[t - 1] = step.inliers
+                if step.ok:
+                    H_next[t - 1] = step.H
+            if i <= k and step.ok:
+                H_back[t, i - 1] = step.H
+        recent = [roof_features, *recent][: max(k, 1)]
     roof_video = run.video(data.GARMIN_VIDEO)
     return RunRegistration(
         run=run.number, etg_index=etg_index, H_etg2roof=H_etg, etg_matches=etg_matches,
         etg_inliers=etg_inliers, H_next=H_next, next_inliers=next_inliers,
         roof_size=(roof_video.height, roof_video.width),
-        etg_size=(etg_video.height, etg_video.width),
+        etg_size=(etg_video.height, etg_video.width), H_back=H_back,
     )
 
 
@@ -245,11 +261,28 @@ def project_samples(run: data.Run, reg: RunRegistration,
                          dropped_below_bound=int((registered & ~valid).sum()), bound_y=bound)
 
 
+def run_window_homographies(reg: RunRegistration, half_window: int) -> np.ndarray:
+    """The window homographies of a run (see :func:`window_homographies`): direct estimates
+    where the registration has them, the composed chain elsewhere."""
+    W = window_homographies(reg.H_next, half_window)
+    k = min(reg.H_back.shape[1] if reg.H_back.ndim == 4 else 0, half_window)
+    n = reg.n_frames
+    for i in range(1, k + 1):
+        back = reg.H_back[i:, i - 1]  # frame t - i -> t, for t = i .. n-1
+        ok = np.isfinite(back[:, 0, 0])
+        W[half_window - i, i:][ok] = back[ok]
+        with np.errstate(invalid="ignore"):
+            forward = np.linalg.inv(np.where(ok[:, None, None], back, np.eye(3)))
+        # frame t + i -> t is the inverse of (t + i) - i -> t + i, for t = 0 .. n-1-i
+        W[half_window + i, : n - i][ok] = forward[ok]
+    return W
+
+
 def window_points(projected: ProjectedGaze, reg: RunRegistration,
                   params: GazeParams = GazeParams()) -> list[np.ndarray]:
     """Per garmin frame t, the (P_t, 2) points of the window's samples moved into frame t."""
     hw = params.half_window
-    W = window_homographies(reg.H_next, hw)
+    W = run_window_homographies(reg, hw)
     n = reg.n_frames
     src = projected.source_frame
     all_t, all_points = [], []
@@ -391,3 +424,57 @@ def fixation_maps(run: data.Run, frames: Iterable[int] | None = None,
     stack = cache.cached_array("gaze/maps", key, compute)
     index = np.arange(run.n_frames) if frames is None else np.asarray(list(frames), np.int64)
     return stack[index].astype(np.float32) / 65535
+
+
+def registration_summary(dataset: data.Dataset, runs: Iterable[int] | None = None,
+                         params: GazeParams = GazeParams()) -> pd.DataFrame:
+    """Per run: frames, share of garmin frames whose ETG -> roof registration failed, median
+    inliers, share of failed consecutive roof links, the lower bound, dropped samples."""
+    rows = []
+    for number in (runs if runs is not None else dataset.runs):
+        run = dataset.run(number)
+        reg = registration_for(run, params)
+        projected = project_samples(run, reg, params)
+        d = run.design
+        rows.append({
+            "run": number, "landscape": d.landscape, "time_of_day": d.time_of_day,
+            "weather": d.weather, "split": d.split, "frames": reg.n_frames,
+            "etg_failed_share": float(1 - reg.etg_ok.mean()),
+            "etg_inliers_median": float(np.median(reg.etg_inliers)),
+            "roof_link_failed_share": float(np.mean(~np.isfinite(reg.H_next[:, 0, 0])))
+            if len(reg.H_next) else 0.0,
+            "lower_bound_y": projected.bound_y,
+            "lower_bound_fraction": projected.bound_y / reg.roof_size[0],
+            "samples_kept": len(projected.source_frame),
+            "samples_unregistered": projected.dropped_unregistered,
+            "samples_below_bound": projected.dropped_below_bound,
+        })
+    return pd.DataFrame(rows).set_index("run")
+
+
+def mean_training_map(dataset: data.Dataset, size: tuple[int, int] | None = None,
+                      params: GazeParams = GazeParams(), *, step: int = 1) -> np.ndarray:
+    """Mean of the pipeline's fixation maps over the training runs present (split ``train``,
+    runs 1-37): the IG baseline and the perceptual experiment's central baseline.
+
+    Cached under ``data/cache/gaze/mean_map``. Returns float32 (H, W), sum 1.
+    """
+    from . import baselines
+
+    train = [r for r in dataset.runs if dataset.run(r).design.split == "train"]
+    if not train:
+        raise ValueError(f"{dataset.root}: no training runs present")
+    first = dataset.run(train[0]).video(data.GARMIN_VIDEO)
+    size = tuple(size) if size is not None else (first.height, first.width)
+    key = cache.make_key(runs=[registration_key(dataset.run(r), params) for r in train],
+                         size=size, step=step, code=cache.code_version(fixmaps, baselines))
+
+    def compute() -> np.ndarray:
+        def stream():
+            for r in train:
+                run = dataset.run(r)
+                yield fixation_maps(run, range(0, run.n_frames, step), size, params)
+
+        return baselines.mean_map(stream())
+
+    return cache.cached_array("gaze/mean_map", key, compute)

@@ -30,6 +30,9 @@ class RegistrationParams:
     ransac_max_iters: int = 1000
     min_inliers: int = 8
     sift_features: int = 0  # 0 = OpenCV's default (no cap)
+    #: Not in the original pipeline: CLAHE contrast equalisation of the grey image before SIFT,
+    #: which rescues dark (night) frames. Off by default.
+    equalise: bool = False
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -57,6 +60,7 @@ class HomographyEstimate:
 
 
 _SIFT_CACHE: dict[int, cv2.SIFT] = {}
+_CLAHE = cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8))
 
 
 def _sift(n_features: int) -> cv2.SIFT:
@@ -75,6 +79,8 @@ def detect(image: np.ndarray, params: RegistrationParams = RegistrationParams())
     scale = min(1.0, params.max_height / grey.shape[0])
     if scale < 1.0:
         grey = cv2.resize(grey, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    if params.equalise:
+        grey = _CLAHE.apply(grey)
     keypoints, descriptors = _sift(params.sift_features).detectAndCompute(grey, None)
     points = np.array([k.pt for k in keypoints], dtype=np.float32).reshape(-1, 2)
     if scale < 1.0:

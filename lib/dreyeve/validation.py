@@ -115,6 +115,7 @@ def registration_error_table(errors: pd.DataFrame, design: pd.DataFrame,
 def _stats(e: pd.DataFrame, f: pd.DataFrame) -> dict[str, float]:
     err = e["error_px"].to_numpy()
     meas = e["error_measured_px"].to_numpy()
+    meas = meas[np.isfinite(meas)]  # samples the tracker lost have no written position
     return {
         "median_px": float(np.median(err)) if err.size else np.nan,
         "p95_px": float(np.percentile(err, 95)) if err.size else np.nan,
@@ -126,47 +127,44 @@ def _stats(e: pd.DataFrame, f: pd.DataFrame) -> dict[str, float]:
 
 
 def roof_transfer_errors(dataset: data.Dataset, number: int, *, offsets=(1, 4, 8, 12),
-                         every: int = 10,
+                         every: int = 5,
                          params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
     """Composed versus directly estimated roof(t+i) -> roof(t) homographies, against the truth.
 
-    For target frames t = every-th frame and each offset i (both signs), the true gaze points of
-    frame t+i (true roof positions) are moved into frame t with (a) the composed window
-    homography of the pipeline and (b) a homography estimated directly between roof frames t+i
-    and t; the error is the distance to the true position of the same 3-D point in frame t.
+    For target frames t (every ``every``-th) and each offset i (both signs), the true gaze points
+    of frame t+i (their true roof positions) are moved into frame t (a) with the chain of
+    consecutive homographies and (b) with the homography estimated directly between the two
+    frames (the registration's ``H_back``, which needs ``roof_homographies="direct"``); the
+    error is the distance to the true position of the same 3-D point in frame t. A failed
+    estimate counts as NaN (reported by ``failed``).
 
     Returns:
-        Rows ``offset, method, error_px`` (one per point).
+        Rows ``run, t, offset, method, error_px``.
     """
     run = dataset.run(number)
     reg = gaze.registration_for(run, params)
     truth = load_truth(dataset, number)
-    n = reg.n_frames
-    W = gaze.window_homographies(reg.H_next, max(offsets))
     hw = max(offsets)
+    if reg.H_back.ndim != 4 or reg.H_back.shape[1] < hw:
+        raise ValueError("direct roof homographies up to the largest offset are needed: "
+                         "register with GazeParams(roof_homographies='direct')")
+    composed_W = gaze.window_homographies(reg.H_next, hw)
     valid = np.isfinite(truth.roof_xy).all(axis=1)
-    features: dict[int, registration.Features] = {}
-
-    def feats(frame: int) -> registration.Features:
-        if frame not in features:
-            features[frame] = registration.detect(run.garmin_frame(frame), params.registration)
-        return features[frame]
-
     rows = []
-    for t in range(hw, n - hw, every):
+    for t in range(hw, reg.n_frames - hw, every):
         for i in [o * s for o in offsets for s in (1, -1)]:
-            source = t + i
-            samples = np.flatnonzero(valid & (truth.frame_gar == source))
+            samples = np.flatnonzero(valid & (truth.frame_gar == t + i))
             if samples.size == 0:
                 continue
             target = truth.project_into(samples, np.full(samples.size, t))
             start = truth.roof_xy[samples]
-            composed = registration.apply(W[i + hw, t], start)
-            direct_est = registration.register(feats(source), feats(t), params.registration)
-            direct = (registration.apply(direct_est.H, start) if direct_est.ok
-                      else np.full_like(start, np.nan))
-            for method, moved in (("composed", composed), ("direct", direct)):
-                err = np.linalg.norm(moved - target, axis=1)
+            if i < 0:  # t + i -> t directly
+                direct_H = reg.H_back[t, -i - 1]
+            else:  # inverse of t -> t + i
+                back = reg.H_back[t + i, i - 1]
+                direct_H = np.linalg.inv(back) if np.isfinite(back).all() else back
+            for method, H in (("composed", composed_W[i + hw, t]), ("direct", direct_H)):
+                err = np.linalg.norm(registration.apply(H, start) - target, axis=1)
                 rows.extend({"run": number, "t": t, "offset": i, "method": method,
                              "error_px": float(v)} for v in err)
     return pd.DataFrame(rows)
@@ -199,3 +197,76 @@ def drift_agreement(dataset: data.Dataset, number: int, *,
     annotated = drifts.annotated_mask(run.subsequences(), run.n_frames, types)
     return {"run": number, "cc": cc, "detected": detected, "annotated": annotated,
             **drifts.agreement(detected, annotated)}
+
+
+def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
+             params: gaze.GazeParams = gaze.GazeParams(), map_step: int = 5,
+             progress: bool = True) -> dict[str, pd.DataFrame]:
+    """Every validation table of the pipeline over ``runs`` (default: all present).
+
+    Returns:
+        ``errors`` (per sample), ``registration_error`` (the issue's table), ``transfer``
+        (composed vs direct), ``maps`` (per evaluated frame CC/KLD against the oracle),
+        ``pipeline_vs_oracle`` (per split means), ``drift`` (per run) and
+        ``drift_detection`` (pooled precision / recall).
+    """
+    from tqdm.auto import tqdm
+
+    runs = list(runs) if runs is not None else list(dataset.runs)
+    errors, failed, transfer, maps, drift_rows = [], [], [], [], []
+    masks = {"detected": [], "annotated": []}
+    for number in tqdm(runs, desc="validating", disable=not progress):
+        reg = gaze.registration_for(dataset.run(number), params)
+        errors.append(projection_errors(dataset, number, params))
+        failed.append(pd.DataFrame({"run": number, "failed": ~reg.etg_ok}))
+        if reg.H_back.ndim == 4 and reg.H_back.shape[1] >= 12 and reg.n_frames > 30:
+            transfer.append(roof_transfer_errors(dataset, number, params=params))
+        maps.append(maps_vs_oracle(dataset, number, step=map_step, params=params))
+        result = drift_agreement(dataset, number, params=params)
+        masks["detected"].append(result["detected"])
+        masks["annotated"].append(result["annotated"])
+        drift_rows.append({k: result[k] for k in ("run", "precision", "recall",
+                                                  "detected_share", "annotated_share")})
+    design = dataset.design_table()
+    errors_t = pd.concat(errors, ignore_index=True)
+    maps_t = pd.concat(maps, ignore_index=True).join(design.set_index("run")["split"], on="run")
+    by_split = maps_t.groupby("split")[["cc", "kld"]].mean().rename(
+        columns={"cc": "cc_mean", "kld": "kld_mean"})
+    by_split.loc["all"] = maps_t[["cc", "kld"]].mean().to_numpy()
+    pooled = drifts.agreement(np.concatenate(masks["detected"]),
+                              np.concatenate(masks["annotated"]))
+    return {
+        "errors": errors_t,
+        "registration_error": registration_error_table(errors_t, design,
+                                                       pd.concat(failed, ignore_index=True)),
+        "transfer": pd.concat(transfer, ignore_index=True) if transfer else pd.DataFrame(
+            columns=["run", "t", "offset", "method", "error_px"]),
+        "maps": maps_t,
+        "pipeline_vs_oracle": by_split,
+        "drift": pd.DataFrame(drift_rows).set_index("run"),
+        "drift_detection": pd.DataFrame([pooled], index=pd.Index(["all runs"], name="scope")),
+    }
+
+
+def equalisation_ablation(dataset: data.Dataset, runs: list[int], *, step: int = 5,
+                          params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+    """ETG -> roof registration on every ``step``-th frame of ``runs`` with the original
+    settings and with CLAHE equalisation before SIFT: failed share and median inliers."""
+    from dataclasses import replace
+
+    rows = []
+    for number in runs:
+        run = dataset.run(number)
+        index = gaze.etg_index_per_garmin(run.gaze(), run.n_frames, run.n_etg_frames)
+        frames = range(0, run.n_frames, step)
+        pairs = [(run.etg_frame(int(index[t])), run.garmin_frame(t)) for t in frames]
+        for equalise in (False, True):
+            rp = replace(params.registration, equalise=equalise)
+            est = [registration.register(registration.detect(g, rp), registration.detect(r, rp),
+                                         rp) for g, r in pairs]
+            rows.append({"run": number, "time_of_day": run.design.time_of_day,
+                         "equalise": equalise,
+                         "failed_share": float(np.mean([not e.ok for e in est])),
+                         "inliers_median": float(np.median([e.inliers for e in est]))})
+    return pd.DataFrame(rows).pivot_table(index=["run", "time_of_day"], columns="equalise",
+                                          values=["failed_share", "inliers_median"])
