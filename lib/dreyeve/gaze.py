@@ -52,10 +52,11 @@ class GazeParams:
     registration: registration.RegistrationParams = field(
         default_factory=registration.RegistrationParams)
     window: int = WINDOW
-    #: "direct": roof(t-i) -> roof(t) estimated by SIFT for every |i| <= window // 2, falling
-    #: back on the composed chain where a direct estimate fails; "composed": consecutive
-    #: homographies only, chained.
-    roof_homographies: str = "direct"
+    #: How roof(t+i) -> roof(t) is obtained for |i| <= window // 2 (see :func:`direct_offsets`):
+    #: "composed" chains consecutive homographies; "direct" estimates every pair by SIFT;
+    #: "binary" estimates the pairs 1, 2, 4, 8 frames apart and composes any other offset from
+    #: at most three of them. Where an estimate is missing the consecutive chain stands in.
+    roof_homographies: str = "binary"
     sigma_full_px: float = fixmaps.SIGMA_FULL_RES_PX
     cutoff: float = fixmaps.CUTOFF
     lower_bound_mads: float = 6.0  # robust standard deviations below the median gaze row
@@ -155,12 +156,10 @@ def register_run(run: data.Run, params: GazeParams = GazeParams(), *,
     etg_matches = np.zeros(n, np.int32)
     etg_inliers = np.zeros(n, np.int32)
     next_inliers = np.zeros(max(n - 1, 0), np.int32)
-    k = params.half_window if params.roof_homographies == "direct" else 0
-    if params.roof_homographies not in ("direct", "composed"):
-        raise ValueError(f"roof_homographies must be 'direct' or 'composed', "
-                         f"got {params.roof_homographies!r}")
+    offsets = direct_offsets(params.roof_homographies, params.half_window)
+    k = max(offsets)
     H_back = np.full((n, k, 3, 3), np.nan)
-    recent: list[registration.Features] = []  # features of frames t-1, t-2, ... t-max(k,1)
+    recent: list[registration.Features] = []  # features of frames t-1, t-2, ... t-k
     etg_video = run.video(data.ETG_VIDEO)
     for t, roof in tqdm(run.garmin_frames(), total=n, desc=f"run {run.number:02d}",
                         disable=not progress, leave=False):
@@ -171,14 +170,16 @@ def register_run(run: data.Run, params: GazeParams = GazeParams(), *,
         if est.ok:
             H_etg[t] = est.H
         for i, earlier in enumerate(recent, start=1):
+            if i not in offsets:
+                continue
             step = registration.register(earlier, roof_features, rp)
             if i == 1:
                 next_inliers[t - 1] = step.inliers
                 if step.ok:
                     H_next[t - 1] = step.H
-            if i <= k and step.ok:
+            if step.ok:
                 H_back[t, i - 1] = step.H
-        recent = [roof_features, *recent][: max(k, 1)]
+        recent = [roof_features, *recent][:k]
     roof_video = run.video(data.GARMIN_VIDEO)
     return RunRegistration(
         run=run.number, etg_index=etg_index, H_etg2roof=H_etg, etg_matches=etg_matches,
@@ -261,20 +262,55 @@ def project_samples(run: data.Run, reg: RunRegistration,
                          dropped_below_bound=int((registered & ~valid).sum()), bound_y=bound)
 
 
-def run_window_homographies(reg: RunRegistration, half_window: int) -> np.ndarray:
-    """The window homographies of a run (see :func:`window_homographies`): direct estimates
-    where the registration has them, the composed chain elsewhere."""
-    W = window_homographies(reg.H_next, half_window)
-    k = min(reg.H_back.shape[1] if reg.H_back.ndim == 4 else 0, half_window)
+def direct_offsets(mode: str, half_window: int) -> tuple[int, ...]:
+    """Frame offsets whose roof homographies are estimated directly in ``mode``."""
+    if mode == "composed":
+        return (1,)
+    if mode == "direct":
+        return tuple(range(1, half_window + 1))
+    if mode == "binary":
+        return tuple(2**j for j in range(half_window.bit_length()) if 2**j <= half_window)
+    raise ValueError(f"roof_homographies must be 'composed', 'direct' or 'binary', got {mode!r}")
+
+
+def run_window_homographies(reg: RunRegistration, half_window: int,
+                            mode: str | None = None) -> np.ndarray:
+    """The window homographies of a run (layout of :func:`window_homographies`).
+
+    Backward offsets (frame t - i -> t) come from the direct estimates of ``mode`` (default:
+    every estimate the registration holds); an offset without its own estimate is composed as
+    ``H_{t-j -> t} @ H_{t-i -> t-j}`` with j the largest estimated offset below i, and a
+    missing estimate falls back on the consecutive chain. Forward offsets are the inverses:
+    ``H_{t+i -> t} = inv(H_{(t+i)-i -> t+i})``.
+    """
     n = reg.n_frames
-    for i in range(1, k + 1):
-        back = reg.H_back[i:, i - 1]  # frame t - i -> t, for t = i .. n-1
+    W = window_homographies(reg.H_next, half_window)
+    available = reg.H_back.shape[1] if reg.H_back.ndim == 4 else 0
+    direct = set(range(1, available + 1)) if mode is None else set(
+        direct_offsets(mode, half_window))
+    direct &= set(range(1, min(available, half_window) + 1))
+    hw = half_window
+    for i in range(1, hw + 1):
+        if i in direct:
+            candidate = np.full((n, 3, 3), np.nan)
+            candidate[i:] = reg.H_back[i:, i - 1]
+        else:
+            j = max((d for d in direct if d < i), default=0)
+            if j == 0:
+                continue
+            # t - i -> t - j (offset i - j, already final for frame t - j), then t - j -> t
+            candidate = np.full((n, 3, 3), np.nan)
+            candidate[i:] = W[hw - j, i:] @ W[hw - (i - j), i - j: n - j]
+        ok = np.isfinite(candidate[:, 0, 0])
+        W[hw - i][ok] = candidate[ok]
+    for i in range(1, hw + 1):
+        back = W[hw - i, i:]  # frame t' - i -> t' for t' = i .. n-1
         ok = np.isfinite(back[:, 0, 0])
-        W[half_window - i, i:][ok] = back[ok]
         with np.errstate(invalid="ignore"):
-            forward = np.linalg.inv(np.where(ok[:, None, None], back, np.eye(3)))
-        # frame t + i -> t is the inverse of (t + i) - i -> t + i, for t = 0 .. n-1-i
-        W[half_window + i, : n - i][ok] = forward[ok]
+            inverse = np.linalg.inv(np.where(ok[:, None, None], back, np.eye(3)))
+        forward = np.full((n - i, 3, 3), np.nan)
+        forward[ok] = inverse[ok]
+        W[hw + i, : n - i] = forward
     return W
 
 

@@ -135,7 +135,7 @@ def drift_examples(dataset: data.Dataset, maps_of, *, types=("k", "i", "u", "e")
 
 
 def transfer_error_plot(errors: pd.DataFrame):
-    """Median transfer error of composed and direct roof homographies by |offset|."""
+    """Median transfer error of each roof-homography mode by |offset|."""
     import matplotlib.pyplot as plt
 
     e = errors.assign(abs_offset=errors["offset"].abs())

@@ -126,46 +126,42 @@ def _stats(e: pd.DataFrame, f: pd.DataFrame) -> dict[str, float]:
     }
 
 
-def roof_transfer_errors(dataset: data.Dataset, number: int, *, offsets=(1, 4, 8, 12),
+def roof_transfer_errors(dataset: data.Dataset, number: int, *, offsets=(1, 2, 4, 6, 8, 12),
                          every: int = 5,
                          params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
-    """Composed versus directly estimated roof(t+i) -> roof(t) homographies, against the truth.
+    """The ways of getting roof(t+i) -> roof(t) homographies, against the truth.
 
-    For target frames t (every ``every``-th) and each offset i (both signs), the true gaze points
-    of frame t+i (their true roof positions) are moved into frame t (a) with the chain of
-    consecutive homographies and (b) with the homography estimated directly between the two
-    frames (the registration's ``H_back``, which needs ``roof_homographies="direct"``); the
-    error is the distance to the true position of the same 3-D point in frame t. A failed
-    estimate counts as NaN (reported by ``failed``).
+    The run is registered with every pair estimated directly (``roof_homographies="direct"``,
+    cached separately); from those estimates the three modes of
+    :func:`dreyeve.gaze.run_window_homographies` are formed: ``composed`` (consecutive chain),
+    ``direct`` and ``binary``. For target frames t (every ``every``-th) and offsets i (both
+    signs), the true gaze points of frame t+i (their true roof positions) are moved into frame t
+    and compared with the true positions of the same 3-D points in frame t.
 
     Returns:
-        Rows ``run, t, offset, method, error_px``.
+        Rows ``run, t, offset, method, error_px`` (NaN where a homography is missing).
     """
+    from dataclasses import replace
+
+    direct_params = replace(params, roof_homographies="direct")
     run = dataset.run(number)
-    reg = gaze.registration_for(run, params)
+    reg = gaze.registration_for(run, direct_params)
     truth = load_truth(dataset, number)
-    hw = max(offsets)
-    if reg.H_back.ndim != 4 or reg.H_back.shape[1] < hw:
-        raise ValueError("direct roof homographies up to the largest offset are needed: "
-                         "register with GazeParams(roof_homographies='direct')")
-    composed_W = gaze.window_homographies(reg.H_next, hw)
+    hw = direct_params.half_window
+    windows = {mode: gaze.run_window_homographies(reg, hw, mode)
+               for mode in ("composed", "direct", "binary")}
     valid = np.isfinite(truth.roof_xy).all(axis=1)
     rows = []
     for t in range(hw, reg.n_frames - hw, every):
-        for i in [o * s for o in offsets for s in (1, -1)]:
+        for i in [o * s for o in offsets if o <= hw for s in (1, -1)]:
             samples = np.flatnonzero(valid & (truth.frame_gar == t + i))
             if samples.size == 0:
                 continue
             target = truth.project_into(samples, np.full(samples.size, t))
             start = truth.roof_xy[samples]
-            if i < 0:  # t + i -> t directly
-                direct_H = reg.H_back[t, -i - 1]
-            else:  # inverse of t -> t + i
-                back = reg.H_back[t + i, i - 1]
-                direct_H = np.linalg.inv(back) if np.isfinite(back).all() else back
-            for method, H in (("composed", composed_W[i + hw, t]), ("direct", direct_H)):
-                err = np.linalg.norm(registration.apply(H, start) - target, axis=1)
-                rows.extend({"run": number, "t": t, "offset": i, "method": method,
+            for mode, W in windows.items():
+                err = np.linalg.norm(registration.apply(W[i + hw, t], start) - target, axis=1)
+                rows.extend({"run": number, "t": t, "offset": i, "method": mode,
                              "error_px": float(v)} for v in err)
     return pd.DataFrame(rows)
 
@@ -201,25 +197,28 @@ def drift_agreement(dataset: data.Dataset, number: int, *,
 
 def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
              params: gaze.GazeParams = gaze.GazeParams(), map_step: int = 5,
-             progress: bool = True) -> dict[str, pd.DataFrame]:
+             transfer_runs: int = 4, progress: bool = True) -> dict[str, pd.DataFrame]:
     """Every validation table of the pipeline over ``runs`` (default: all present).
 
     Returns:
         ``errors`` (per sample), ``registration_error`` (the issue's table), ``transfer``
-        (composed vs direct), ``maps`` (per evaluated frame CC/KLD against the oracle),
+        (roof homography modes, on ``transfer_runs`` runs spread over landscapes), ``maps`` (per evaluated frame CC/KLD against the oracle),
         ``pipeline_vs_oracle`` (per split means), ``drift`` (per run) and
         ``drift_detection`` (pooled precision / recall).
     """
     from tqdm.auto import tqdm
 
     runs = list(runs) if runs is not None else list(dataset.runs)
+    design = dataset.design_table().set_index("run")
+    by_landscape = design.loc[runs].groupby("landscape").head(
+        max(1, -(-transfer_runs // 3))).index.tolist()[:transfer_runs]
     errors, failed, transfer, maps, drift_rows = [], [], [], [], []
     masks = {"detected": [], "annotated": []}
     for number in tqdm(runs, desc="validating", disable=not progress):
         reg = gaze.registration_for(dataset.run(number), params)
         errors.append(projection_errors(dataset, number, params))
         failed.append(pd.DataFrame({"run": number, "failed": ~reg.etg_ok}))
-        if reg.H_back.ndim == 4 and reg.H_back.shape[1] >= 12 and reg.n_frames > 30:
+        if number in by_landscape and reg.n_frames > params.window + 5:
             transfer.append(roof_transfer_errors(dataset, number, params=params))
         maps.append(maps_vs_oracle(dataset, number, step=map_step, params=params))
         result = drift_agreement(dataset, number, params=params)
@@ -227,9 +226,8 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
         masks["annotated"].append(result["annotated"])
         drift_rows.append({k: result[k] for k in ("run", "precision", "recall",
                                                   "detected_share", "annotated_share")})
-    design = dataset.design_table()
     errors_t = pd.concat(errors, ignore_index=True)
-    maps_t = pd.concat(maps, ignore_index=True).join(design.set_index("run")["split"], on="run")
+    maps_t = pd.concat(maps, ignore_index=True).join(design["split"], on="run")
     by_split = maps_t.groupby("split")[["cc", "kld"]].mean().rename(
         columns={"cc": "cc_mean", "kld": "kld_mean"})
     by_split.loc["all"] = maps_t[["cc", "kld"]].mean().to_numpy()
@@ -237,7 +235,7 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
                               np.concatenate(masks["annotated"]))
     return {
         "errors": errors_t,
-        "registration_error": registration_error_table(errors_t, design,
+        "registration_error": registration_error_table(errors_t, design.reset_index(),
                                                        pd.concat(failed, ignore_index=True)),
         "transfer": pd.concat(transfer, ignore_index=True) if transfer else pd.DataFrame(
             columns=["run", "t", "offset", "method", "error_px"]),
