@@ -150,3 +150,33 @@ def test_equalisation_rescues_a_dark_pair():
     est = registration.register(registration.detect(dark, equalised),
                                 registration.detect(warped, equalised), equalised)
     assert est.ok
+
+
+def test_window_modes_use_the_right_estimates():
+    rng = np.random.default_rng(7)
+    n, hw = 30, 12
+    absolute = random_near_identity(rng, n)  # frame t -> a common reference
+    def true_h(s, t):  # frame s -> frame t
+        return np.linalg.inv(absolute[t]) @ absolute[s]
+    H_next = np.array([true_h(t, t + 1) for t in range(n - 1)])
+    H_back = np.full((n, hw, 3, 3), np.nan)
+    for t in range(n):
+        for i in range(1, hw + 1):
+            if t - i >= 0:
+                H_back[t, i - 1] = true_h(t - i, t)
+    H_back[:, 2] = np.eye(3) * 5  # a wrong offset-3 estimate: only "direct" may use it
+    reg = gaze.RunRegistration(
+        run=1, etg_index=np.zeros(n, int), H_etg2roof=np.tile(np.eye(3), (n, 1, 1)),
+        etg_matches=np.zeros(n), etg_inliers=np.zeros(n), H_next=H_next,
+        next_inliers=np.zeros(n - 1), roof_size=(270, 480), etg_size=(180, 240), H_back=H_back)
+    t = 15
+    binary = gaze.run_window_homographies(reg, hw, "binary")
+    direct = gaze.run_window_homographies(reg, hw, "direct")
+    for i in (-12, -7, -3, 3, 5, 12):
+        expected = true_h(t + i, t)
+        np.testing.assert_allclose(binary[hw + i, t] / binary[hw + i, t, 2, 2],
+                                   expected / expected[2, 2], atol=1e-8)
+    assert not np.allclose(direct[hw - 3, t], true_h(t - 3, t))
+    assert gaze.direct_offsets("binary", 12) == (1, 2, 4, 8)
+    with pytest.raises(ValueError, match="roof_homographies"):
+        gaze.direct_offsets("sideways", 12)
