@@ -3,9 +3,13 @@
 # Per-notebook overrides may go in params/ci/<notebook>.yaml.
 
 # Dataset: where it lives and how the runner makes it when missing (see dreyeve.profiles).
-dataset_source: fixture            # tiny release-layout fixture (dreyeve.fixture)
-dataset_root: data/fixture/ci      # relative to the repository root
+dataset_source: synthetic          # the synthetic DR(eye)VE world (dreyeve.synth), generated when missing
+dataset_root: data/synthetic/ci    # relative to the repository root
 seed: 0                            # one seed for everything random
+synthetic_runs: [2, 7, 8, 38, 44, 54]  # train and test, all landscapes, night and rain
+synthetic_frames_per_run: 80       # roof frames per run (25 fps)
+synthetic_scale: 0.25              # 480x270 roof camera, 240x180 glasses
+synthetic_workers: 0               # 0: one process per CPU core
 
 # 00_dataset_overview
 sample_runs: 2
@@ -16,3 +20,27 @@ progress: false
 n_bootstrap: 200
 gaussian_sigma_frac: 0.25
 mean_map_step: 5
+
+# 02_fixation_maps
+workers: 0
+registration_equalise: true   # CLAHE before SIFT: rescues the synthetic night runs (see 02)
+map_step: 5
+transfer_runs: 2
+ablation_runs: 1
+
+# 04_attention_analysis
+map_source: release                # release: video_saliency.avi; pipeline: maps of 02
+analysis_height: 135
+analysis_width: 240
+frame_step: 5
+segmentation_source: synthetic
+segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data)
+example_run: 2
+strip_step: 30
+strip_rows: 5
+trend_tau_cut: 0.5
+trajectory_tolerance_pp: 10.0
+vp_cut_frac: 0.1
+
+# 01_synthetic_world
+synthetic_example_run: 2

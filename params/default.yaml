@@ -3,9 +3,13 @@
 # Per-notebook overrides may go in params/default/<notebook>.yaml.
 
 # Dataset: where it lives and how the runner makes it when missing (see dreyeve.profiles).
-dataset_source: fixture
+dataset_source: synthetic          # the synthetic DR(eye)VE world (dreyeve.synth), generated when missing
 dataset_root: data/synthetic/default
 seed: 0
+synthetic_runs: all                # the 74 runs of thesis Tables 3.3/3.4
+synthetic_frames_per_run: 300      # 12 s per run at 25 fps
+synthetic_scale: 0.25              # 480x270 roof camera, 240x180 glasses
+synthetic_workers: 0
 
 # 00_dataset_overview
 sample_runs: 4
@@ -16,3 +20,27 @@ progress: false
 n_bootstrap: 1000
 gaussian_sigma_frac: 0.25
 mean_map_step: 5
+
+# 02_fixation_maps
+workers: 0
+registration_equalise: true   # CLAHE before SIFT: rescues the synthetic night runs (see 02)
+map_step: 5
+transfer_runs: 4
+ablation_runs: 3
+
+# 04_attention_analysis
+map_source: release                # release: video_saliency.avi; pipeline: maps of 02
+analysis_height: 135
+analysis_width: 240
+frame_step: 5
+segmentation_source: synthetic
+segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data)
+example_run: 2
+strip_step: 30
+strip_rows: 5
+trend_tau_cut: 0.5
+trajectory_tolerance_pp: 10.0
+vp_cut_frac: 0.1
+
+# 01_synthetic_world
+synthetic_example_run: 2

@@ -3,6 +3,7 @@
 # or leave it empty and export DREYEVE_ROOT=/path/to/DREYEVE_DATA.
 
 dataset_source: external           # never written by this project
+skip_notebooks: [01_synthetic_world]  # documents the synthetic world only
 dataset_root: ""
 seed: 0
 
@@ -15,3 +16,27 @@ progress: true
 n_bootstrap: 1000
 gaussian_sigma_frac: 0.25
 mean_map_step: 5
+
+# 02_fixation_maps
+workers: 0
+registration_equalise: false
+map_step: 5
+transfer_runs: 0
+ablation_runs: 3
+
+# 04_attention_analysis
+map_source: release                # release: video_saliency.avi; pipeline: maps of 02
+analysis_height: 135
+analysis_width: 240
+frame_step: 5
+segmentation_source: probability_maps
+segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data)
+example_run: 2
+strip_step: 30
+strip_rows: 8
+trend_tau_cut: 0.5
+trajectory_tolerance_pp: 10.0
+vp_cut_frac: 0.1
+
+# 01_synthetic_world
+synthetic_example_run: 2

@@ -110,3 +110,12 @@ def test_per_condition_and_per_run_tables():
     assert cond.loc[("landscape", "Downtown"), "frames"] == 1
     per_run = evaluation.per_run_means(table, ["kld"])
     assert per_run.loc[2, "kld"] == 4.0 and per_run.loc[1, "weather"] == "Rainy"
+
+
+def test_frames_without_ground_truth_are_not_evaluated(release, isolated_cache):
+    (release / data.MISSING_GT_FILE).write_text("38\t20\n38\t21\n")
+    ds = data.open_dataset(release)
+    mean_map = evaluation.mean_training_map(ds, progress=False)
+    table = evaluation.evaluate(ds, evaluation.ConstantPredictor("m", mean_map),
+                                baseline_map=mean_map, progress=False)
+    assert 20 not in set(table["frame"]) and 25 in set(table["frame"])

@@ -106,3 +106,45 @@ def test_executed_notebooks_replay_under_nbval(ci_reports):
          "--rootdir", str(out), *executed],
         cwd=paths.NOTEBOOKS_DIR, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
+
+
+#: Tables the issues name, with the columns they must have (index column first).
+NAMED_TABLES = {
+    "tab_3_5_trajectory": ["landscape", "still", "straight", "curving"],
+    "annotated_share": [],
+    "registration_error": ["group", "median_px", "p95_px", "failed_share"],
+    "pipeline_vs_oracle": ["split", "cc_mean", "kld_mean"],
+    "drift_detection": ["precision", "recall", "detected_share", "annotated_share"],
+    "tab_3_6_baselines": ["baseline", "cc", "cc_lo", "cc_hi", "kld", "kld_lo", "kld_hi", "ig",
+                          "cc_drift", "cc_drift_lo", "kld_drift", "kld_drift_hi"],
+    "tab_3_8_baselines": ["baseline", "cc", "kld", "ig", "cc_acting", "kld_acting",
+                          "ig_acting", "ig_acting_lo", "ig_acting_hi"],
+    "tab_3_5_trajectory_speed_course": [],
+    "tab_3_7_speed_spread": [],
+    "tab_3_9_semantic_classes": [],
+    "sec_3_1_3_statements": ["statement", "thesis", "measured", "holds"],
+}
+
+
+@pytest.mark.notebooks
+@pytest.mark.parametrize("name", sorted(NAMED_TABLES))
+def test_named_tables_exist_with_their_columns(ci_reports, name):
+    import pandas as pd
+
+    out, _ = ci_reports
+    table = pd.read_csv(out / "tables" / f"{name}.csv")
+    assert len(table) > 0
+    missing = [c for c in NAMED_TABLES[name] if c not in table.columns]
+    assert not missing, f"{name}: missing columns {missing}"
+
+
+@pytest.mark.notebooks
+def test_registration_table_rows(ci_reports):
+    import pandas as pd
+
+    out, _ = ci_reports
+    table = pd.read_csv(out / "tables" / "registration_error.csv", index_col=0)
+    assert "overall" in table.index
+    assert any(i.startswith("landscape=") for i in table.index)
+    assert any(i.startswith("time_of_day=") for i in table.index)
+    assert table.loc["overall", "median_px"] < 10  # a few roof pixels, not a broken pipeline

@@ -145,3 +145,10 @@ def test_cli_reports_failure_with_exit_code(project, monkeypatch, capsys):
     monkeypatch.setattr(runner.paths, "NOTEBOOKS_DIR", project["notebooks_dir"])
     assert runner.main(["--profile", "does-not-exist", "--list"]) == 1
     assert "no such profile" in capsys.readouterr().err
+
+
+def test_profile_can_skip_notebooks(project):
+    (project["params_dir"] / "mini.yaml").write_text(
+        "dataset_source: external\nanswer: 21\nscale: 0.5\nskip_notebooks: [01_second]\n")
+    assert list(run(project)["notebooks"]) == ["00_first"]
+    assert "01_second" in run(project, notebooks=["01"])["notebooks"]  # by name: runs

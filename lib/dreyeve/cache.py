@@ -28,6 +28,17 @@ from . import paths, report
 T = TypeVar("T")
 
 
+def worker_context():
+    """Start method of the project's process pools: ``spawn``.
+
+    Forking a process whose torch / OpenMP thread pools are running can leave a lock held in
+    the child, which then waits forever; spawned workers start clean (a second of imports).
+    """
+    import multiprocessing
+
+    return multiprocessing.get_context("spawn")
+
+
 def cache_root() -> Path:
     return paths.DATA_DIR / "cache"
 

@@ -3,6 +3,7 @@
 * Test runs (split ``test``: 38-74), every 5th frame starting at 15 (15, 20, ..., the last
   frame): the prediction for the 16-frame clip ending at frame ``t`` is compared with the ground
   truth of frame ``t``, the release's ``video_saliency.avi``.
+* Frames listed in ``missing_gt.txt`` (no fixation map could be computed) are not evaluated.
 * Metrics at the ground truth's resolution, predictions bilinearly resized to it
   (``Protocol.resolution`` sets a documented working resolution instead, both maps resized).
 * Figures: the test-set figure is the per-frame mean over every evaluated frame; the *acting*
@@ -20,6 +21,7 @@ under ``data/cache/evaluation/`` keyed by the dataset, the predictor, the protoc
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from typing import Protocol as TypingProtocol
@@ -124,7 +126,7 @@ def mean_training_map(dataset: data.Dataset, *, size: tuple[int, int] | None = N
     if not chosen:
         raise ValueError(f"{dataset.root}: no training runs to average")
     key = cache.make_key(dataset=dataset.identity(), size=size, step=step, runs=chosen,
-                         code=cache.code_version(baselines, data))
+                         code=cache.code_version(baselines, data, sys.modules[__name__]))
 
     def compute() -> np.ndarray:
         def stream():
@@ -139,7 +141,7 @@ def mean_training_map(dataset: data.Dataset, *, size: tuple[int, int] | None = N
     return cache.cached_array("mean_map", key, compute)
 
 
-def _frame_table(dataset: data.Dataset, number: int, frames: range) -> pd.DataFrame:
+def _frame_table(dataset: data.Dataset, number: int, frames: np.ndarray) -> pd.DataFrame:
     run = dataset.run(number)
     d = run.design
     subsequences = run.subsequences()
@@ -172,7 +174,7 @@ def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.nd
     key = cache.make_key(dataset=dataset.identity(), predictor=predictor.name,
                          version=predictor.version, protocol=asdict(protocol),
                          baseline=cache.array_digest(np.asarray(baseline_map, np.float32)),
-                         code=cache.code_version(metrics, data))
+                         code=cache.code_version(metrics, data, sys.modules[__name__]))
 
     def compute() -> pd.DataFrame:
         parts = []
@@ -188,10 +190,15 @@ def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.nd
 def _evaluate_run(dataset: data.Dataset, number: int, predictor: Predictor,
                   baseline_map: np.ndarray, protocol: Protocol) -> pd.DataFrame:
     run = dataset.run(number)
+    missing = dataset.missing_gt()
+    missing = set(missing.loc[missing["run"] == number, "frame"].tolist())
     frames = protocol.frames(run.n_frames)
-    table = _frame_table(dataset, number, frames)
+    kept = np.array([t for t in frames if t not in missing], dtype=np.int64)
+    table = _frame_table(dataset, number, kept)
     gts, preds = [], []
     for t, gt in run.saliency_frames(frames.start, frames.stop, frames.step):
+        if t in missing:
+            continue
         size = protocol.resolution or gt.shape
         gts.append(_resize_map(gt, size))
         preds.append(_resize_map(predictor.predict(run, t), size))

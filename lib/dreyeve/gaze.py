@@ -31,6 +31,7 @@ parameters and this code (:mod:`dreyeve.cache`).
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
@@ -40,7 +41,8 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from . import cache, data, fixmaps, registration, report
+from . import cache, data, fixmaps, registration, run_registration
+from .run_registration import RunRegistration, etg_index_per_garmin  # noqa: F401 (re-exported)
 
 WINDOW = 25  # frames, centred on t (thesis k = 25)
 
@@ -67,126 +69,12 @@ class GazeParams:
         return self.window // 2
 
 
-@dataclass
-class RunRegistration:
-    """Registration results of one run (all pixel coordinates are those of the run's videos).
-
-    Attributes:
-        etg_index: (N,) glasses frame used for each garmin frame.
-        H_etg2roof: (N, 3, 3) glasses -> roof homography of each garmin frame (NaN: failed).
-        etg_matches, etg_inliers: (N,) ratio-test matches and RANSAC inliers.
-        H_next: (N - 1, 3, 3) roof frame t -> roof frame t + 1 (NaN: failed).
-        next_inliers: (N - 1,) inliers of those.
-        H_back: (N, K, 3, 3) direct estimates roof frame t - i -> roof frame t for i = 1..K
-            (K = 0 when only consecutive homographies were estimated; NaN: failed or outside).
-        roof_size, etg_size: (height, width) of the videos.
-    """
-
-    run: int
-    etg_index: np.ndarray
-    H_etg2roof: np.ndarray
-    etg_matches: np.ndarray
-    etg_inliers: np.ndarray
-    H_next: np.ndarray
-    next_inliers: np.ndarray
-    roof_size: tuple[int, int]
-    etg_size: tuple[int, int]
-    H_back: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3, 3)))
-
-    @property
-    def n_frames(self) -> int:
-        return len(self.etg_index)
-
-    @property
-    def etg_ok(self) -> np.ndarray:
-        return np.isfinite(self.H_etg2roof[:, 0, 0])
-
-    def save(self, path: Path) -> None:
-        import io
-
-        buf = io.BytesIO()
-        np.savez_compressed(buf, run=self.run, etg_index=self.etg_index,
-                            H_etg2roof=self.H_etg2roof, etg_matches=self.etg_matches,
-                            etg_inliers=self.etg_inliers, H_next=self.H_next,
-                            next_inliers=self.next_inliers, roof_size=self.roof_size,
-                            etg_size=self.etg_size, H_back=self.H_back)
-        report.atomic_write_bytes(path, buf.getvalue())
-
-    @classmethod
-    def load(cls, path: Path) -> RunRegistration:
-        with np.load(path) as z:
-            return cls(run=int(z["run"]), etg_index=z["etg_index"], H_etg2roof=z["H_etg2roof"],
-                       etg_matches=z["etg_matches"], etg_inliers=z["etg_inliers"],
-                       H_next=z["H_next"], next_inliers=z["next_inliers"],
-                       roof_size=tuple(int(v) for v in z["roof_size"]),
-                       etg_size=tuple(int(v) for v in z["etg_size"]), H_back=z["H_back"])
-
-
-def etg_index_per_garmin(gaze, n_frames: int, n_etg: int) -> np.ndarray:
-    """Glasses frame of each garmin frame: the median ``frame_etg`` of its samples; frames
-    without samples by the nominal 30/25 clock, interpolated between neighbours."""
-    index = np.full(n_frames, -1, dtype=np.int64)
-    frames = gaze["frame_gar"].to_numpy()
-    etg = gaze["frame_etg"].to_numpy()
-    inside = frames < n_frames
-    order = np.argsort(frames[inside], kind="stable")
-    f_sorted, e_sorted = frames[inside][order], etg[inside][order]
-    starts = np.searchsorted(f_sorted, np.arange(n_frames))
-    stops = np.searchsorted(f_sorted, np.arange(n_frames), side="right")
-    for t in np.flatnonzero(stops > starts):
-        index[t] = int(np.median(e_sorted[starts[t]:stops[t]]))
-    missing = index < 0
-    if missing.all():
-        index = np.rint(np.arange(n_frames) * n_etg / max(n_frames, 1)).astype(np.int64)
-    elif missing.any():
-        known = np.flatnonzero(~missing)
-        index[missing] = np.rint(np.interp(np.flatnonzero(missing), known, index[known]))
-    return np.clip(index, 0, n_etg - 1)
-
-
 def register_run(run: data.Run, params: GazeParams = GazeParams(), *,
                  progress: bool = False) -> RunRegistration:
-    """Compute every homography of a run (sequential reads of both videos)."""
-    rp = params.registration
-    n = run.n_frames
-    etg_index = etg_index_per_garmin(run.gaze(), n, run.n_etg_frames)
-    nan_h = np.full((3, 3), np.nan)
-    H_etg = np.tile(nan_h, (n, 1, 1))
-    H_next = np.tile(nan_h, (max(n - 1, 0), 1, 1))
-    etg_matches = np.zeros(n, np.int32)
-    etg_inliers = np.zeros(n, np.int32)
-    next_inliers = np.zeros(max(n - 1, 0), np.int32)
-    offsets = direct_offsets(params.roof_homographies, params.half_window)
-    k = max(offsets)
-    H_back = np.full((n, k, 3, 3), np.nan)
-    recent: list[registration.Features] = []  # features of frames t-1, t-2, ... t-k
-    etg_video = run.video(data.ETG_VIDEO)
-    for t, roof in tqdm(run.garmin_frames(), total=n, desc=f"run {run.number:02d}",
-                        disable=not progress, leave=False):
-        roof_features = registration.detect(roof, rp)
-        glasses = etg_video.read(int(etg_index[t]))
-        est = registration.register(registration.detect(glasses, rp), roof_features, rp)
-        etg_matches[t], etg_inliers[t] = est.matches, est.inliers
-        if est.ok:
-            H_etg[t] = est.H
-        for i, earlier in enumerate(recent, start=1):
-            if i not in offsets:
-                continue
-            step = registration.register(earlier, roof_features, rp)
-            if i == 1:
-                next_inliers[t - 1] = step.inliers
-                if step.ok:
-                    H_next[t - 1] = step.H
-            if step.ok:
-                H_back[t, i - 1] = step.H
-        recent = [roof_features, *recent][:k]
-    roof_video = run.video(data.GARMIN_VIDEO)
-    return RunRegistration(
-        run=run.number, etg_index=etg_index, H_etg2roof=H_etg, etg_matches=etg_matches,
-        etg_inliers=etg_inliers, H_next=H_next, next_inliers=next_inliers,
-        roof_size=(roof_video.height, roof_video.width),
-        etg_size=(etg_video.height, etg_video.width), H_back=H_back,
-    )
+    """Every homography of a run the pipeline needs (see :mod:`dreyeve.run_registration`)."""
+    return run_registration.register_run(
+        run, params.registration, direct_offsets(params.roof_homographies, params.half_window),
+        progress=progress)
 
 
 def window_homographies(H_next: np.ndarray, half_window: int) -> np.ndarray:
@@ -349,17 +237,14 @@ def _input_identity(run: data.Run) -> dict[str, tuple[int, int]]:
     return out
 
 
-def _params_dict(params: GazeParams) -> dict:
-    return asdict(params)
-
-
 def registration_key(run: data.Run, params: GazeParams) -> str:
-    """Cache key of a run's registration: its input files, the parameters, the code."""
-    from . import gaze as this_module
-
+    """Cache key of a run's registration: its input files, the registration settings and the
+    direct offsets (not the map settings), and the registration code."""
     return cache.make_key(root=str(run.dataset.root), run=run.number,
-                          inputs=_input_identity(run), params=_params_dict(params),
-                          code=cache.code_version(registration, this_module))
+                          inputs=_input_identity(run),
+                          registration=asdict(params.registration),
+                          offsets=direct_offsets(params.roof_homographies, params.half_window),
+                          code=cache.code_version(registration, run_registration))
 
 
 def registration_path(run: data.Run, params: GazeParams = GazeParams()) -> Path:
@@ -404,7 +289,7 @@ def register_dataset(dataset: data.Dataset, runs: Iterable[int] | None = None,
             registration_for(dataset.run(number), params)
             bar.update()
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=cache.worker_context()) as pool:
             futures = [pool.submit(_register_worker, str(dataset.root), r, params)
                        for r in todo]
             for future in as_completed(futures):
@@ -444,13 +329,11 @@ def fixation_maps(run: data.Run, frames: Iterable[int] | None = None,
     Returns:
         float32 (N, height, width), each map normalised to max 1 (all zero: no valid gaze).
     """
-    from . import gaze as this_module
-
     reg_key = registration_key(run, params)
     video = run.video(data.GARMIN_VIDEO)
     size = tuple(size) if size is not None else (video.height, video.width)
     key = cache.make_key(registration=reg_key, size=size,
-                         code=cache.code_version(fixmaps, this_module))
+                         code=cache.code_version(fixmaps, sys.modules[__name__]))
 
     def compute() -> np.ndarray:
         points, _, reg = run_window_points(run, params)
@@ -503,7 +386,8 @@ def mean_training_map(dataset: data.Dataset, size: tuple[int, int] | None = None
     first = dataset.run(train[0]).video(data.GARMIN_VIDEO)
     size = tuple(size) if size is not None else (first.height, first.width)
     key = cache.make_key(runs=[registration_key(dataset.run(r), params) for r in train],
-                         size=size, step=step, code=cache.code_version(fixmaps, baselines))
+                         size=size, step=step,
+                         code=cache.code_version(fixmaps, baselines, sys.modules[__name__]))
 
     def compute() -> np.ndarray:
         def stream():

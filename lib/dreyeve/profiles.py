@@ -14,10 +14,13 @@ notebook runs (:data:`DATASET_KEYS`):
     tiny test fixture of :mod:`dreyeve.fixture`).
 ``synthetic_runs``, ``synthetic_frames_per_run``, ``synthetic_scale``, ``synthetic_workers``
     the synthetic world's size (``seed`` is the profile's seed).
+``skip_notebooks``
+    notebooks this profile does not run (e.g. the synthetic world's own notebook on real data).
 """
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +30,7 @@ from . import paths
 
 DATASET_KEYS: frozenset[str] = frozenset({
     "dataset_source",
+    "skip_notebooks",
     "seed",
     "synthetic_runs",
     "synthetic_frames_per_run",
@@ -103,6 +107,16 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
         The dataset root.
     """
     source = params.get("dataset_source", "external")
+    if source == "external":
+        from .data import open_dataset
+
+        try:
+            return open_dataset(dataset_root(params)).root
+        except FileNotFoundError as exc:
+            raise ProfileError(
+                f"{exc}\nThis profile reads a real DR(eye)VE download: set dataset_root in "
+                f"params/{params['profile']}.yaml or export {_env_name()}=/path/to/DREYEVE_DATA"
+            ) from exc
     root = dataset_root(params)
     if source == "fixture":
         from . import fixture
@@ -112,8 +126,7 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
     elif source == "synthetic":
         from . import synth  # heavy: imported only when a profile needs it
 
-        synth.generate(
-            root,
+        settings = dict(
             runs=_run_list(params.get("synthetic_runs", "all")),
             frames_per_run=int(params["synthetic_frames_per_run"]),
             scale=float(params["synthetic_scale"]),
@@ -121,16 +134,16 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
             workers=params.get("synthetic_workers") or None,
             progress=progress,
         )
-    else:
-        from .data import open_dataset
-
         try:
-            open_dataset(root)
-        except FileNotFoundError as exc:
-            raise ProfileError(
-                f"{exc}\nThis profile reads a real DR(eye)VE download: set dataset_root in "
-                f"params/{params['profile']}.yaml or export {_env_name()}=/path/to/DREYEVE_DATA"
-            ) from exc
+            synth.generate(root, **settings)
+        except ValueError as exc:
+            # A dataset of ours under data/ made with other settings or an older generator is a
+            # stale derived product: make it again. Anything outside data/ is the user's.
+            if not root.resolve().is_relative_to(paths.DATA_DIR.resolve()):
+                raise
+            print(f"{exc}\n-> regenerating {root}", flush=True)
+            shutil.rmtree(root)
+            synth.generate(root, **settings)
     return root
 
 

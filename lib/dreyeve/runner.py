@@ -39,6 +39,7 @@ from typing import Any
 import nbformat
 
 from . import paths, profiles, report
+from .data import DatasetError
 
 PARAMETERS_TAG = "parameters"
 
@@ -308,9 +309,12 @@ def run(profile: str, notebooks: list[str] | None = None, *,
     all_notebooks = discover_notebooks(notebooks_dir)
     if not all_notebooks:
         raise RunnerError(f"{notebooks_dir}: no notebooks NN_topic.ipynb found")
-    chosen = select_notebooks(all_notebooks, notebooks)
-    plans = plan_run(profile, chosen, all_notebooks=all_notebooks, params_dir=params_dir)
     params = profiles.load_profile(profile, params_dir)
+    chosen = select_notebooks(all_notebooks, notebooks)
+    if not notebooks:  # a notebook asked for by name runs even if the profile skips it
+        skipped = set(params.get("skip_notebooks") or [])
+        chosen = [p for p in chosen if p.stem not in skipped]
+    plans = plan_run(profile, chosen, all_notebooks=all_notebooks, params_dir=params_dir)
     if ensure_data:
         profiles.ensure_dataset(params, progress=progress)
     return execute_plan(profile, plans, reports_root=reports_root, progress=progress,
@@ -339,7 +343,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         notebooks = [n for n in (args.notebook or []) if n]
         manifest = run(args.profile, notebooks or None)
-    except (RunnerError, profiles.ProfileError, NotebookFailed, FileNotFoundError) as exc:
+    except (RunnerError, profiles.ProfileError, NotebookFailed, FileNotFoundError,
+            DatasetError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     out = paths.reports_dir(args.profile)

@@ -12,7 +12,6 @@ Errors are in pixels of the roof video (the working resolution of the dataset).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -53,8 +52,10 @@ def truth_available(dataset: data.Dataset) -> bool:
 
 
 def load_truth(dataset: data.Dataset, number: int) -> RunTruth:
-    folder = Path(dataset.root) / TRUTH_DIR / f"{number:02d}"
-    with np.load(folder / "frames.npz") as f, np.load(folder / "gaze.npz") as g:
+    from .synth import truth
+
+    f = truth.load_frames(dataset.root, number)
+    with np.load(truth.truth_dir(dataset.root, number) / "gaze.npz") as g:
         return RunTruth(frame_gar=g["frame_gar"], etg_xy=g["etg_xy"].astype(np.float64),
                         written_xy=g["written_xy"].astype(np.float64),
                         roof_xy=g["roof_xy"].astype(np.float64), world=g["world"],
@@ -212,6 +213,11 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
     design = dataset.design_table().set_index("run")
     by_landscape = design.loc[runs].groupby("landscape").head(
         max(1, -(-transfer_runs // 3))).index.tolist()[:transfer_runs]
+    if by_landscape:  # the comparison's all-pairs registrations, in parallel, cached
+        from dataclasses import replace
+
+        gaze.register_dataset(dataset, by_landscape, replace(params, roof_homographies="direct"),
+                              progress=progress)
     errors, failed, transfer, maps, drift_rows = [], [], [], [], []
     masks = {"detected": [], "annotated": []}
     for number in tqdm(runs, desc="validating", disable=not progress):

@@ -1,0 +1,143 @@
+"""Registration of a whole run: every ETG -> roof and roof -> roof homography it needs.
+
+Kept apart from :mod:`dreyeve.gaze` so that the cache key of a run's registration (the costly
+part of the pipeline) depends only on this code and :mod:`dreyeve.registration`: editing the
+projection or map code does not make anyone register the dataset again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from . import data, registration, report
+
+
+@dataclass
+class RunRegistration:
+    """Registration results of one run (all pixel coordinates are those of the run's videos).
+
+    Attributes:
+        etg_index: (N,) glasses frame used for each garmin frame.
+        H_etg2roof: (N, 3, 3) glasses -> roof homography of each garmin frame (NaN: failed).
+        etg_matches, etg_inliers: (N,) ratio-test matches and RANSAC inliers.
+        H_next: (N - 1, 3, 3) roof frame t -> roof frame t + 1 (NaN: failed).
+        next_inliers: (N - 1,) inliers of those.
+        H_back: (N, K, 3, 3) direct estimates roof frame t - i -> roof frame t for i = 1..K
+            (K = 0 when only consecutive homographies were estimated; NaN: failed or outside).
+        roof_size, etg_size: (height, width) of the videos.
+    """
+
+    run: int
+    etg_index: np.ndarray
+    H_etg2roof: np.ndarray
+    etg_matches: np.ndarray
+    etg_inliers: np.ndarray
+    H_next: np.ndarray
+    next_inliers: np.ndarray
+    roof_size: tuple[int, int]
+    etg_size: tuple[int, int]
+    H_back: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3, 3)))
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.etg_index)
+
+    @property
+    def etg_ok(self) -> np.ndarray:
+        return np.isfinite(self.H_etg2roof[:, 0, 0])
+
+    def save(self, path: Path) -> None:
+        import io
+
+        buf = io.BytesIO()
+        np.savez_compressed(buf, run=self.run, etg_index=self.etg_index,
+                            H_etg2roof=self.H_etg2roof, etg_matches=self.etg_matches,
+                            etg_inliers=self.etg_inliers, H_next=self.H_next,
+                            next_inliers=self.next_inliers, roof_size=self.roof_size,
+                            etg_size=self.etg_size, H_back=self.H_back)
+        report.atomic_write_bytes(path, buf.getvalue())
+
+    @classmethod
+    def load(cls, path: Path) -> RunRegistration:
+        with np.load(path) as z:
+            return cls(run=int(z["run"]), etg_index=z["etg_index"], H_etg2roof=z["H_etg2roof"],
+                       etg_matches=z["etg_matches"], etg_inliers=z["etg_inliers"],
+                       H_next=z["H_next"], next_inliers=z["next_inliers"],
+                       roof_size=tuple(int(v) for v in z["roof_size"]),
+                       etg_size=tuple(int(v) for v in z["etg_size"]), H_back=z["H_back"])
+
+
+def etg_index_per_garmin(gaze, n_frames: int, n_etg: int) -> np.ndarray:
+    """Glasses frame of each garmin frame: the median ``frame_etg`` of its samples; frames
+    without samples by the nominal 30/25 clock, interpolated between neighbours."""
+    index = np.full(n_frames, -1, dtype=np.int64)
+    frames = gaze["frame_gar"].to_numpy()
+    etg = gaze["frame_etg"].to_numpy()
+    inside = frames < n_frames
+    order = np.argsort(frames[inside], kind="stable")
+    f_sorted, e_sorted = frames[inside][order], etg[inside][order]
+    starts = np.searchsorted(f_sorted, np.arange(n_frames))
+    stops = np.searchsorted(f_sorted, np.arange(n_frames), side="right")
+    for t in np.flatnonzero(stops > starts):
+        index[t] = int(np.median(e_sorted[starts[t]:stops[t]]))
+    missing = index < 0
+    if missing.all():
+        index = np.rint(np.arange(n_frames) * n_etg / max(n_frames, 1)).astype(np.int64)
+    elif missing.any():
+        known = np.flatnonzero(~missing)
+        index[missing] = np.rint(np.interp(np.flatnonzero(missing), known, index[known]))
+    return np.clip(index, 0, n_etg - 1)
+
+
+def register_run(run: data.Run, rp: registration.RegistrationParams,
+                 offsets: tuple[int, ...] = (1,), *, progress: bool = False) -> RunRegistration:
+    """Compute every homography of a run (sequential reads of both videos).
+
+    Args:
+        rp: SIFT / matching / RANSAC settings.
+        offsets: frame distances i whose roof (t - i) -> roof t homographies are estimated
+            directly (1 is always needed: the consecutive chain).
+    """
+    n = run.n_frames
+    etg_index = etg_index_per_garmin(run.gaze(), n, run.n_etg_frames)
+    nan_h = np.full((3, 3), np.nan)
+    H_etg = np.tile(nan_h, (n, 1, 1))
+    H_next = np.tile(nan_h, (max(n - 1, 0), 1, 1))
+    etg_matches = np.zeros(n, np.int32)
+    etg_inliers = np.zeros(n, np.int32)
+    next_inliers = np.zeros(max(n - 1, 0), np.int32)
+    offsets = tuple(sorted(set(offsets) | {1}))
+    k = max(offsets)
+    H_back = np.full((n, k, 3, 3), np.nan)
+    recent: list[registration.Features] = []  # features of frames t-1, t-2, ... t-k
+    etg_video = run.video(data.ETG_VIDEO)
+    for t, roof in tqdm(run.garmin_frames(), total=n, desc=f"run {run.number:02d}",
+                        disable=not progress, leave=False):
+        roof_features = registration.detect(roof, rp)
+        glasses = etg_video.read(int(etg_index[t]))
+        est = registration.register(registration.detect(glasses, rp), roof_features, rp)
+        etg_matches[t], etg_inliers[t] = est.matches, est.inliers
+        if est.ok:
+            H_etg[t] = est.H
+        for i, earlier in enumerate(recent, start=1):
+            if i not in offsets:
+                continue
+            step = registration.register(earlier, roof_features, rp)
+            if i == 1:
+                next_inliers[t - 1] = step.inliers
+                if step.ok:
+                    H_next[t - 1] = step.H
+            if step.ok:
+                H_back[t, i - 1] = step.H
+        recent = [roof_features, *recent][:k]
+    roof_video = run.video(data.GARMIN_VIDEO)
+    return RunRegistration(
+        run=run.number, etg_index=etg_index, H_etg2roof=H_etg, etg_matches=etg_matches,
+        etg_inliers=etg_inliers, H_next=H_next, next_inliers=next_inliers,
+        roof_size=(roof_video.height, roof_video.width),
+        etg_size=(etg_video.height, etg_video.width), H_back=H_back,
+    )

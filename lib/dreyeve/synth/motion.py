@@ -1,0 +1,405 @@
+"""Ego motion of the synthetic car: speed and course profiles, the road it follows, GPS.
+
+Everything here is pure numpy and needs no rendering, so statistical checks are cheap.
+
+Conventions (used by the whole ``dreyeve.synth`` package):
+
+* World frame: X east, Y north, Z up, metres; ground plane Z = 0.
+* Course: degrees clockwise from North in [0, 360); the forward unit vector of course ``c`` is
+  ``(sin c, cos c, 0)`` and the right-hand unit vector is ``(cos c, -sin c, 0)``.
+* The road is a *reference line* parametrised by arc length ``s`` (m); a lateral offset ``d``
+  (m, positive to the right of the travel direction) places lanes and objects across it.
+* Time runs on the roof-camera clock: garmin frame ``f`` is at ``f / 25`` s.
+
+Trajectory labels (the rule every share in this project uses, see :func:`trajectory_labels`):
+``still`` where speed < 5 km/h (the reference's STILL rule); otherwise ``curving`` where the
+absolute course rate, smoothed by a centred 1 s moving average, exceeds 5 deg/s; otherwise
+``straight``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+
+from .. import thesis
+from .design import design_of, landscape_slot
+
+GARMIN_FPS = 25.0
+ETG_FPS = 30.0
+GAZE_HZ = 60.0
+
+#: Still rule: speed below this (km/h).
+STILL_KMH = 5.0
+#: Curving rule: |course rate| smoothed over ``CURVE_SMOOTH_S`` above this (deg/s).
+CURVE_DEG_S = 5.0
+CURVE_SMOOTH_S = 1.0
+
+#: Frames simulated beyond the last written frame, so that glasses frames and gaze samples near
+#: the end of a run can be interpolated.
+PAD_FRAMES = 50
+
+#: Thesis Table 3.5 (still, straight, curving) fractions per landscape, used as design targets.
+THESIS_TABLE_3_5 = {
+    landscape: tuple(shares[k] / 100 for k in ("still", "straight", "curving"))
+    for landscape, shares in thesis.TRAJECTORY_SHARES_PERCENT.items()
+}
+
+
+def trajectory_labels(
+    speed_kmh: np.ndarray,
+    course_deg: np.ndarray,
+    fps: float = GARMIN_FPS,
+    *,
+    still_kmh: float = STILL_KMH,
+    curve_deg_s: float = CURVE_DEG_S,
+    smooth_s: float = CURVE_SMOOTH_S,
+) -> np.ndarray:
+    """Label every frame ``'still'``, ``'straight'`` or ``'curving'``.
+
+    speed_kmh, course_deg: (N,) per-frame speed (km/h) and course (degrees from North, any
+    wrap). Works on any reader output. Rule: still = speed < ``still_kmh``; else curving =
+    |d course / dt| (deg/s, course unwrapped, centred moving average over ``smooth_s`` seconds)
+    > ``curve_deg_s``; else straight. NaNs are filled by linear interpolation first.
+    Returns (N,) array of str.
+    """
+    speed = _fill_nan(np.asarray(speed_kmh, dtype=float))
+    course = _fill_nan(np.asarray(course_deg, dtype=float))
+    n = speed.size
+    labels = np.full(n, "straight", dtype="<U8")
+    if n == 0:
+        return labels
+    unwrapped = np.rad2deg(np.unwrap(np.deg2rad(course)))
+    rate = np.gradient(unwrapped) * fps if n > 1 else np.zeros(1)
+    width = max(1, int(round(smooth_s * fps)))
+    rate = uniform_filter1d(rate, size=width, mode="nearest")
+    labels[np.abs(rate) > curve_deg_s] = "curving"
+    labels[speed < still_kmh] = "still"
+    return labels
+
+
+def trajectory_shares(labels: np.ndarray) -> dict[str, float]:
+    """Fractions of ``still``/``straight``/``curving`` in a label array."""
+    labels = np.asarray(labels)
+    n = max(1, labels.size)
+    return {k: float(np.sum(labels == k)) / n for k in ("still", "straight", "curving")}
+
+
+def _fill_nan(a: np.ndarray) -> np.ndarray:
+    bad = ~np.isfinite(a)
+    if bad.all():
+        return np.zeros_like(a)
+    if bad.any():
+        idx = np.arange(a.size)
+        a = a.copy()
+        a[bad] = np.interp(idx[bad], idx[~bad], a[~bad])
+    return a
+
+
+@dataclass(frozen=True)
+class LandscapeMotion:
+    """Speed and geometry parameters of one landscape (speeds km/h, lengths m, times s)."""
+
+    cruise_kmh: tuple[float, float]
+    cruise_sd_kmh: float
+    decel: float  # m/s^2
+    accel: float  # m/s^2
+    still_share: float  # target fraction of still frames (thesis Table 3.5)
+    still_event_frames: tuple[int, int]  # still frames of one stop, incl. the < 5 km/h ramps
+    curve_share: float
+    curve_kmh: float  # speed through a sharp bend / turn
+    curve_radius: tuple[float, float]
+    curve_angle_deg: tuple[float, float]
+    curve_event_frames: float  # measured curving frames of one event (calibrated)
+    gentle_kappa: float  # amplitude of gentle curvature (1/m)
+    gentle_length: float  # correlation length of gentle curvature (m)
+    lane_change_rate: float  # per second
+    lane_change_s: float  # duration of one lane change
+    lane_width: float
+    bump_deg: float  # camera pitch vibration amplitude
+
+
+LANDSCAPE_MOTION = {
+    "Highway": LandscapeMotion(
+        (100, 128), 4.0, 3.0, 2.0, 0.01, (60, 90), 0.01, 85.0, (200, 240), (24, 32), 110.0,
+        1 / 2500, 500.0, 1 / 14, 4.5, 3.6, 0.10,
+    ),
+    "Countryside": LandscapeMotion(
+        (55, 85), 6.0, 2.5, 2.0, 0.03, (60, 100), 0.05, 45.0, (55, 70), (32, 48), 90.0,
+        1 / 450, 150.0, 1 / 70, 4.5, 3.3, 0.18,
+    ),
+    "Downtown": LandscapeMotion(
+        (28, 45), 6.0, 2.5, 2.0, 0.25, (60, 140), 0.06, 17.0, (13, 15), (80, 95), 132.0,
+        1 / 2500, 80.0, 1 / 90, 3.0, 3.2, 0.14,
+    ),
+}
+
+
+@dataclass
+class Road:
+    """The reference line, sampled every ``ds`` metres from ``s[0]`` (may be negative)."""
+
+    s: np.ndarray  # (M,) arc length, m
+    x: np.ndarray  # (M,) east, m
+    y: np.ndarray  # (M,) north, m
+    heading: np.ndarray  # (M,) course of the line, radians clockwise from North
+    kappa: np.ndarray  # (M,) curvature, 1/m (positive: turning right)
+
+    def pose(self, s: np.ndarray, d: np.ndarray | float = 0.0):
+        """World (x, y) and heading (rad) of the point at arc length ``s``, lateral offset ``d``."""
+        s = np.asarray(s, dtype=float)
+        x = np.interp(s, self.s, self.x)
+        y = np.interp(s, self.s, self.y)
+        h = np.interp(s, self.s, self.heading)
+        d = np.asarray(d, dtype=float)
+        return x + d * np.cos(h), y - d * np.sin(h), h
+
+
+@dataclass
+class Event:
+    """A manoeuvre: ``kind`` in {'stop', 'curve', 'lane_change'}; frames on the garmin clock."""
+
+    kind: str
+    start: int
+    end: int
+    direction: int = 0  # curve: +1 right / -1 left; lane change: +1 to the right, -1 left
+
+
+@dataclass
+class Motion:
+    """Ego motion of one run, on the garmin clock (``n_frames`` + ``PAD_FRAMES`` samples).
+
+    Arrays: ``t`` (s), ``speed`` (m/s), ``s`` (m along the road), ``d`` (m, lateral offset of the
+    car from the reference line), ``course`` (deg from North in [0, 360)), ``x``/``y`` (m),
+    ``lat``/``lon`` (deg), ``pitch`` (camera pitch vibration, deg). ``n_frames`` is the number of
+    written frames; the padding serves interpolation only.
+    """
+
+    run: int
+    landscape: str
+    n_frames: int
+    t: np.ndarray
+    speed: np.ndarray
+    s: np.ndarray
+    d: np.ndarray
+    course: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    lat: np.ndarray
+    lon: np.ndarray
+    pitch: np.ndarray
+    road: Road
+    events: list[Event] = field(default_factory=list)
+
+    @property
+    def speed_kmh(self) -> np.ndarray:
+        return self.speed * 3.6
+
+    def at(self, t: np.ndarray):
+        """Interpolated (s, d, course_rad, pitch_deg) at times ``t`` (s)."""
+        t = np.asarray(t, dtype=float)
+        s = np.interp(t, self.t, self.s)
+        d = np.interp(t, self.t, self.d)
+        c = np.interp(t, self.t, np.unwrap(np.deg2rad(self.course)))
+        p = np.interp(t, self.t, self.pitch)
+        return s, d, c, p
+
+    def labels(self) -> np.ndarray:
+        """Trajectory labels of the written frames (see :func:`trajectory_labels`)."""
+        n = self.n_frames
+        return trajectory_labels(self.speed_kmh[:n], self.course[:n])
+
+
+def rng_for(seed: int, run: int, stage: str) -> np.random.Generator:
+    """Independent generator for one (seed, run, stage); never depends on other runs."""
+    key = [int(seed), int(run)] + [ord(ch) for ch in stage]
+    return np.random.default_rng(np.random.SeedSequence(key))
+
+
+def _event_count(seed: int, run: int, kind: str, expected_per_run: float) -> int:
+    """Number of events of ``kind`` in ``run``: a low-discrepancy share of the landscape's total.
+
+    Runs of one landscape (all of DESIGN, not only generated ones) split round(m * lambda) events
+    between them, so landscape shares are close to their targets without depending on which runs
+    are generated.
+    """
+    k, m = landscape_slot(run)
+    land = design_of(run).landscape
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), 7919] + [ord(c) for c in land + kind]))
+    order = rng.permutation(m)
+    u = rng.random()
+    j = int(order[k])
+    return int(np.floor((j + 1) * expected_per_run + u) - np.floor(j * expected_per_run + u))
+
+
+def _ou(rng: np.random.Generator, n: int, dt: float, tau: float, sd: float) -> np.ndarray:
+    """Ornstein-Uhlenbeck path of ``n`` samples, stationary standard deviation ``sd``."""
+    a = np.exp(-dt / tau)
+    out = np.empty(n)
+    out[0] = rng.normal(0, sd)
+    noise = rng.normal(0, sd * np.sqrt(1 - a * a), n)
+    for i in range(1, n):
+        out[i] = a * out[i - 1] + noise[i]
+    return out
+
+
+def _place(rng, n_total: int, length: int, taken: list[tuple[int, int]], margin: int) -> int | None:
+    """Random start frame for an interval of ``length`` frames not overlapping ``taken``."""
+    lo, hi = 0, n_total - length
+    if hi < lo:
+        return None
+    for _ in range(50):
+        a = int(rng.integers(lo, hi + 1))
+        if all(a + length + margin <= s or a >= e + margin for s, e in taken):
+            return a
+    return None
+
+
+def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
+    """Ego motion of ``run`` for ``n_frames`` garmin frames; deterministic in (seed, run)."""
+    des = design_of(run)
+    lm = LANDSCAPE_MOTION[des.landscape]
+    rng = rng_for(seed, run, "motion")
+    dt = 1.0 / GARMIN_FPS
+    n = n_frames + PAD_FRAMES
+    t = np.arange(n) * dt
+
+    cruise = rng.uniform(*lm.cruise_kmh) + _ou(rng, n, dt, 8.0, lm.cruise_sd_kmh)
+    cruise = np.clip(cruise, lm.cruise_kmh[0] * 0.7, lm.cruise_kmh[1] * 1.05) / 3.6
+    cap = cruise.copy()
+    events: list[Event] = []
+    taken: list[tuple[int, int]] = []
+
+    # Sharp bends / turns: speed capped at curve_kmh while on the arc.
+    curve_mean = min(lm.curve_event_frames, 0.6 * n_frames)
+    n_curve = _event_count(seed, run, "curve", lm.curve_share * n_frames / curve_mean)
+    curve_specs = []
+    v_turn = lm.curve_kmh / 3.6
+    for _ in range(n_curve):
+        radius = rng.uniform(*lm.curve_radius)
+        angle = np.deg2rad(rng.uniform(*lm.curve_angle_deg))
+        frames = int(round(angle * radius / v_turn * GARMIN_FPS))
+        frames = min(frames, int(0.6 * n_frames))
+        a = _place(rng, n_frames, frames, taken, 10)
+        if a is None:
+            continue
+        b = a + frames
+        taken.append((a - 10, b + 10))
+        direction = int(rng.choice([-1, 1]))
+        events.append(Event("curve", a, b, direction))
+        curve_specs.append((a, b, radius, direction))
+        ta, tb = a * dt, b * dt
+        cap = np.minimum(
+            cap,
+            np.where(t < ta, v_turn + lm.decel * (ta - t), np.where(t > tb, v_turn + lm.accel * (t - tb), v_turn)),
+        )
+
+    # Stops: still for D frames, i.e. the measured still frames minus the ramps below 5 km/h.
+    ramp = (STILL_KMH / 3.6) * (1 / lm.decel + 1 / lm.accel) * GARMIN_FPS
+    still_mean = float(np.mean(lm.still_event_frames))
+    still_mean = min(still_mean, 0.6 * n_frames)
+    n_stop = _event_count(seed, run, "stop", lm.still_share * n_frames / max(still_mean, 1.0))
+    for _ in range(n_stop):
+        size = min(rng.uniform(*lm.still_event_frames), 0.6 * n_frames)
+        hold = max(2, int(round(size - ramp)))
+        a = _place(rng, n_frames, hold, taken, int(ramp))
+        if a is None:
+            hold = max(2, hold // 2)
+            a = _place(rng, n_frames, hold, taken, int(ramp))
+        if a is None:
+            continue
+        b = a + hold
+        taken.append((a - int(ramp), b + int(ramp)))
+        events.append(Event("stop", a, b))
+        ta, tb = a * dt, b * dt
+        cap = np.minimum(cap, np.where(t < ta, lm.decel * (ta - t), np.where(t > tb, lm.accel * (t - tb), 0.0)))
+
+    speed = gaussian_filter1d(cap, 0.3 * GARMIN_FPS, mode="nearest")
+    speed = np.minimum(speed, cap + 0.3)
+    speed[cap <= 0.0] = 0.0
+    speed = np.maximum(speed, 0.0)
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
+
+    # Road: curvature on an arc-length grid.
+    ds = 0.5
+    s_grid = np.arange(-60.0, s[-1] + 420.0, ds)
+    v_at_s = np.interp(s_grid, s, speed, left=speed[0], right=cruise[-1])
+    gentle = gaussian_filter1d(rng.normal(0, 1, s_grid.size), lm.gentle_length / ds / 2, mode="wrap")
+    gentle = gentle / (gentle.std() + 1e-12) * lm.gentle_kappa
+    bound = np.minimum(0.7 * np.deg2rad(CURVE_DEG_S) / np.maximum(v_at_s, 0.1), 1 / 150)
+    kappa = np.clip(gentle, -bound, bound)
+    for a, b, radius, direction in curve_specs:
+        inside = (s_grid >= s[a]) & (s_grid <= s[b])
+        kappa[inside] = direction / radius
+    kappa = gaussian_filter1d(kappa, 1.5 / ds, mode="nearest")
+    heading0 = rng.uniform(0, 2 * np.pi)
+    heading = heading0 + np.concatenate([[0.0], np.cumsum(0.5 * (kappa[1:] + kappa[:-1]) * ds)])
+    heading -= np.interp(0.0, s_grid, heading) - heading0
+    rx = np.concatenate([[0.0], np.cumsum(np.sin(heading[:-1]) * ds)])
+    ry = np.concatenate([[0.0], np.cumsum(np.cos(heading[:-1]) * ds)])
+    rx -= np.interp(0.0, s_grid, rx)
+    ry -= np.interp(0.0, s_grid, ry)
+    road = Road(s_grid, rx, ry, heading, kappa)
+
+    # Lane changes (lateral offset d, smooth cosine steps).
+    d = np.zeros(n)
+    lane = 0.0
+    tt = rng.exponential(1 / lm.lane_change_rate)
+    while tt < n_frames * dt:
+        a = int(tt * GARMIN_FPS)
+        length = int(lm.lane_change_s * GARMIN_FPS)
+        clear = all(a + length + 10 <= s0 or a >= e0 + 10 for s0, e0 in taken)
+        if clear and speed[min(a, n - 1)] > 5.0:
+            if des.landscape == "Downtown":
+                target = float(rng.choice([-0.6, 0.6])) if lane == 0.0 else 0.0
+            elif lane == 0.0:
+                target = -lm.lane_width
+            else:
+                target = 0.0
+            b = min(a + length, n)
+            w = 0.5 - 0.5 * np.cos(np.pi * np.clip((np.arange(n) - a) / length, 0, 1))
+            d = np.where(np.arange(n) >= a, lane + (target - lane) * w, d)
+            events.append(Event("lane_change", a, min(b, n_frames - 1), int(np.sign(target - lane))))
+            taken.append((a, b))
+            lane = target
+        tt += rng.exponential(1 / lm.lane_change_rate) + lm.lane_change_s
+
+    _, _, road_heading = road.pose(s)
+    x, y, _ = road.pose(s, d)
+    dd = np.gradient(d, dt)
+    yaw = np.arctan2(dd, np.maximum(speed, 0.5)) * (speed > 0.3)
+    course_rad = road_heading + yaw
+    # While standing the GPS course holds its last value.
+    moving = speed > 0.3
+    if moving.any():
+        idx = np.where(moving, np.arange(n), 0)
+        np.maximum.accumulate(idx, out=idx)
+        first = int(np.argmax(moving))
+        idx[:first] = first
+        course_rad = course_rad[idx]
+    course = np.mod(np.rad2deg(course_rad), 360.0)
+
+    base = {"Downtown": (44.6471, 10.9252), "Countryside": (44.5600, 10.8500), "Highway": (44.6800, 10.9800)}
+    lat0, lon0 = base[des.landscape]
+    lat0 += rng.uniform(-0.02, 0.02)
+    lon0 += rng.uniform(-0.02, 0.02)
+    lat = lat0 + y / 111_320.0
+    lon = lon0 + x / (111_320.0 * np.cos(np.deg2rad(lat0)))
+    pitch = gaussian_filter1d(rng.normal(0, 1, n), 2.0) * lm.bump_deg * 2.5
+
+    events.sort(key=lambda e: e.start)
+    return Motion(run, des.landscape, n_frames, t, speed, s, d, course, x, y, lat, lon, pitch, road, events)
+
+
+def speed_course_text(motion: Motion) -> str:
+    """Content of ``speed_course_coord.txt`` (tab separated, no header, lat/lon every 25th row)."""
+    lines = []
+    for f in range(motion.n_frames):
+        head = f"{f}\t{motion.speed_kmh[f]:.2f}\t{motion.course[f]:.2f}"
+        if f % 25 == 0:
+            lines.append(f"{head}\t{motion.lat[f]:.7f}\t{motion.lon[f]:.7f}\n")
+        else:
+            lines.append(f"{head}\t\t\n")
+    return "".join(lines)

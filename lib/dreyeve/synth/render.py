@@ -1,0 +1,553 @@
+"""Rasteriser of the synthetic world: ground by per-pixel ray casting, boxes by textured quads.
+
+Cameras follow the OpenCV convention: camera x right, y down, z forward; ``R`` maps world to
+camera coordinates, ``C`` is the centre in world metres, ``K`` the 3x3 intrinsics in pixels of
+the image being rendered. Images are RGB uint8 (H, W, 3); label maps uint8 Cityscapes train ids
+(255 where nothing was drawn, which does not happen in practice); depth float32 metres along z.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from .world import MATERIALS, SKY, World
+
+TEX_PX_PER_M = 16.0
+NEAR = 0.15
+
+
+@dataclass
+class Camera:
+    """Pinhole camera: K (3, 3) px, R (3, 3) world->camera, C (3,) world position (m), size (W, H)."""
+
+    K: np.ndarray
+    R: np.ndarray
+    C: np.ndarray
+    size: tuple[int, int]
+
+    def project(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points (N, 3) -> pixels (N, 2) and depth z (N,) (NaN pixels where z <= NEAR)."""
+        pc = (np.asarray(pts, float) - self.C) @ self.R.T
+        z = pc[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = (pc[:, :2] / z[:, None]) * np.diag(self.K)[:2] + self.K[:2, 2]
+        uv[z <= NEAR] = np.nan
+        return uv, z
+
+
+def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
+    """K of a centred pinhole with square pixels and the given horizontal field of view."""
+    f = (width / 2) / np.tan(np.deg2rad(hfov_deg) / 2)
+    return np.array([[f, 0, width / 2 - 0.5], [0, f, height / 2 - 0.5], [0, 0, 1.0]])
+
+
+def car_rotation(course_rad: float, yaw=0.0, pitch=0.0, roll=0.0) -> np.ndarray:
+    """World->camera rotation for a camera looking along ``course`` turned by yaw (right +),
+    pitch (up +) and roll, all radians."""
+    c = course_rad + yaw
+    fwd = np.array([np.sin(c), np.cos(c), 0.0])
+    right = np.array([np.cos(c), -np.sin(c), 0.0])
+    up = np.array([0.0, 0.0, 1.0])
+    R0 = np.stack([right, -up, fwd])
+    cp, sp = np.cos(pitch), np.sin(pitch)
+    Rp = np.array([[1, 0, 0], [0, cp, sp], [0, -sp, cp]])  # pitch up: rotate about camera x
+    cr, sr = np.cos(roll), np.sin(roll)
+    Rr = np.array([[cr, sr, 0], [-sr, cr, 0], [0, 0, 1]])
+    return Rr @ Rp @ R0
+
+
+# ----------------------------------------------------------------------------------- textures
+
+
+def _value_noise(rng, size, octaves, base, persistence=0.55):
+    h, w = size
+    out = np.zeros(size, np.float32)
+    amp, total = 1.0, 0.0
+    cells = base
+    for _ in range(octaves):
+        grid = rng.random((cells + 1, cells + 1)).astype(np.float32)
+        grid[-1, :] = grid[0, :]
+        grid[:, -1] = grid[:, 0]
+        layer = cv2.resize(grid, (w + w // cells, h + h // cells), interpolation=cv2.INTER_CUBIC)[:h, :w]
+        out += amp * layer
+        total += amp
+        amp *= persistence
+        cells *= 2
+        if cells > min(h, w) // 2:
+            break
+    out /= total
+    out -= out.mean()
+    out /= out.std() + 1e-6
+    return out
+
+
+def _mirror_tile(a: np.ndarray) -> np.ndarray:
+    """Seamlessly periodic texture from a patch, by mirroring it in both axes."""
+    top = np.concatenate([a, a[:, ::-1]], 1)
+    return np.ascontiguousarray(np.concatenate([top, top[::-1]], 0))
+
+
+@lru_cache(maxsize=1)
+def textures() -> dict:
+    """Procedural textures (float32 RGB in 0..1 unless noted), made once from a fixed seed."""
+    rng = np.random.default_rng(12345)
+    tex = {}
+    tex["fine"] = _mirror_tile(_value_noise(rng, (256, 256), 6, 8))  # 512 px, period 20.48 m
+    tex["coarse"] = _mirror_tile(_value_noise(rng, (128, 128), 5, 4))  # 256 px, period 128 m
+    sky = np.clip(0.5 + 0.25 * _value_noise(rng, (256, 512), 5, 4), 0, 1)
+    tex["sky"] = np.ascontiguousarray(np.concatenate([sky, sky[:, ::-1]], 1))
+    for k in range(4):  # facades with windows
+        h, w = 640, 480
+        base = 0.8 + 0.12 * _value_noise(rng, (h, w), 6, 16)[..., None] * np.ones(3, np.float32)
+        win = np.zeros((h, w), np.float32)
+        fh, fw = int(rng.integers(40, 56)), int(rng.integers(36, 60))
+        for r0 in range(16, h - 20, fh):
+            for c0 in range(8, w - 20, fw):
+                lit = rng.random()
+                win[r0:r0 + int(fh * 0.55), c0:c0 + int(fw * 0.55)] = 1.0 if lit < 0.9 else 2.0
+        noise = 0.1 * _value_noise(rng, (h, w), 4, 8)
+        facade = base.copy()
+        glass = np.stack([0.25 + noise, 0.3 + noise, 0.38 + noise], -1)
+        facade[win == 1.0] = glass[win == 1.0]
+        facade[win == 2.0] = 0.6 * glass[win == 2.0] + 0.4
+        tex[f"facade{k}"] = np.clip(facade, 0, 1).astype(np.float32)
+        tex[f"facade{k}_emit"] = (win > 0).astype(np.float32) * (rng.random((h, w)) < 2).astype(np.float32)
+    g = _value_noise(rng, (256, 256), 6, 8)
+    tex["foliage"] = np.clip(0.75 + 0.3 * g, 0.2, 1.3)[..., None] * np.ones(3, np.float32)
+    b = _value_noise(rng, (128, 64), 4, 8)
+    tex["bark"] = np.clip(0.8 + 0.25 * b, 0, 1.3)[..., None] * np.ones(3, np.float32)
+    m = _value_noise(rng, (64, 64), 3, 4)
+    tex["pole"] = np.clip(0.9 + 0.1 * m, 0, 1)[..., None] * np.ones(3, np.float32)
+    rail = np.ones((32, 192, 3), np.float32) * 0.9
+    rail[10:22] = 1.05
+    rail[:, ::32] = 0.5
+    tex["rail"] = rail
+    car = np.ones((48, 128, 3), np.float32)
+    car[4:22, 10:118] = 0.18  # windows
+    car[38:48, 12:34] = 0.08
+    car[38:48, 94:116] = 0.08  # wheels
+    car += 0.05 * _value_noise(rng, (48, 128), 3, 4)[..., None]
+    tex["car"] = car
+    truck = np.ones((96, 256, 3), np.float32) * 0.95
+    truck[20:40, 20:200] = 0.55
+    truck[:, ::24] *= 0.8
+    truck[84:96, 20:50] = 0.08
+    truck[84:96, 200:230] = 0.08
+    truck += 0.05 * _value_noise(rng, (96, 256), 3, 4)[..., None]
+    tex["truck"] = truck
+    person = np.ones((64, 16, 3), np.float32)
+    person[0:10] = (0.85, 0.65, 0.5)
+    person[34:64] = (0.25, 0.25, 0.35)
+    tex["person"] = person
+    for k, (bg, fg) in enumerate((((1, 1, 1), (0.8, 0.1, 0.1)), ((0.1, 0.3, 0.75), (1, 1, 1)), ((1, 0.85, 0.1), (0.1, 0.1, 0.1)))):
+        sign = np.ones((32, 32, 3), np.float32) * np.array(fg, np.float32)
+        cv2.circle(sign, (16, 16), 11, bg, -1)
+        cv2.rectangle(sign, (10, 13), (22, 19), (0.05, 0.05, 0.05), -1)
+        tex[f"sign{k}"] = sign
+    big = np.ones((40, 64, 3), np.float32) * np.array((0.1, 0.45, 0.2), np.float32)
+    for r in (8, 18, 28):
+        big[r:r + 4, 6:int(rng.integers(30, 58))] = 1.0
+    tex["sign_big"] = big
+    for state in ("red", "green"):
+        lt = np.ones((48, 16, 3), np.float32) * 0.12
+        for i, col in enumerate(((1, 0.1, 0.05), (1, 0.7, 0.05), (0.1, 1, 0.3))):
+            on = (state == "red" and i == 0) or (state == "green" and i == 2)
+            cv2.circle(lt, (8, 8 + 16 * i), 5, col if on else tuple(0.25 * c for c in col), -1)
+        tex[f"light_{state}"] = lt
+    p = _value_noise(rng, (128, 128), 4, 8)
+    tex["interior"] = np.clip(0.9 + 0.15 * p, 0, 1.2)[..., None] * np.ones(3, np.float32)
+    return tex
+
+
+# ------------------------------------------------------------------------------------ lighting
+
+
+@dataclass(frozen=True)
+class Look:
+    """Photometric settings of a view: gains, sky colours, fog and lights."""
+
+    ambient: float
+    tint: tuple[float, float, float]
+    sky_top: tuple[float, float, float]
+    sky_horizon: tuple[float, float, float]
+    fog_m: float  # visibility scale (m)
+    cloud: float  # cloud texture contrast
+    night: bool
+    rain: bool
+
+
+def look_of(world: World) -> Look:
+    tod, weather = world.time_of_day, world.weather
+    amb = {"Morning": 1.0, "Evening": 0.72, "Night": 0.09}[tod]
+    tint = {"Morning": (1.0, 1.0, 1.0), "Evening": (1.08, 0.95, 0.8), "Night": (0.85, 0.9, 1.1)}[tod]
+    if weather == "Sunny":
+        top, hor, fog, cloud = (0.35, 0.55, 0.9), (0.75, 0.85, 0.95), 1200.0, 0.25
+    elif weather == "Cloudy":
+        top, hor, fog, cloud, amb = (0.6, 0.63, 0.66), (0.8, 0.8, 0.8), 700.0, 0.5, amb * 0.85
+    else:
+        top, hor, fog, cloud, amb = (0.45, 0.47, 0.5), (0.62, 0.63, 0.65), 250.0, 0.35, amb * 0.7
+    if tod == "Evening":
+        hor = (min(1, hor[0] * 1.2), hor[1] * 0.85, hor[2] * 0.6)
+    if tod == "Night":
+        top, hor = (0.01, 0.015, 0.04), (0.05, 0.05, 0.08)
+    return Look(amb, tint, top, hor, fog, cloud, tod == "Night", weather == "Rainy")
+
+
+# ----------------------------------------------------------------------------------- rendering
+
+
+class Rays:
+    """Per-pixel quantities of an image size / K, cached: camera-frame rays (H*W, 3) with z = 1,
+    their norms, and the horizontal angle of each pixel column (radians)."""
+
+    _cache: dict = {}
+
+    @classmethod
+    def get(cls, K: np.ndarray, size: tuple[int, int]):
+        key = (tuple(np.round(K.ravel(), 6)), size)
+        if key not in cls._cache:
+            w, h = size
+            u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+            d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+            d = d.reshape(-1, 3).astype(np.float32)
+            norm = np.linalg.norm(d, axis=1).astype(np.float32)
+            az = np.arctan2(d[:, 0], d[:, 2]).reshape(h, w).astype(np.float32)
+            cls._cache[key] = (d, norm, az)
+        return cls._cache[key]
+
+
+def _luts():
+    mat_color = np.zeros((1, 256, 3), np.float32)
+    mat_class = np.full(256, 255, np.uint8)
+    mat_fine = np.zeros(256, np.float32)
+    mat_coarse = np.zeros(256, np.float32)
+    for i, m in enumerate(MATERIALS):
+        mat_color[0, i] = m[2]
+        mat_class[i] = m[1]
+        mat_fine[i] = m[3]
+        mat_coarse[i] = m[4] * 0.6
+    return mat_color, mat_class, mat_fine, mat_coarse
+
+
+_MAT_COLOR, _MAT_CLASS, _MAT_FINE, _MAT_COARSE = _luts()
+
+
+def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, headlights: bool = True,
+                extra_quads: list | None = None, visible: list | None = None):
+    """Render the world at time ``t`` (s) from ``cam``.
+
+    Returns (rgb float32 (H, W, 3) linear 0..~1, labels uint8 (H, W) or None, depth float32 (H, W) m).
+    ``extra_quads``: quads drawn last, in the given order (the car interior), each a dict with
+    ``corners`` (4, 3) world (top-left, top-right, bottom-right, bottom-left), ``tex``, ``color``,
+    ``size`` (w, h) metres and optional ``cls``. ``visible``: if a list, receives one tuple
+    ``(oid, cls, x0, y0, x1, y1, distance_m)`` per drawn box of an object class (classes >= 5
+    except vegetation and terrain), boxes in image pixels.
+    """
+    w, h = cam.size
+    tex = textures()
+    look = look_of(world)
+    rays_all, norms_all, az_all = Rays.get(cam.K, cam.size)
+    Rf = cam.R.astype(np.float32)
+    C = cam.C.astype(np.float32)
+    dz_all = (rays_all @ Rf[:, 2]).reshape(h, w)
+    ground_all = dz_all < -1e-3
+    rows_ground = np.where(ground_all.any(1))[0]
+    rows_sky = np.where((~ground_all).any(1))[0]
+    img = np.empty((h, w, 3), np.float32)
+    depth = np.full((h, w), 1e4, np.float32)
+    lab = np.full((h, w), SKY, np.uint8) if labels else None
+    fog_col = np.array(look.sky_horizon, np.float32) * (0.9 if not look.night else 1.0) / max(look.ambient, 0.3)
+
+    if rows_ground.size:
+        r0 = int(rows_ground[0])  # ground occupies rows r0..h-1 (rows below the horizon)
+        sl = slice(r0 * w, h * w)
+        rays_c, az_pix = rays_all[sl], az_all[r0:]
+        hh = h - r0
+        dz = dz_all[r0:]
+        ground = ground_all[r0:]
+        tg = -C[2] / np.minimum(dz, np.float32(-1e-3))  # z-depth of the ground hit (rays have z = 1)
+        gx = C[0] + tg * (rays_c @ Rf[:, 0]).reshape(hh, w)
+        gy = C[1] + tg * (rays_c @ Rf[:, 1]).reshape(hh, w)
+        dep = np.where(ground, tg, np.float32(1e4))
+        res = world.raster_res
+        rh_, rw_ = world.raster.shape
+        mx = np.clip((gx - np.float32(world.raster_origin[0])) * np.float32(1 / res), -10, rw_ + 10)
+        my = np.clip((np.float32(world.raster_origin[1]) - gy) * np.float32(1 / res), -10, rh_ + 10)
+        mat = cv2.remap(world.raster, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                        borderValue=int(world.default_material))
+        # Texture coordinates relative to a texture period near the camera, so that they stay
+        # within OpenCV's 16-bit remap range; BORDER_WRAP does the modulo.
+        ox = np.float32(np.floor(cam.C[0] / 20.48) * 20.48)
+        oy = np.float32(np.floor(cam.C[1] / 20.48) * 20.48)
+        lx = np.clip(np.where(ground, gx - ox, 0), -1200, 1200)
+        ly = np.clip(np.where(ground, gy - oy, 0), -1200, 1200)
+        fine = cv2.remap(tex["fine"], lx * np.float32(25.0), ly * np.float32(25.0), cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_WRAP)
+        cox = np.float32(np.floor(cam.C[0] / 128.0) * 128.0) - ox
+        coy = np.float32(np.floor(cam.C[1] / 128.0) * 128.0) - oy
+        coarse = cv2.remap(tex["coarse"], (lx - cox) * np.float32(2.0), (ly - coy) * np.float32(2.0), cv2.INTER_LINEAR,
+                           borderMode=cv2.BORDER_WRAP)
+        # Fade the fine texture where a pixel covers more than its detail (footprint > ~5 cm).
+        fine_w = np.clip(1.5 - dep * np.float32(20.0 / cam.K[0, 0]), 0.0, 1.0)
+        lum = 1.0 + cv2.LUT(mat, _MAT_FINE) * fine * fine_w + cv2.LUT(mat, _MAT_COARSE) * coarse
+        np.clip(lum, 0.2, 2.0, out=lum)
+        fog_keep = np.exp(dep * np.float32(-1.0 / look.fog_m))
+        if look.night and headlights:
+            pool = 0.5 * np.exp(-dep / 18.0) * np.exp(-(az_pix / 0.45) ** 2) / max(look.ambient, 0.05)
+            lum *= 1.0 + pool.astype(np.float32)
+        part = cv2.LUT(cv2.merge([mat, mat, mat]), _MAT_COLOR) * (lum * fog_keep)[..., None]
+        part += fog_col * (1 - fog_keep)[..., None]
+        img[r0:] = part
+        depth[r0:] = dep
+        if lab is not None:
+            lab[r0:] = np.where(ground, cv2.LUT(mat, _MAT_CLASS), np.uint8(SKY))
+
+    if rows_sky.size:
+        r1 = int(rows_sky[-1]) + 1  # sky occupies rows 0..r1-1
+        rays_c, norms, az_pix = rays_all[: r1 * w], norms_all[: r1 * w], az_all[:r1]
+        dz = dz_all[:r1]
+        el = np.arcsin(np.clip(dz / norms.reshape(r1, w), -1, 1))
+        course = float(np.arctan2(cam.R[2, 0], cam.R[2, 1]))
+        g = np.clip(el / 0.6, 0, 1)
+        su = np.mod((az_pix + course) * (4096 / (2 * np.pi)), 1024).astype(np.float32)
+        sv = np.clip(el * 400, 0, 255).astype(np.float32)
+        cl = cv2.remap(tex["sky"], su, sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        cloud = (1 - look.cloud * 0.8) + look.cloud * 1.6 * cl
+        scale = (0.9 if not look.night else 2.0) / max(look.ambient, 0.3)
+        top = np.array(look.sky_top, np.float32) * scale
+        hor = np.array(look.sky_horizon, np.float32) * scale
+        sky_img = (hor + (top - hor) * g[..., None]) * cloud[..., None]
+        sky = ~ground_all[:r1]
+        np.copyto(img[:r1], sky_img, where=sky[..., None])
+
+    boxes = _merge(world.boxes, world.agent_boxes(t))
+    _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible)
+    if extra_quads:
+        for q in extra_quads:
+            pc = (q["corners"] - cam.C) @ cam.R.T
+            _draw_quad(img, lab, depth, cam, pc, tex[q["tex"]], np.array(q["color"], np.float32),
+                       q.get("cls", 255), (q["size"][0], q["size"][1]), emissive=False)
+    img *= np.array(look.tint, np.float32) * np.float32(look.ambient)
+    return img, lab, depth
+
+
+def _merge(a: dict, b: dict) -> dict:
+    out = {}
+    for k in a:
+        if k == "tex":
+            out[k] = list(a[k]) + list(b[k])
+        elif len(b[k]) == 0:
+            out[k] = a[k]
+        else:
+            out[k] = np.concatenate([a[k], b[k]])
+    return out
+
+
+# Box corners: 0..3 front face (top-left, top-right, bottom-right, bottom-left seen from the front),
+# 4..7 the same at the back. Faces as corner lists (top-left, top-right, bottom-right, bottom-left
+# as seen from outside), with their dimensions (which box sizes span u and v).
+_FACES = np.array(((0, 1, 2, 3), (5, 4, 7, 6), (4, 0, 3, 7), (1, 5, 6, 2), (4, 5, 1, 0)))
+_SUN = np.array([0.4, -0.5, 0.77])
+
+
+def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
+    n = len(boxes["x"])
+    if n == 0:
+        return
+    tex = textures()
+    rel = np.stack([boxes["x"] - cam.C[0], boxes["y"] - cam.C[1], boxes["z0"] + boxes["H"] / 2 - cam.C[2]], -1)
+    pcen = rel @ cam.R.T
+    dist = np.linalg.norm(rel, axis=1)
+    radius = 0.5 * np.sqrt(boxes["L"] ** 2 + boxes["W"] ** 2 + boxes["H"] ** 2)
+    f = cam.K[0, 0]
+    w, h = cam.size
+    zc = pcen[:, 2]
+    far = 220.0 if world.landscape == "Downtown" else 450.0
+    keep = (zc > -radius) & (dist < far) & (radius * f / np.maximum(dist, 1) > 1.5)
+    keep &= (radius > 2.0) | (dist < 150.0)
+    zpos = np.maximum(zc, 0)
+    keep &= np.abs(pcen[:, 0]) < (w / 2) / f * zpos + radius * 1.5
+    keep &= np.abs(pcen[:, 1]) < (h / 2) / cam.K[1, 1] * zpos + radius * 1.5
+    idx = np.where(keep)[0]
+    if idx.size == 0:
+        return
+    idx = idx[np.argsort(-dist[idx], kind="stable")]
+    yaw = boxes["yaw"][idx]
+    c, s_ = np.cos(yaw), np.sin(yaw)
+    fwd = np.stack([s_, c, np.zeros_like(c)], -1)
+    right = np.stack([c, -s_, np.zeros_like(c)], -1)
+    L, W, H = boxes["L"][idx, None], boxes["W"][idx, None], boxes["H"][idx, None]
+    base = np.stack([boxes["x"][idx], boxes["y"][idx], boxes["z0"][idx]], -1)
+    up = np.zeros_like(base)
+    up[:, 2] = H[:, 0]
+    fl = base + fwd * L / 2 - right * W / 2
+    fr = base + fwd * L / 2 + right * W / 2
+    bl = base - fwd * L / 2 - right * W / 2
+    br = base - fwd * L / 2 + right * W / 2
+    corners = np.stack([fl + up, fr + up, fr, fl, bl + up, br + up, br, bl], 1)  # (m, 8, 3)
+    pc = (corners - cam.C) @ cam.R.T
+    zup = np.zeros_like(fwd)
+    zup[:, 2] = 1.0
+    normals = np.stack([fwd, -fwd, -right, right, zup], 1)  # (m, 5, 3)
+    facing = np.einsum("mfk,mfk->mf", normals, corners[:, _FACES[:, 0]] - cam.C) < 0
+    shade = 0.75 + 0.25 * (normals @ _SUN)
+    shade[:, 4] = 1.05
+    dims = np.stack([np.concatenate([W, H], 1), np.concatenate([W, H], 1), np.concatenate([L, H], 1),
+                     np.concatenate([L, H], 1), np.concatenate([W, L], 1)], 1)
+    proj_r = radius[idx] * f / np.maximum(dist[idx], 1e-3)
+    in_front = (pc[:, :, 2] > NEAR).all(1)
+    uv_all = pc[:, :, :2] / np.maximum(pc[:, :, 2:3], NEAR) * (cam.K[0, 0], cam.K[1, 1]) + (cam.K[0, 2], cam.K[1, 2])
+    face_uv = uv_all[:, _FACES]  # (m, 5, 4, 2)
+    face_lo = face_uv.min(2)
+    face_hi = face_uv.max(2)
+    for j, i in enumerate(idx):
+        name = boxes["tex"][i]
+        if proj_r[j] < 6.0 and in_front[j]:
+            # Small box: one flat silhouette instead of textured faces.
+            cls = int(boxes["cls"][i])
+            if name == "light":
+                name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
+            col = _mean_color(tex[name]) * boxes["color"][i] * 0.85
+            if look.night and (name.startswith("light") or name.startswith("sign")):
+                col = col * 4.0
+            hull = cv2.convexHull(np.round(uv_all[j] * 16).astype(np.int32))
+            cv2.fillConvexPoly(img, hull, (float(col[0]), float(col[1]), float(col[2])), lineType=cv2.LINE_8, shift=4)
+            if lab is not None:
+                cv2.fillConvexPoly(lab, hull, cls, lineType=cv2.LINE_8, shift=4)
+            cv2.fillConvexPoly(depth, hull, float(zc[i]), lineType=cv2.LINE_8, shift=4)
+            if visible is not None and cls >= 5 and cls not in (8, 9):
+                lo, hi = np.clip(uv_all[j].min(0), 0, (w - 1, h - 1)), np.clip(uv_all[j].max(0), 0, (w - 1, h - 1))
+                if hi[0] > lo[0] and hi[1] > lo[1]:
+                    visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), float(dist[i])))
+            if look.night and int(boxes["cls"][i]) in (13, 14, 15) and proj_r[j] > 1.5:
+                for fi in np.where(facing[j])[0]:
+                    if fi < 2:
+                        _draw_lamps(img, cam, pc[j, _FACES[fi]], front=(fi == 0))
+            continue
+        cls = int(boxes["cls"][i])
+        if name == "light":
+            name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
+        texture = tex[name]
+        color = boxes["color"][i].astype(np.float32)
+        emit = look.night and (name.startswith("light") or name.startswith("sign"))
+        if visible is not None and cls >= 5 and cls not in (8, 9):
+            uvb = pc[j, :, :2] / np.maximum(pc[j, :, 2:3], NEAR) * (cam.K[0, 0], cam.K[1, 1]) + (cam.K[0, 2], cam.K[1, 2])
+            lo, hi = np.clip(uvb.min(0), 0, (w - 1, h - 1)), np.clip(uvb.max(0), 0, (w - 1, h - 1))
+            if hi[0] > lo[0] and hi[1] > lo[1]:
+                visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), float(dist[i])))
+        front = in_front[j]
+        for fi in np.where(facing[j])[0]:
+            if front:
+                _draw_quad(img, lab, depth, cam, pc[j, _FACES[fi]], texture, color * shade[j, fi], cls, dims[j, fi],
+                           emissive=emit, flat=(fi == 4), uv=face_uv[j, fi], lo=face_lo[j, fi], hi=face_hi[j, fi])
+            else:
+                _draw_quad(img, lab, depth, cam, pc[j, _FACES[fi]], texture, color * shade[j, fi], cls, dims[j, fi],
+                           emissive=emit, flat=(fi == 4))
+            if look.night and cls in (13, 14, 15) and fi < 2:
+                _draw_lamps(img, cam, pc[j, _FACES[fi]], front=(fi == 0))
+
+
+def _draw_lamps(img, cam, quad_c, front):
+    """Head (white) or tail (red) lamps near the lower corners of a vehicle face (camera coords)."""
+    a, b, c_, d = quad_c
+    col = (6.0, 6.0, 5.0) if front else (5.0, 0.3, 0.2)
+    for p in (d + (c_ - d) * 0.15 + (a - d) * 0.3, d + (c_ - d) * 0.85 + (a - d) * 0.3):
+        if p[2] > NEAR:
+            u = cam.K[0, 0] * p[0] / p[2] + cam.K[0, 2]
+            v = cam.K[1, 1] * p[1] / p[2] + cam.K[1, 2]
+            if -5 < u < cam.size[0] + 5 and -5 < v < cam.size[1] + 5:
+                r = max(1, int(round(cam.K[0, 0] * 0.12 / p[2])))
+                cv2.circle(img, (int(round(u)), int(round(v))), r, col, -1)
+
+
+def _clip_near(pc: np.ndarray) -> np.ndarray:
+    """Clip a polygon (N, 3) camera coords against z >= NEAR (Sutherland-Hodgman)."""
+    out = []
+    n = len(pc)
+    for i in range(n):
+        a, b = pc[i], pc[(i + 1) % n]
+        ina, inb = a[2] >= NEAR, b[2] >= NEAR
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (NEAR - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out)
+
+
+_MEANS: dict = {}
+
+
+def _mean_color(texture: np.ndarray) -> np.ndarray:
+    key = id(texture)
+    if key not in _MEANS:
+        _MEANS[key] = np.broadcast_to(texture.reshape(-1, texture.shape[-1] if texture.ndim == 3 else 1).mean(0), (3,))
+    return _MEANS[key]
+
+
+def _draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissive=False, flat=False,
+               uv=None, lo=None, hi=None):
+    """Texture-map one planar quad (camera-frame corners (4, 3): top-left, top-right,
+    bottom-right, bottom-left) into img / lab / depth, painter's order (no depth test).
+    Small or ``flat`` quads get the texture's mean colour instead of the texture. ``uv``, ``lo``,
+    ``hi``: the corners' pixels and their bounds, when the caller has them (all z >= NEAR)."""
+    z = pc[:, 2]
+    K = cam.K
+    if uv is None:
+        if max(z[0], z[1], z[2], z[3]) < NEAR:
+            return
+        poly = _clip_near(pc) if min(z[0], z[1], z[2], z[3]) < NEAR else pc
+        if len(poly) < 3:
+            return
+        uv = poly[:, :2] / poly[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
+        lo = uv.min(0)
+        hi = uv.max(0)
+    w, h = cam.size
+    x0 = max(int(lo[0]), 0)
+    y0 = max(int(lo[1]), 0)
+    x1 = min(int(hi[0]) + 2, w)
+    y1 = min(int(hi[1]) + 2, h)
+    rw, rh = x1 - x0, y1 - y0
+    if rw < 1 or rh < 1:
+        return
+    pts = np.round((uv - (x0, y0)) * 16).astype(np.int32)
+    zmean = float(z[0] + z[1] + z[2] + z[3]) * 0.25
+    gain = color * (4.0 if emissive else 1.0)
+    if lab is not None:
+        cv2.fillConvexPoly(lab[y0:y1, x0:x1], pts, int(cls), lineType=cv2.LINE_8, shift=4)
+    cv2.fillConvexPoly(depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
+    if flat or rw * rh <= 150:
+        col = _mean_color(texture) * gain
+        cv2.fillConvexPoly(img[y0:y1, x0:x1], pts, (float(col[0]), float(col[1]), float(col[2])),
+                           lineType=cv2.LINE_8, shift=4)
+        return
+    mask = np.zeros((rh, rw), np.uint8)
+    cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+    wm, hm = dims_m
+    th, tw = texture.shape[:2]
+    if th <= 64 or tw <= 64:
+        u_px, v_px = tw - 1, th - 1  # small textures (cars, signs, people) span the whole face
+    else:
+        u_px = min(tw - 1, max(2.0, wm * TEX_PX_PER_M))
+        v_px = min(th - 1, max(2.0, hm * TEX_PX_PER_M))
+    origin, U, V = pc[0], pc[1] - pc[0], pc[3] - pc[0]
+    M = K @ np.stack([U / u_px, V / v_px, origin], axis=1)
+    M[0] -= x0 * M[2]
+    M[1] -= y0 * M[2]
+    patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    if patch.ndim == 2:
+        patch = cv2.merge([patch, patch, patch])
+    patch = cv2.multiply(patch, (float(gain[0]), float(gain[1]), float(gain[2]), 0.0))
+    roi = img[y0:y1, x0:x1]
+    cv2.copyTo(patch, mask, roi)
+
+
+def to_uint8(img: np.ndarray, gain: float = 1.0, gamma: float = 1 / 2.2) -> np.ndarray:
+    """Linear float RGB -> uint8 RGB with a gamma tone curve."""
+    x = np.clip(img * np.float32(gain), 0, 1.0, dtype=np.float32)
+    x = cv2.pow(x, gamma)
+    return cv2.convertScaleAbs(x, alpha=255.0)

@@ -1,0 +1,492 @@
+"""Writing a synthetic dataset in the public-release layout (see the package docstring)."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import shutil
+import zipfile
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from .. import cache, fixmaps
+from . import rig
+from .design import DESIGN, design_of, design_text
+from .driver import n_etg_frames, simulate_gaze
+from .motion import (
+    ETG_FPS,
+    GARMIN_FPS,
+    rng_for,
+    simulate_motion,
+    speed_course_text,
+    trajectory_labels,
+)
+from .render import render_view, to_uint8
+from .world import build_world
+
+#: Version of the generator; part of every run's ``.complete`` marker.
+SYNTH_VERSION = "1.1"
+#: Oracle map sigma in full-resolution (1080p-high) roof pixels: sqrt(200) ~ 14.1 is the thesis's
+#: sigma_s^2 = 200 read literally; the original code's variance 40 at 1/5 scale is 31.6 px at
+#: 1080p. We use the original code's value, scaled with the working resolution.
+SIGMA_FULL_PX = float(np.sqrt(40.0) * 5.0)
+WINDOW = 25
+TRUTH_DIR = "_truth"
+
+
+def sigma_px(scale: float) -> float:
+    """Gaussian sigma (roof pixels of the working resolution) of the oracle fixation maps."""
+    roof, _ = rig.sizes(scale)
+    return SIGMA_FULL_PX * roof[1] / 1080.0
+
+
+def _params(run: int, frames_per_run: int, scale: float, seed: int) -> dict:
+    return {"version": SYNTH_VERSION, "run": int(run), "frames": int(frames_per_run), "scale": float(scale),
+            "seed": int(seed)}
+
+
+# ---------------------------------------------------------------------------------- file helpers
+
+
+def save_npz(path: Path, **arrays) -> None:
+    """Compressed npz with fixed zip timestamps, so equal arrays give byte-identical files."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            a = io.BytesIO()
+            np.lib.format.write_array(a, np.asanyarray(arr), allow_pickle=False)
+            zf.writestr(info, a.getvalue())
+    _write_bytes(path, buf.getvalue())
+
+
+def _write_bytes(path: Path, data: bytes) -> None:
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _write_text(path: Path, text: str) -> None:
+    _write_bytes(path, text.encode("utf-8"))
+
+
+class _Video:
+    """MJPG AVI writer of RGB frames (intra-only, so seeking is exact)."""
+
+    def __init__(self, path: Path, fps: float, size: tuple[int, int]):
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, size)
+        if not self.writer.isOpened():
+            raise RuntimeError(f"cannot open a video writer for {path}")
+
+    def write_rgb(self, rgb: np.ndarray) -> None:
+        self.writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+
+    def close(self) -> None:
+        self.writer.release()
+
+
+# ---------------------------------------------------------------------------------- one run
+
+
+def fixation_map(points: np.ndarray, size: tuple[int, int], sigma: float) -> np.ndarray | None:
+    """Oracle map (thesis Eq. 3.1): pixel-wise max of isotropic Gaussians at ``points`` (n, 2)
+    in the target frame's pixels, normalised to max 1, values < 1e-4 set to 0; rendered by the
+    pipeline's own :func:`dreyeve.fixmaps.render_maps`. ``size`` is (W, H). None if empty."""
+    if len(points) == 0:
+        return None
+    w, h = size
+    m = fixmaps.render_maps([np.asarray(points, np.float64)], (h, w), sigma=(sigma, sigma))[0]
+    return m if m.max() > 0 else None
+
+
+def _fit_homography(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares homography src -> dst (both (n, 2)) and its RMS transfer error (px)."""
+    ok = np.isfinite(src).all(1) & np.isfinite(dst).all(1)
+    if ok.sum() < 8:
+        return np.full((3, 3), np.nan), float("nan")
+    H, _ = cv2.findHomography(src[ok].astype(np.float64), dst[ok].astype(np.float64), 0)
+    if H is None:
+        return np.full((3, 3), np.nan), float("nan")
+    p = cv2.perspectiveTransform(src[ok][None].astype(np.float64), H)[0]
+    return H / H[2, 2], float(np.sqrt(np.mean(np.sum((p - dst[ok]) ** 2, 1))))
+
+
+def _grid(size, nx=16, ny=12):
+    w, h = size
+    u, v = np.meshgrid((np.arange(nx) + 0.5) * w / nx, (np.arange(ny) + 0.5) * h / ny)
+    return np.stack([u.ravel(), v.ravel()], -1)
+
+
+def _backproject(cam, uv, depth_img):
+    """World points of pixels ``uv`` (n, 2) with z-depths from a depth image (NaN where < 2 m)."""
+    ui = np.clip(uv[:, 0].astype(int), 0, cam.size[0] - 1)
+    vi = np.clip(uv[:, 1].astype(int), 0, cam.size[1] - 1)
+    z = depth_img[vi, ui].astype(float)
+    z[z < 2.0] = np.nan
+    rays = np.stack([(uv[:, 0] - cam.K[0, 2]) / cam.K[0, 0], (uv[:, 1] - cam.K[1, 2]) / cam.K[1, 1], np.ones(len(uv))], -1)
+    return (rays * z[:, None]) @ cam.R + cam.C
+
+
+def _post_roof(img, look_night, rain, rng):
+    rgb = to_uint8(img, gain=1.0 if not look_night else 2.2)
+    if rain:
+        h, w = rgb.shape[:2]
+        streaks = np.zeros((h, w), np.uint8)
+        n = int(w * h / 2500)
+        x = rng.integers(0, w, n)
+        y = rng.integers(0, h, n)
+        ln = rng.integers(max(2, h // 40), max(4, h // 15), n)
+        for xi, yi, li in zip(x, y, ln, strict=True):
+            cv2.line(streaks, (int(xi), int(yi)), (int(xi) + 1, int(yi + li)), 255, 1)
+        rgb = cv2.addWeighted(rgb, 1.0, cv2.merge([streaks] * 3), 0.12, 0)
+    return _add_noise(rgb, 1.5 if not look_night else 3.0)
+
+
+def _add_noise(rgb: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian sensor noise from OpenCV's generator (seeded per run, so deterministic)."""
+    noise = np.empty(rgb.shape, np.int16)
+    cv2.randn(noise, 0, sigma)
+    return np.clip(rgb.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+
+
+# ETG colour response: a little warmer and less saturated, its own gamma and noise.
+_ETG_COLOR = np.array([[0.92, 0.10, 0.02], [0.05, 0.88, 0.07], [0.02, 0.10, 0.80]], np.float32)
+
+
+def _post_etg(img, gain, rng):
+    x = np.clip(img @ _ETG_COLOR.T * gain, 0, 1)
+    rgb = to_uint8(x, gamma=1 / 1.9).astype(np.float32)
+    rgb = cv2.GaussianBlur(rgb, (3, 3), 0.6).astype(np.uint8)
+    return _add_noise(rgb, 3.0)
+
+
+def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: int, scale: float, seed: int) -> dict:
+    """Render and write one run into ``out_dir`` (release files) and ``truth_dir`` (truth).
+
+    Returns {'subsequences': [(start, end, type)], 'missing': [frames]} (0-based frames).
+    """
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)  # one process per core already
+    cv2.setRNGSeed(int(rng_for(seed, run, "cv2").integers(2**31 - 1)))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    truth_dir.mkdir(parents=True, exist_ok=True)
+    des = design_of(run)
+    roof_size, etg_size = rig.sizes(scale)
+    n = int(frames_per_run)
+    motion = simulate_motion(run, n, seed)
+    world = build_world(motion, seed)
+    gaze = simulate_gaze(world, seed, roof_size)
+    n_etg = n_etg_frames(n)
+    night = des.time_of_day == "Night"
+    rain = des.weather == "Rainy"
+    rng_post = rng_for(seed, run, "post")
+
+    # Roof camera.
+    roof_cams = [rig.roof_camera(motion, f / GARMIN_FPS, roof_size) for f in range(n)]
+    video = _Video(out_dir / "video_garmin.avi", GARMIN_FPS, roof_size)
+    mean_acc = np.zeros((roof_size[1], roof_size[0], 3), np.float64)
+    labels = np.zeros((n, roof_size[1], roof_size[0]), np.uint8)
+    roof_depth_grid = []
+    objects = []
+    grid_roof = _grid(roof_size)
+    for f in range(n):
+        vis: list = []
+        img, lab, depth = render_view(world, roof_cams[f], f / GARMIN_FPS, visible=vis)
+        rgb = _post_roof(img, night, rain, rng_post)
+        video.write_rgb(rgb)
+        mean_acc += rgb
+        labels[f] = lab
+        roof_depth_grid.append(_backproject(roof_cams[f], grid_roof, depth))
+        objects.extend((f,) + o for o in vis)
+    video.close()
+    cv2.imwrite(str(out_dir / "mean_frame.png"), np.round(mean_acc / max(n, 1)).astype(np.uint8)[..., ::-1])
+
+    # Glasses camera.
+    etg_cams = []
+    video = _Video(out_dir / "video_etg.avi", ETG_FPS, etg_size)
+    gain = 1.0
+    etg_of_gar = np.minimum(np.round(np.arange(n) * ETG_FPS / GARMIN_FPS).astype(int), n_etg - 1)
+    etg_points_for_gar = {}
+    grid_etg = _grid(etg_size)
+    need = set(etg_of_gar.tolist())
+    for i in range(n_etg):
+        yaw, pitch, roll = gaze.head[min(2 * i, len(gaze.head) - 1)]
+        t = i / ETG_FPS
+        cam = rig.etg_camera(motion, t, float(yaw), float(pitch), float(roll), etg_size)
+        etg_cams.append(cam)
+        img, _, depth = render_view(world, cam, t, labels=False, headlights=True, extra_quads=rig.interior_quads(motion, t))
+        # Auto exposure: drift towards a target mean brightness.
+        mean = float(np.mean(img)) + 1e-3
+        target = 0.22 if not night else 0.06
+        gain = float(np.clip(0.85 * gain + 0.15 * (target / mean), 0.5, 6.0))
+        video.write_rgb(_post_etg(img, gain, rng_post))
+        if i in need:
+            etg_points_for_gar[i] = (grid_etg, _backproject(cam, grid_etg, depth))
+    video.close()
+
+    # Gaze samples: true points -> glasses pixels (measured) and roof pixels (truth).
+    S = gaze.t.size
+    etg_xy = np.full((S, 2), np.nan)
+    meas_xy = np.full((S, 2), np.nan)
+    roof_xy = np.full((S, 2), np.nan)
+    for k in range(S):
+        P = gaze.point[k]
+        if not np.isfinite(P).all():
+            continue
+        cam = etg_cams[gaze.frame_etg[k]]
+        uv, z = cam.project(P[None])
+        etg_xy[k] = uv[0]
+        pc = (P - cam.C) @ cam.R.T
+        yaw = np.arctan2(pc[0], pc[2]) + np.deg2rad(gaze.meas_offset[k, 0])
+        pit = np.arctan2(pc[1], np.hypot(pc[0], pc[2])) - np.deg2rad(gaze.meas_offset[k, 1])
+        if pc[2] > 0:
+            meas_xy[k] = (cam.K[0, 0] * np.tan(yaw) + cam.K[0, 2], cam.K[1, 1] * np.tan(pit) / np.cos(yaw) + cam.K[1, 2])
+        uvr, _ = roof_cams[gaze.frame_gar[k]].project(P[None])
+        roof_xy[k] = uvr[0]
+    written = meas_xy.copy()
+    event = gaze.event.copy()
+    lost = gaze.lost & (event != "Blink")
+    written[lost] = np.nan
+    event[lost] = "-"
+    lines = ["frame_etg frame_gar X Y event_type code\n"]
+    for k in range(S):
+        x, y = written[k]
+        xs = "NaN" if not np.isfinite(x) else f"{x:.2f}"
+        ys = "NaN" if not np.isfinite(y) else f"{y:.2f}"
+        lines.append(f"{gaze.frame_etg[k]} {gaze.frame_gar[k]} {xs} {ys} {event[k]} {int(round(gaze.t[k] * 1e6))}\n")
+    _write_text(out_dir / "etg_samples.txt", "".join(lines))
+    _write_text(out_dir / "speed_course_coord.txt", speed_course_text(motion))
+
+    # Oracle fixation maps.
+    sig = sigma_px(scale)
+    half = WINDOW // 2
+    video = _Video(out_dir / "video_saliency.avi", GARMIN_FPS, roof_size)
+    valid = np.isfinite(gaze.point).all(1)
+    by_frame = [np.where(valid & (gaze.frame_gar == f))[0] for f in range(n)]
+    missing = []
+    gt_acc = np.zeros((roof_size[1], roof_size[0]), np.float64)
+    for f in range(n):
+        idx = np.concatenate(by_frame[max(0, f - half):min(n, f + half + 1)])
+        uv = np.zeros((0, 2))
+        if idx.size:
+            uv, _ = roof_cams[f].project(gaze.point[idx])
+            uv = uv[np.isfinite(uv).all(1)]
+        m = fixation_map(uv, roof_size, sig)
+        if m is None:
+            missing.append(f)
+            g8 = np.zeros((roof_size[1], roof_size[0]), np.uint8)
+        else:
+            g8 = np.round(m * 255).astype(np.uint8)
+        gt_acc += g8
+        video.write_rgb(cv2.merge([g8, g8, g8]))
+    video.close()
+    mean_gt = gt_acc / max(n, 1)
+    mean_gt = mean_gt / max(mean_gt.max(), 1e-9) * 255
+    cv2.imwrite(str(out_dir / "mean_gt.png"), np.round(mean_gt).astype(np.uint8))
+
+    # Truth.
+    vp = np.zeros((n, 2))
+    for f in range(n):
+        s_, d_, _, _ = motion.at(f / GARMIN_FPS)
+        x, y, _ = motion.road.pose(s_ + 150.0, d_)
+        uv, _ = roof_cams[f].project(np.array([[float(x), float(y), 0.0]]))
+        vp[f] = uv[0]
+    H_er = np.full((n, 3, 3), np.nan)
+    H_er_rms = np.full(n, np.nan)
+    H_next = np.full((n, 3, 3), np.nan)
+    H_next_rms = np.full(n, np.nan)
+    for f in range(n):
+        src, P = etg_points_for_gar[int(etg_of_gar[f])]
+        dst, _ = roof_cams[f].project(np.where(np.isfinite(P), P, 0.0))
+        dst[~np.isfinite(P).all(1)] = np.nan
+        H_er[f], H_er_rms[f] = _fit_homography(src, dst)
+        if f + 1 < n:
+            P = roof_depth_grid[f]
+            dst, _ = roof_cams[f + 1].project(np.where(np.isfinite(P), P, 0.0))
+            dst[~np.isfinite(P).all(1)] = np.nan
+            H_next[f], H_next_rms[f] = _fit_homography(grid_roof, dst)
+    ep_frames = np.full(n, "", dtype="<U1")
+    for a, b, ty in gaze.episodes:
+        ep_frames[a:b + 1] = ty
+    save_npz(
+        truth_dir / "frames.npz",
+        vp=vp.astype(np.float32), roof_K=roof_cams[0].K, etg_K=etg_cams[0].K,
+        roof_R=np.array([c.R for c in roof_cams]), roof_C=np.array([c.C for c in roof_cams]),
+        etg_R=np.array([c.R for c in etg_cams]), etg_C=np.array([c.C for c in etg_cams]),
+        etg_frame_of_gar=etg_of_gar, H_etg_to_roof=H_er, H_etg_to_roof_rms=H_er_rms,
+        H_roof_next=H_next, H_roof_next_rms=H_next_rms,
+        speed_kmh=motion.speed_kmh[:n], course_deg=motion.course[:n], s_m=motion.s[:n], d_m=motion.d[:n],
+        episode=ep_frames, trajectory=trajectory_labels(motion.speed_kmh[:n], motion.course[:n]),
+    )
+    save_npz(
+        truth_dir / "gaze.npz",
+        t=gaze.t, frame_gar=gaze.frame_gar, frame_etg=gaze.frame_etg, roof_xy=roof_xy.astype(np.float32),
+        etg_xy=etg_xy.astype(np.float32), written_xy=written.astype(np.float32), world=gaze.point,
+        event=event, target_cls=gaze.target_cls, target_oid=gaze.target_oid, episode=gaze.episode,
+        head=gaze.head.astype(np.float32),
+    )
+    save_npz(truth_dir / "labels.npz", labels=labels)
+    obj = np.array(objects, dtype=np.float64).reshape(-1, 8)
+    save_npz(truth_dir / "objects.npz", frame=obj[:, 0].astype(np.int32), oid=obj[:, 1].astype(np.int32),
+             cls=obj[:, 2].astype(np.uint8), box=obj[:, 3:7].astype(np.float32), distance_m=obj[:, 7].astype(np.float32))
+    meta = dict(
+        _params(run, n, scale, seed), design=list(des), roof_size=list(roof_size), etg_size=list(etg_size),
+        sigma_px=sig, sigma_full_px=SIGMA_FULL_PX, window=WINDOW,
+        episodes=[[int(a), int(b), t] for a, b, t in gaze.episodes],
+        events=[[e.kind, int(e.start), int(e.end), int(e.direction)] for e in motion.events],
+        missing=[int(f) for f in missing],
+    )
+    _write_text(truth_dir / "meta.json", json.dumps(meta, indent=1, sort_keys=True))
+    return {"subsequences": gaze.episodes, "missing": missing}
+
+
+# ------------------------------------------------------------------------------ whole dataset
+
+
+def _marker(root: Path, run: int) -> Path:
+    return root / f"{run:02d}" / ".complete"
+
+
+def _run_done(root: Path, run: int, params: dict) -> bool:
+    m = _marker(root, run)
+    if not m.is_file() or not (root / TRUTH_DIR / f"{run:02d}" / "meta.json").is_file():
+        return False
+    try:
+        return json.loads(m.read_text()) == params
+    except (OSError, ValueError):
+        return False
+
+
+def is_complete(root, *, runs, frames_per_run: int, scale: float, seed: int) -> bool:
+    """True when every requested run and the root files exist for exactly these parameters."""
+    root = Path(root)
+    for name in ("dr(eye)ve_design.txt", "subsequences.txt", "missing_gt.txt"):
+        if not (root / name).is_file():
+            return False
+    gen = root / TRUTH_DIR / "generation.json"
+    if not gen.is_file():
+        return False
+    return all(_run_done(root, r, _params(r, frames_per_run, scale, seed)) for r in runs)
+
+
+def _worker(args):
+    run, root, frames_per_run, scale, seed = args
+    root = Path(root)
+    tmp = root / f".tmp_{run:02d}_{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    run_tmp, truth_tmp = tmp / f"{run:02d}", tmp / "truth"
+    generate_run(run, run_tmp, truth_tmp, frames_per_run=frames_per_run, scale=scale, seed=seed)
+    (run_tmp / ".complete").write_text(json.dumps(_params(run, frames_per_run, scale, seed)))
+    final_run, final_truth = root / f"{run:02d}", root / TRUTH_DIR / f"{run:02d}"
+    for p in (final_run, final_truth):
+        if p.exists():
+            shutil.rmtree(p)
+    final_truth.parent.mkdir(parents=True, exist_ok=True)
+    os.replace(truth_tmp, final_truth)
+    os.replace(run_tmp, final_run)  # the commit point: the run folder appears complete
+    shutil.rmtree(tmp, ignore_errors=True)
+    return run
+
+
+def generate(root, *, runs: list[int], frames_per_run: int, scale: float, seed: int,
+             workers: int | None = None, progress: bool = True) -> Path:
+    """Generate (or complete) a synthetic dataset at ``root``; return the root path.
+
+    Resumable and idempotent: finished runs (``NN/.complete`` matching these parameters) are kept,
+    partial ones (``.tmp_*`` folders, missing markers) are redone. A root generated with another
+    (frames_per_run, scale, seed) or generator version raises ValueError: use a new root or
+    delete it. Runs may be added to an existing root with the same parameters.
+    """
+    root = Path(root)
+    runs = sorted({int(r) for r in runs})
+    for r in runs:
+        design_of(r)
+    root.mkdir(parents=True, exist_ok=True)
+    gen_path = root / TRUTH_DIR / "generation.json"
+    gen = {"version": SYNTH_VERSION, "frames": int(frames_per_run), "scale": float(scale), "seed": int(seed)}
+    if gen_path.is_file():
+        old = json.loads(gen_path.read_text())
+        if old != gen:
+            raise ValueError(
+                f"{root} holds a synthetic dataset generated with {old}, not {gen}; "
+                "use another root or delete this one")
+    else:
+        gen_path.parent.mkdir(parents=True, exist_ok=True)
+        _write_text(gen_path, json.dumps(gen, sort_keys=True))
+    if is_complete(root, runs=runs, frames_per_run=frames_per_run, scale=scale, seed=seed):
+        return root
+    for tmp in root.glob(".tmp_*"):
+        shutil.rmtree(tmp, ignore_errors=True)
+    todo = [r for r in runs if not _run_done(root, r, _params(r, frames_per_run, scale, seed))]
+    if todo:
+        jobs = [(r, str(root), frames_per_run, scale, seed) for r in todo]
+        n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+            bar = tqdm(total=len(todo), desc="synthetic runs", unit="run")
+        if n_workers == 1:
+            for job in jobs:
+                _worker(job)
+                if bar:
+                    bar.update(1)
+        else:
+            with ProcessPoolExecutor(max_workers=n_workers, mp_context=cache.worker_context()) as pool:
+                futures = [pool.submit(_worker, j) for j in jobs]
+                for fut in as_completed(futures):
+                    fut.result()
+                    if bar:
+                        bar.update(1)
+        if bar:
+            bar.close()
+    _write_root_files(root, frames_per_run, scale, seed)
+    return root
+
+
+def _write_root_files(root: Path, frames_per_run: int, scale: float, seed: int) -> None:
+    """design (all 74 runs), subsequences.txt and missing_gt.txt over all complete runs present."""
+    _write_text(root / "dr(eye)ve_design.txt", design_text())
+    sub, miss = [], []
+    for d in DESIGN:
+        if not _run_done(root, d.run, _params(d.run, frames_per_run, scale, seed)):
+            continue
+        meta = json.loads((root / TRUTH_DIR / f"{d.run:02d}" / "meta.json").read_text())
+        sub += [f"{d.run}\t{a + 1}\t{b + 1}\t{t}\n" for a, b, t in meta["episodes"]]
+        miss += [f"{d.run}\t{f}\n" for f in meta["missing"]]
+    _write_text(root / "subsequences.txt", "".join(sub))
+    _write_text(root / "missing_gt.txt", "".join(miss))
+
+
+def simulate_truth(run: int, frames_per_run: int, seed: int, scale: float = 0.25) -> dict:
+    """The world, ego motion and driver of one run WITHOUT rendering, with the truth projected.
+
+    Returns {'motion', 'world', 'gaze', 'roof_size', 'roof_xy' (S, 2) true gaze in roof px of
+    each sample's garmin frame, 'vp' (N, 2) vanishing point in roof px, 'labels' (N,) trajectory
+    labels}. Same draws as :func:`generate` for (seed, run), so statistics carry over.
+    """
+    roof_size, _ = rig.sizes(scale)
+    motion = simulate_motion(run, frames_per_run, seed)
+    world = build_world(motion, seed)
+    gaze = simulate_gaze(world, seed, roof_size)
+    n = frames_per_run
+    cams = [rig.roof_camera(motion, f / GARMIN_FPS, roof_size) for f in range(n)]
+    roof_xy = np.full((gaze.t.size, 2), np.nan)
+    for f in range(n):
+        idx = np.where((gaze.frame_gar == f) & np.isfinite(gaze.point).all(1))[0]
+        if idx.size:
+            roof_xy[idx], _ = cams[f].project(gaze.point[idx])
+    vp = np.zeros((n, 2))
+    for f in range(n):
+        s_, d_, _, _ = motion.at(f / GARMIN_FPS)
+        x, y, _ = motion.road.pose(s_ + 150.0, d_)
+        vp[f] = cams[f].project(np.array([[float(x), float(y), 0.0]]))[0][0]
+    return {"motion": motion, "world": world, "gaze": gaze, "roof_size": roof_size, "roof_xy": roof_xy,
+            "vp": vp, "labels": trajectory_labels(motion.speed_kmh[:n], motion.course[:n])}

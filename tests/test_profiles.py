@@ -1,0 +1,50 @@
+"""Profiles: flat files, dataset provisioning, stale generated datasets remade."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from dreyeve import data, paths, profiles
+
+
+def synthetic_params(root, seed=0):
+    return {"profile": "t", "dataset_source": "synthetic", "dataset_root": str(root),
+            "seed": seed, "synthetic_runs": [2], "synthetic_frames_per_run": 12,
+            "synthetic_scale": 0.1, "synthetic_workers": 1}
+
+
+def test_stale_generated_dataset_is_made_again(tmp_path, monkeypatch):
+    monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "data")
+    root = tmp_path / "data" / "synthetic" / "t"
+    profiles.ensure_dataset(synthetic_params(root, seed=0), progress=False)
+    assert data.open_dataset(root).run(2).n_frames == 12
+    profiles.ensure_dataset(synthetic_params(root, seed=1), progress=False)
+    generation = json.loads((root / "_truth" / "generation.json").read_text())
+    assert generation["seed"] == 1
+
+
+def test_a_users_dataset_outside_data_is_never_deleted(tmp_path, monkeypatch):
+    monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "data")
+    root = tmp_path / "elsewhere"
+    profiles.ensure_dataset(synthetic_params(root, seed=0), progress=False)
+    with pytest.raises(ValueError, match="seed"):
+        profiles.ensure_dataset(synthetic_params(root, seed=1), progress=False)
+    assert (root / "02").is_dir()
+
+
+def test_external_dataset_missing_says_how_to_point_at_it(tmp_path, monkeypatch):
+    monkeypatch.delenv(data.ROOT_ENV_VAR, raising=False)
+    params = {"profile": "paper", "dataset_source": "external", "dataset_root": ""}
+    with pytest.raises(profiles.ProfileError, match="DREYEVE_ROOT"):
+        profiles.ensure_dataset(params)
+    params["dataset_root"] = str(tmp_path / "nope")
+    with pytest.raises(profiles.ProfileError, match="nope"):
+        profiles.ensure_dataset(params)
+
+
+def test_run_lists():
+    assert profiles._run_list("all") == list(range(1, 75))
+    assert profiles._run_list("1-3,38") == [1, 2, 3, 38]
+    assert profiles._run_list([5, 6]) == [5, 6]

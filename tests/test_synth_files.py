@@ -1,0 +1,180 @@
+"""The synthetic dataset on disk: release layout read by the real reader, determinism, resume,
+oracle maps against the truth, and SIFT registration between the two views."""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from dreyeve import data, synth
+
+TINY = dict(runs=[2, 13], frames_per_run=12, scale=0.1, seed=3)
+
+
+def _digest(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("synth") / "tiny"
+    synth.generate(root, workers=1, progress=False, **TINY)
+    return root
+
+
+def test_layout_and_plain_readback(tiny):
+    assert (tiny / "dr(eye)ve_design.txt").read_text() == synth.design_text()
+    for run in TINY["runs"]:
+        names = {p.name for p in (tiny / f"{run:02d}").iterdir()}
+        assert names == {"video_garmin.avi", "video_etg.avi", "video_saliency.avi", "etg_samples.txt",
+                         "speed_course_coord.txt", "mean_frame.png", "mean_gt.png", ".complete"}
+    counts = synth.check_dataset(tiny)
+    assert counts[2] == {"frames": 12, "etg_frames": 14, "samples": 28}
+    assert synth.is_complete(tiny, **TINY)
+
+
+def test_real_reader_opens_it(tiny):
+    ds = data.open_dataset(tiny)
+    assert ds.runs == TINY["runs"]
+    run = ds.run(13)
+    assert (run.design.time_of_day, run.design.weather, run.design.landscape) == ("Night", "Rainy", "Downtown")
+    assert run.n_frames == 12 and run.n_etg_frames == 14
+    sc = run.speed_course()
+    assert len(sc) == 12 and sc["lat"].notna().sum() == 1
+    gz = run.gaze()
+    assert len(gz) == 28 and gz["frame_gar"].max() == 11 and gz["frame_etg"].max() == 13
+    roof_w, roof_h = synth.load_meta(tiny, 13)["roof_size"]
+    assert run.garmin_frame(3).shape == (roof_h, roof_w, 3)
+    assert run.saliency_frame(3).ndim == 2
+    etg_w, etg_h = synth.load_meta(tiny, 13)["etg_size"]
+    assert run.etg_frame(5).shape == (etg_h, etg_w, 3)
+    # subsequences: the reader's 0-based ranges are the truth's episodes.
+    sub = ds.subsequences()
+    for r in TINY["runs"]:
+        want = [tuple(e) for e in synth.load_meta(tiny, r)["episodes"]]
+        got = [(int(a), int(b), t) for a, b, t in sub[sub.run == r][["start", "end", "type"]].itertuples(index=False)]
+        assert got == want
+    # speed/course as written equal the truth (2 decimals).
+    fr = synth.load_frames(tiny, 13)
+    assert np.allclose(sc["speed_kmh"], fr["speed_kmh"], atol=0.006)
+
+
+def test_two_generations_are_identical(tiny, tmp_path):
+    other = tmp_path / "again"
+    synth.generate(other, workers=2, progress=False, **TINY)
+    assert _digest(other) == _digest(tiny)
+    # A run's content does not depend on the other runs generated.
+    alone = tmp_path / "alone"
+    synth.generate(alone, runs=[13], frames_per_run=12, scale=0.1, seed=3, workers=1, progress=False)
+    a, b = _digest(alone), _digest(tiny)
+    assert all(a[k] == b[k] for k in a if k.startswith("13/") or k.startswith("_truth/13/"))
+    # Another seed gives another world.
+    seed4 = tmp_path / "seed4"
+    synth.generate(seed4, runs=[13], frames_per_run=12, scale=0.1, seed=4, workers=1, progress=False)
+    assert _digest(seed4)["13/etg_samples.txt"] != b["13/etg_samples.txt"]
+
+
+def test_resume_keeps_finished_runs_and_redoes_partial_ones(tiny, tmp_path):
+    root = tmp_path / "resume"
+    shutil.copytree(tiny, root)
+    before = _digest(root)
+    kept = (root / "02" / "video_garmin.avi").stat()
+    # Simulate an interruption: run 13 lost its marker and a worker's temp folder was left over.
+    (root / "13" / ".complete").unlink()
+    (root / "13" / "video_etg.avi").write_bytes(b"half")
+    (root / ".tmp_13_999").mkdir()
+    (root / ".tmp_13_999" / "junk").write_text("x")
+    assert not synth.is_complete(root, **TINY)
+    synth.generate(root, workers=1, progress=False, **TINY)
+    assert _digest(root) == before
+    assert not (root / ".tmp_13_999").exists()
+    now = (root / "02" / "video_garmin.avi").stat()
+    assert (now.st_ino, now.st_mtime_ns) == (kept.st_ino, kept.st_mtime_ns)
+    # A second call with the same arguments does nothing.
+    t0 = time.perf_counter()
+    synth.generate(root, workers=1, progress=False, **TINY)
+    assert time.perf_counter() - t0 < 1.0
+    # Other parameters for an existing root are refused.
+    with pytest.raises(ValueError, match="another root"):
+        synth.generate(root, runs=[2], frames_per_run=13, scale=0.1, seed=3, progress=False)
+
+
+def test_oracle_maps_come_from_the_true_gaze(tiny):
+    run = data.open_dataset(tiny).run(2)
+    fr = synth.load_frames(tiny, 2)
+    meta = synth.load_meta(tiny, 2)
+    with np.load(tiny / "_truth" / "02" / "gaze.npz") as z:
+        world, frame_gar = z["world"], z["frame_gar"]
+    w, h = meta["roof_size"]
+    valid = np.isfinite(world).all(1)
+    for t in (0, 6, 11):
+        sel = valid & (np.abs(frame_gar - t) <= 12)
+        pc = (world[sel] - fr["roof_C"][t]) @ fr["roof_R"][t].T
+        uv = pc[:, :2] / pc[:, 2:3] * np.diag(fr["roof_K"])[:2] + fr["roof_K"][:2, 2]
+        want = synth.fixation_map(uv[pc[:, 2] > 0.15], (w, h), meta["sigma_px"])
+        got = run.saliency_frame(t).astype(float) / 255
+        assert got.max() > 0.9
+        assert np.abs(got - want).mean() < 0.02
+    # The true roof gaze of a sample lies where its world point projects in its own frame.
+    with np.load(tiny / "_truth" / "02" / "gaze.npz") as z:
+        k = int(np.where(valid)[0][5])
+        f = int(z["frame_gar"][k])
+        pc = (world[k] - fr["roof_C"][f]) @ fr["roof_R"][f].T
+        uv = pc[:2] / pc[2] * np.diag(fr["roof_K"])[:2] + fr["roof_K"][:2, 2]
+        assert np.allclose(uv, z["roof_xy"][k], atol=0.01)
+
+
+def test_written_gaze_is_the_measured_glasses_gaze(tiny):
+    gz = data.open_dataset(tiny).run(2).gaze()
+    with np.load(tiny / "_truth" / "02" / "gaze.npz") as z:
+        true_xy, event = z["etg_xy"], z["event"]
+    blink = event == "Blink"
+    assert gz["x"][blink].isna().all()
+    ok = gz["x"].notna().to_numpy() & np.isfinite(true_xy[:, 0])
+    err = np.hypot(gz["x"][ok] - true_xy[ok, 0], gz["y"][ok] - true_xy[ok, 1])
+    # Measurement noise is small outside error episodes (0.25 deg ~ 0.4 px at this scale).
+    assert np.median(err) < 2.0
+
+
+def test_sift_registers_glasses_to_roof(tmp_path):
+    root = tmp_path / "sift"
+    synth.generate(root, runs=[2], frames_per_run=8, scale=0.25, seed=0, workers=1, progress=False)
+    run = data.open_dataset(root).run(2)
+    fr = synth.load_frames(root, 2)
+    sift = cv2.SIFT_create()
+    ok = 0
+    for t in (2, 6):
+        roof = cv2.cvtColor(run.garmin_frame(t), cv2.COLOR_RGB2GRAY)
+        etg = cv2.cvtColor(run.etg_frame(int(fr["etg_frame_of_gar"][t])), cv2.COLOR_RGB2GRAY)
+        k1, d1 = sift.detectAndCompute(etg, None)
+        k2, d2 = sift.detectAndCompute(roof, None)
+        good = [m for m, n in cv2.BFMatcher().knnMatch(d1, d2, k=2) if m.distance < 0.7 * n.distance]
+        if len(good) < 12:
+            continue
+        src = np.float32([k1[m.queryIdx].pt for m in good])
+        dst = np.float32([k2[m.trainIdx].pt for m in good])
+        H, inl = cv2.findHomography(src, dst, cv2.RANSAC, 3.0)
+        if H is None or inl.sum() < 10:
+            continue
+        probe = np.float32([[[80, 60], [160, 60], [120, 90]]])
+        err = np.linalg.norm(cv2.perspectiveTransform(probe, H) - cv2.perspectiveTransform(probe, fr["H_etg_to_roof"][t]), axis=2)
+        assert err.mean() < 25.0  # px at 480x270; the views are not related by a true homography
+        ok += 1
+    assert ok == 2
+
+
+def test_cli(tmp_path, capsys):
+    from dreyeve.synth.__main__ import main
+
+    main(["--root", str(tmp_path / "cli"), "--runs", "2", "--frames", "6", "--scale", "0.1", "--seed", "0",
+          "--workers", "1", "--no-progress"])
+    assert "done" in capsys.readouterr().out
+    assert synth.is_complete(tmp_path / "cli", runs=[2], frames_per_run=6, scale=0.1, seed=0)
+    assert not synth.is_complete(tmp_path / "cli", runs=[2, 3], frames_per_run=6, scale=0.1, seed=0)

@@ -1,0 +1,149 @@
+"""The synthetic world's models without rendering: design table, trajectory rule and Table 3.5
+shares, the driver's attention statistics, the annotated share, the oracle map settings."""
+
+from __future__ import annotations
+
+import collections
+
+import numpy as np
+import pytest
+
+from dreyeve import synth
+from dreyeve.synth.driver import driver_params, schedule_episodes
+from dreyeve.synth.writer import simulate_truth
+
+FRAMES = 300  # the default profile's run length
+
+
+def test_design_is_the_thesis_table():
+    d = synth.DESIGN
+    assert len(d) == 74 and [r.run for r in d] == list(range(1, 75))
+    assert tuple(d[0]) == (1, "Evening", "Sunny", "Countryside", "D8", "training_set")
+    assert tuple(d[37]) == (38, "Night", "Sunny", "Downtown", "D8", "test_set")
+    assert tuple(d[73]) == (74, "Morning", "Rainy", "Downtown", "D4", "test_set")
+    assert sum(r.split == "training_set" for r in d) == 37
+    counts = collections.Counter(r.landscape for r in d)
+    assert counts == {"Downtown": 27, "Countryside": 25, "Highway": 22}
+    lines = synth.design_text().splitlines()
+    assert lines[1] == "02\tMorning\tCloudy\tHighway\tD2\ttraining_set"
+
+
+def test_trajectory_rule():
+    n = 100
+    still = synth.trajectory_labels(np.zeros(n), np.full(n, 10.0))
+    assert (still == "still").all()
+    straight = synth.trajectory_labels(np.full(n, 50.0), np.full(n, 359.0))
+    assert (straight == "straight").all()
+    # Crossing North (359 -> 1 deg) slowly is not a curve.
+    wrap = synth.trajectory_labels(np.full(n, 50.0), np.mod(358.0 + 0.04 * np.arange(n), 360))
+    assert (wrap == "straight").all()
+    # 10 deg/s at 25 fps is curving; 3 deg/s is not.
+    fast = synth.trajectory_labels(np.full(n, 30.0), np.mod(10.0 * np.arange(n) / 25, 360))
+    slow = synth.trajectory_labels(np.full(n, 30.0), np.mod(3.0 * np.arange(n) / 25, 360))
+    assert (fast[5:-5] == "curving").all() and (slow == "straight").all()
+    # Speed below 5 km/h wins over the course.
+    mixed = synth.trajectory_labels(np.r_[np.full(50, 3.0), np.full(50, 40.0)], np.zeros(n))
+    assert (mixed[:50] == "still").all() and (mixed[50:] == "straight").all()
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_table_3_5_shares_within_5_points(seed):
+    labels = collections.defaultdict(list)
+    for d in synth.DESIGN:
+        labels[d.landscape].append(synth.simulate_motion(d.run, FRAMES, seed).labels())
+    for land, target in synth.THESIS_TABLE_3_5.items():
+        shares = synth.trajectory_shares(np.concatenate(labels[land]))
+        got = (shares["still"], shares["straight"], shares["curving"])
+        assert np.all(np.abs(np.array(got) - target) <= 0.05), (land, got, target)
+    # Highway is nearly always straight, downtown stops often: the landscapes differ as in the thesis.
+    hw = synth.trajectory_shares(np.concatenate(labels["Highway"]))
+    dt = synth.trajectory_shares(np.concatenate(labels["Downtown"]))
+    assert hw["straight"] > 0.95 and dt["still"] > 0.15
+
+
+def test_motion_is_consistent_and_independent_of_other_runs():
+    m = synth.simulate_motion(4, 200, 0)
+    again = synth.simulate_motion(4, 200, 0)
+    assert np.array_equal(m.speed, again.speed) and np.array_equal(m.course, again.course)
+    assert not np.array_equal(m.speed, synth.simulate_motion(4, 200, 1).speed)
+    # Positions integrate the speed: step lengths equal speed * dt.
+    step = np.hypot(np.diff(m.x), np.diff(m.y))
+    mid = 0.5 * (m.speed[1:] + m.speed[:-1]) / 25
+    assert np.allclose(step, mid, atol=0.05)
+    # GPS follows the positions (north = +y).
+    assert np.allclose((m.lat - m.lat[0]) * 111_320, m.y - m.y[0], atol=0.5)
+
+
+@pytest.fixture(scope="module")
+def truth_sample():
+    """Gaze truth of every run (no rendering), pooled: roof gaze, VP offset, speed, labels."""
+    xy, off, speed, lab, land, ep = [], [], [], [], [], []
+    for d in synth.DESIGN:
+        r = simulate_truth(d.run, FRAMES, 0)
+        g = r["gaze"]
+        xy.append(r["roof_xy"])
+        off.append(r["roof_xy"] - r["vp"][g.frame_gar])
+        speed.append(r["motion"].speed_kmh[g.frame_gar])
+        lab.append(r["labels"][g.frame_gar])
+        land += [d.landscape] * g.t.size
+        ep.append(g.episode)
+    return dict(xy=np.concatenate(xy), off=np.concatenate(off), speed=np.concatenate(speed),
+                lab=np.concatenate(lab), land=np.array(land), episode=np.concatenate(ep), size=r["roof_size"])
+
+
+def test_true_gaze_near_vanishing_point_on_straight_roads(truth_sample):
+    t = truth_sample
+    w, h = t["size"]
+    ok = np.isfinite(t["off"]).all(1) & (t["lab"] == "straight")
+    for land in ("Countryside", "Downtown", "Highway"):
+        sel = ok & (t["land"] == land)
+        mean = t["off"][sel].mean(0)
+        assert abs(mean[0]) < 0.08 * w and abs(mean[1]) < 0.08 * h, (land, mean)
+        med = np.median(t["off"][sel], 0)
+        assert abs(med[0]) < 0.03 * w and abs(med[1]) < 0.03 * h, (land, med)
+
+
+def test_gaze_spread_shrinks_with_speed(truth_sample):
+    t = truth_sample
+    ok = np.isfinite(t["xy"]).all(1)
+    edges = [0, 10, 30, 50, 70, 90, 300]
+    dets = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        sel = ok & (t["speed"] >= lo) & (t["speed"] < hi)
+        assert sel.sum() > 1000
+        dets.append(np.linalg.det(np.cov(t["xy"][sel].T)))
+    steps = np.diff(dets) < 0
+    # Longest run of consecutive decreasing bins: at least four bins (three steps), here all.
+    assert steps.all(), dets
+
+
+def test_about_20_percent_annotated(truth_sample):
+    ep = truth_sample["episode"]
+    share = np.mean(ep != "")
+    assert 0.15 <= share <= 0.25, share
+    for kind in "kiue":
+        assert np.mean(ep == kind) > 0.01, kind
+
+
+def test_drivers_differ_and_episodes_follow_events():
+    params = [driver_params(f"D{i}", 0) for i in range(1, 9)]
+    assert len({round(p.bias_yaw, 6) for p in params}) == 8
+    m = synth.simulate_motion(2, FRAMES, 0)  # highway: lane changes
+    ep = schedule_episodes(m, params[1], 0)
+    for e in m.events:
+        if e.kind == "lane_change" and e.start > 40:
+            # anticipation ('k') ends at the manoeuvre's middle at the latest; it is annotated or
+            # the annotated budget was spent.
+            assert ep[e.start - 1] in ("k", "") or np.mean(ep != "") > 0.09
+
+
+def test_fixation_map_settings():
+    assert synth.sigma_px(1.0) == pytest.approx(31.62, abs=0.01)
+    assert synth.sigma_px(0.25) == pytest.approx(31.62 * 270 / 1080, abs=0.01)
+    sig = 8.0
+    m = synth.fixation_map(np.array([[40.0, 30.0], [70.0, 30.0]]), (100, 60), sig)
+    assert m.max() == 1.0 and m[30, 40] == pytest.approx(1.0, abs=1e-6)
+    assert m[30, 48] == pytest.approx(np.exp(-0.5), abs=1e-3)  # one sigma away
+    assert m[30, 55] == pytest.approx(np.exp(-15**2 / (2 * sig**2)), abs=1e-3)  # max, not sum
+    assert (m[m > 0] >= 1e-4).all() and m[0, 99] == 0.0
+    assert synth.fixation_map(np.zeros((0, 2)), (100, 60), sig) is None
