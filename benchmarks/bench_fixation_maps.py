@@ -109,6 +109,15 @@ def bench_registration(dataset_root: str | None, n_frames: int) -> None:
     elapsed = time.perf_counter() - start
     print(f"registration on {where}: {len(pairs) / elapsed:.2f} garmin frames/s "
           f"(ETG->roof and roof->roof per frame; {ok}/{len(pairs)} ETG frames registered)")
+    if dataset_root:
+        for mode in ("composed", "binary", "direct"):
+            params = gaze.GazeParams(roof_homographies=mode,
+                                     registration=registration.RegistrationParams(equalise=True))
+            start = time.perf_counter()
+            reg = gaze.register_run(run, params)
+            elapsed = time.perf_counter() - start
+            print(f"  whole run {run.number:02d} ({reg.n_frames} frames, CLAHE, roof mode "
+                  f"{mode!r}): {reg.n_frames / elapsed:.2f} garmin frames/s in one process")
 
 
 def main() -> None:

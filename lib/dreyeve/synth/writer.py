@@ -14,7 +14,7 @@ import cv2
 import numpy as np
 import torch
 
-from .. import cache, fixmaps
+from .. import cache, fixmaps, report
 from . import rig
 from .design import DESIGN, design_of, design_text
 from .driver import n_etg_frames, simulate_gaze
@@ -67,14 +67,11 @@ def save_npz(path: Path, **arrays) -> None:
 
 
 def _write_bytes(path: Path, data: bytes) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    report.atomic_write_bytes(path, data)
 
 
 def _write_text(path: Path, text: str) -> None:
-    _write_bytes(path, text.encode("utf-8"))
+    report.atomic_write_text(path, text)
 
 
 class _Video:
