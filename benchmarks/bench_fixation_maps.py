@@ -84,7 +84,7 @@ def bench_registration(dataset_root: str | None, n_frames: int) -> None:
         from dreyeve import data, gaze
 
         run = data.open_dataset(dataset_root).run(data.open_dataset(dataset_root).runs[0])
-        index = gaze.etg_index_per_garmin(run.gaze(), run.n_frames, run.n_etg_frames)
+        index = run.etg_indices()
         pairs = [(run.etg_frame(int(index[t])), run.garmin_frame(t))
                  for t in range(min(n_frames, run.n_frames))]
         where = f"run {run.number:02d} of {dataset_root}"

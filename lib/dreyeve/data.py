@@ -76,6 +76,12 @@ SPLITS = {"training_set": "train", "test_set": "test"}
 #: Sub-sequence types: acting, inattentive, attentive-but-uninteresting, error.
 SUBSEQUENCE_TYPES = ("k", "i", "u", "e")
 GAZE_EVENTS = ("Fixation", "Saccade", "Blink", "-")
+#: The 19 Cityscapes classes in train-id order (segmentation labels, shared reference sec. 5).
+CITYSCAPES_CLASSES = (
+    "road", "sidewalk", "building", "wall", "fence", "pole", "traffic light", "traffic sign",
+    "vegetation", "terrain", "sky", "person", "rider", "car", "truck", "bus", "train",
+    "motorcycle", "bicycle",
+)
 
 #: Environment variable naming the dataset root when no ``dataset_root`` is given.
 ROOT_ENV_VAR = "DREYEVE_ROOT"
@@ -379,6 +385,28 @@ def read_gaze(path: str | os.PathLike[str]) -> pd.DataFrame:
     })
 
 
+def etg_index_per_garmin(gaze, n_frames: int, n_etg: int) -> np.ndarray:
+    """Glasses frame of each garmin frame: the median ``frame_etg`` of its samples; frames
+    without samples by the nominal 30/25 clock, interpolated between neighbours."""
+    index = np.full(n_frames, -1, dtype=np.int64)
+    frames = gaze["frame_gar"].to_numpy()
+    etg = gaze["frame_etg"].to_numpy()
+    inside = frames < n_frames
+    order = np.argsort(frames[inside], kind="stable")
+    f_sorted, e_sorted = frames[inside][order], etg[inside][order]
+    starts = np.searchsorted(f_sorted, np.arange(n_frames))
+    stops = np.searchsorted(f_sorted, np.arange(n_frames), side="right")
+    for t in np.flatnonzero(stops > starts):
+        index[t] = int(np.median(e_sorted[starts[t]:stops[t]]))
+    missing = index < 0
+    if missing.all():
+        index = np.rint(np.arange(n_frames) * n_etg / max(n_frames, 1)).astype(np.int64)
+    elif missing.any():
+        known = np.flatnonzero(~missing)
+        index[missing] = np.rint(np.interp(np.flatnonzero(missing), known, index[known]))
+    return np.clip(index, 0, n_etg - 1)
+
+
 # --------------------------------------------------------------------------------------------
 # videos
 
@@ -595,17 +623,13 @@ class Run:
         """Sequential ``(index, map)`` over a range of released fixation maps."""
         return self.video(SALIENCY_VIDEO).iter_frames(start, stop, step, size)
 
-    def etg_index_for_garmin(self, i: int) -> int:
-        """Glasses frame matching garmin frame ``i``: the median ``frame_etg`` of its samples.
+    def etg_indices(self) -> np.ndarray:
+        """(n_frames,) glasses frame of every garmin frame (:func:`etg_index_per_garmin`)."""
+        return etg_index_per_garmin(self.gaze(), self.n_frames, self.n_etg_frames)
 
-        Falls back on the nominal frame-rate ratio when the frame has no gaze sample.
-        """
-        gaze = self.gaze()
-        rows = gaze["frame_etg"].to_numpy()[gaze["frame_gar"].to_numpy() == i]
-        if rows.size:
-            return int(np.median(rows))
-        ratio = self.n_etg_frames / max(self.n_frames, 1)
-        return min(int(round(i * ratio)), self.n_etg_frames - 1)
+    def etg_index_for_garmin(self, i: int) -> int:
+        """Glasses frame matching garmin frame ``i`` (:func:`etg_index_per_garmin`)."""
+        return int(self.etg_indices()[i])
 
     def close(self) -> None:
         for video in self._videos.values():

@@ -31,12 +31,12 @@ import numpy as np
 import pandas as pd
 from tqdm.auto import tqdm
 
-from . import baselines, cache, data, metrics
+from . import baselines, cache, data, drifts, metrics
 
 #: Columns of the per-frame table that hold metric values.
 METRIC_COLUMNS = ("cc", "kld", "ig", "kld_double_eps", "ig_weighted", "nss", "sim")
 #: CC(GT, run mean) below which a frame belongs to the drift subset (thesis Table 3.6).
-DRIFT_CC_THRESHOLD = 0.3
+DRIFT_CC_THRESHOLD = drifts.DRIFT_CC_THRESHOLD
 
 
 @dataclass(frozen=True)
@@ -363,3 +363,15 @@ def beside_reference(ours: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFram
             parts[column] = ours[column]
         parts[f"{column}_thesis"] = reference[column]
     return pd.DataFrame(parts).reindex(ours.index)
+
+
+def kld_comparison(per_frame: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """The original (float32 eps) and the double-eps KLD on the same predictions, per predictor:
+    their means, the mean difference and the largest per-frame difference (nats)."""
+    rows = {}
+    for name, table in per_frame.items():
+        diff = table["kld"] - table["kld_double_eps"]
+        rows[name] = {"kld_original": table["kld"].mean(),
+                      "kld_double_eps": table["kld_double_eps"].mean(),
+                      "mean_difference": diff.mean(), "max_abs_difference": diff.abs().max()}
+    return pd.DataFrame(rows).T

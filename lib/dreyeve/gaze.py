@@ -42,7 +42,8 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from . import cache, data, fixmaps, registration, run_registration
-from .run_registration import RunRegistration, etg_index_per_garmin  # noqa: F401 (re-exported)
+from .data import etg_index_per_garmin  # noqa: F401 (re-exported)
+from .run_registration import RunRegistration
 
 WINDOW = 25  # frames, centred on t (thesis k = 25)
 
@@ -239,12 +240,12 @@ def _input_identity(run: data.Run) -> dict[str, tuple[int, int]]:
 
 def registration_key(run: data.Run, params: GazeParams) -> str:
     """Cache key of a run's registration: its input files, the registration settings and the
-    direct offsets (not the map settings), and the registration code."""
+    direct offsets (not the map settings), and the code that reads and registers them."""
     return cache.make_key(root=str(run.dataset.root), run=run.number,
                           inputs=_input_identity(run),
                           registration=asdict(params.registration),
                           offsets=direct_offsets(params.roof_homographies, params.half_window),
-                          code=cache.code_version(registration, run_registration))
+                          code=cache.code_version(data, registration, run_registration))
 
 
 def registration_path(run: data.Run, params: GazeParams = GazeParams()) -> Path:

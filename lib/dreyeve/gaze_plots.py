@@ -15,8 +15,7 @@ def keypoint_matches(run: data.Run, t: int, params: gaze.GazeParams = gaze.GazeP
     import matplotlib.pyplot as plt
 
     rp = params.registration
-    index = gaze.etg_index_per_garmin(run.gaze(), run.n_frames, run.n_etg_frames)
-    glasses, roof = run.etg_frame(int(index[t])), run.garmin_frame(t)
+    glasses, roof = run.etg_frame(run.etg_index_for_garmin(t)), run.garmin_frame(t)
     src, dst = registration.match(registration.detect(glasses, rp),
                                   registration.detect(roof, rp), rp.ratio)
     est = registration.estimate(src, dst, rp)

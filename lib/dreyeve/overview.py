@@ -215,3 +215,22 @@ def plot_run_statistics(stats: pd.DataFrame):
         ax.set_xlabel("run")
     fig.tight_layout()
     return fig
+
+
+def annotated_shares(dataset: data.Dataset) -> pd.DataFrame:
+    """Share of garmin frames of the runs present inside annotated sub-sequences, per type
+    (k, i, u, e) and in total; overlapping sub-sequences count a frame once (the later row's
+    type wins). Columns ``frames``, ``share``, indexed by ``type``."""
+    sub = dataset.subsequences()
+    runs = dataset.runs
+    total = sum(dataset.run(r).n_frames for r in runs)
+    marks = {r: np.full(dataset.run(r).n_frames, "", dtype="<U1") for r in runs}
+    for row in sub.itertuples(index=False):
+        if row.run in marks:
+            marks[row.run][int(row.start):int(row.end) + 1] = row.type
+    allm = np.concatenate([marks[r] for r in runs]) if runs else np.zeros(0, "<U1")
+    rows = [{"type": t, "frames": int(np.sum(allm == t)), "share": float(np.mean(allm == t)) if total else np.nan}
+            for t in ("k", "i", "u", "e")]
+    rows.append({"type": "total", "frames": int(np.sum(allm != "")),
+                 "share": float(np.mean(allm != "")) if total else np.nan})
+    return pd.DataFrame(rows).set_index("type")

@@ -27,6 +27,7 @@ from typing import Any
 import yaml
 
 from . import paths
+from .data import ROOT_ENV_VAR
 
 DATASET_KEYS: frozenset[str] = frozenset({
     "dataset_source",
@@ -115,7 +116,7 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
         except FileNotFoundError as exc:
             raise ProfileError(
                 f"{exc}\nThis profile reads a real DR(eye)VE download: set dataset_root in "
-                f"params/{params['profile']}.yaml or export {_env_name()}=/path/to/DREYEVE_DATA"
+                f"params/{params['profile']}.yaml or export {ROOT_ENV_VAR}=/path/to/DREYEVE_DATA"
             ) from exc
     root = dataset_root(params)
     if source == "fixture":
@@ -145,12 +146,6 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
             shutil.rmtree(root)
             synth.generate(root, **settings)
     return root
-
-
-def _env_name() -> str:
-    from .data import ROOT_ENV_VAR
-
-    return ROOT_ENV_VAR
 
 
 def _run_list(value: Any) -> list[int]:

@@ -71,28 +71,6 @@ class RunRegistration:
                        etg_size=tuple(int(v) for v in z["etg_size"]), H_back=z["H_back"])
 
 
-def etg_index_per_garmin(gaze, n_frames: int, n_etg: int) -> np.ndarray:
-    """Glasses frame of each garmin frame: the median ``frame_etg`` of its samples; frames
-    without samples by the nominal 30/25 clock, interpolated between neighbours."""
-    index = np.full(n_frames, -1, dtype=np.int64)
-    frames = gaze["frame_gar"].to_numpy()
-    etg = gaze["frame_etg"].to_numpy()
-    inside = frames < n_frames
-    order = np.argsort(frames[inside], kind="stable")
-    f_sorted, e_sorted = frames[inside][order], etg[inside][order]
-    starts = np.searchsorted(f_sorted, np.arange(n_frames))
-    stops = np.searchsorted(f_sorted, np.arange(n_frames), side="right")
-    for t in np.flatnonzero(stops > starts):
-        index[t] = int(np.median(e_sorted[starts[t]:stops[t]]))
-    missing = index < 0
-    if missing.all():
-        index = np.rint(np.arange(n_frames) * n_etg / max(n_frames, 1)).astype(np.int64)
-    elif missing.any():
-        known = np.flatnonzero(~missing)
-        index[missing] = np.rint(np.interp(np.flatnonzero(missing), known, index[known]))
-    return np.clip(index, 0, n_etg - 1)
-
-
 def register_run(run: data.Run, rp: registration.RegistrationParams,
                  offsets: tuple[int, ...] = (1,), *, progress: bool = False) -> RunRegistration:
     """Compute every homography of a run (sequential reads of both videos).
@@ -103,7 +81,7 @@ def register_run(run: data.Run, rp: registration.RegistrationParams,
             directly (1 is always needed: the consecutive chain).
     """
     n = run.n_frames
-    etg_index = etg_index_per_garmin(run.gaze(), n, run.n_etg_frames)
+    etg_index = run.etg_indices()
     nan_h = np.full((3, 3), np.nan)
     H_etg = np.tile(nan_h, (n, 1, 1))
     H_next = np.tile(nan_h, (max(n - 1, 0), 1, 1))

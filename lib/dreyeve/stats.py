@@ -50,10 +50,7 @@ THRESHOLDS: tuple[float, ...] = (0.00, 0.12, 0.25, 0.37, 0.50, 0.62, 0.75, 0.87,
 THRESHOLD_TOL = 1e-6
 
 #: Cityscapes train ids 0..18 (the labels of the segmentation model the thesis used, [221]).
-CLASS_NAMES: tuple[str, ...] = (
-    "road", "sidewalk", "building", "wall", "fence", "pole", "traffic light", "traffic sign",
-    "vegetation", "terrain", "sky", "person", "rider", "car", "truck", "bus", "train",
-    "motorcycle", "bicycle")
+CLASS_NAMES: tuple[str, ...] = data.CITYSCAPES_CLASSES
 
 LANDSCAPE_ORDER = ("Downtown", "Countryside", "Highway")
 #: Fig. 3.7 bar colours of the thesis caption: downtown red, countryside green, highway blue.

@@ -196,6 +196,28 @@ def drift_agreement(dataset: data.Dataset, number: int, *,
             **drifts.agreement(detected, annotated)}
 
 
+_AGREEMENT = ("precision", "recall", "detected_share", "annotated_share")
+
+
+def drift_results(dataset: data.Dataset, runs: list[int] | None = None, *,
+                  params: gaze.GazeParams = gaze.GazeParams()) -> list[dict[str, object]]:
+    """:func:`drift_agreement` of every run (default: all present); needs no truth."""
+    return [drift_agreement(dataset, r, params=params)
+            for r in (runs if runs is not None else dataset.runs)]
+
+
+def drift_run_table(results: list[dict[str, object]]) -> pd.DataFrame:
+    """Per run agreement of :func:`drift_agreement` results."""
+    return pd.DataFrame([{k: r[k] for k in ("run", *_AGREEMENT)} for r in results]).set_index("run")
+
+
+def drift_detection_table(results: list[dict[str, object]]) -> pd.DataFrame:
+    """Agreement pooled over the frames of all runs of :func:`drift_agreement` results."""
+    pooled = drifts.agreement(np.concatenate([r["detected"] for r in results]),
+                              np.concatenate([r["annotated"] for r in results]))
+    return pd.DataFrame([pooled], index=pd.Index(["all runs"], name="scope"))
+
+
 def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
              params: gaze.GazeParams = gaze.GazeParams(), map_step: int = 5,
              transfer_runs: int = 4, progress: bool = True) -> dict[str, pd.DataFrame]:
@@ -218,8 +240,7 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
 
         gaze.register_dataset(dataset, by_landscape, replace(params, roof_homographies="direct"),
                               progress=progress)
-    errors, failed, transfer, maps, drift_rows = [], [], [], [], []
-    masks = {"detected": [], "annotated": []}
+    errors, failed, transfer, maps, drift_results = [], [], [], [], []
     for number in tqdm(runs, desc="validating", disable=not progress):
         reg = gaze.registration_for(dataset.run(number), params)
         errors.append(projection_errors(dataset, number, params))
@@ -227,18 +248,12 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
         if number in by_landscape and reg.n_frames > params.window + 5:
             transfer.append(roof_transfer_errors(dataset, number, params=params))
         maps.append(maps_vs_oracle(dataset, number, step=map_step, params=params))
-        result = drift_agreement(dataset, number, params=params)
-        masks["detected"].append(result["detected"])
-        masks["annotated"].append(result["annotated"])
-        drift_rows.append({k: result[k] for k in ("run", "precision", "recall",
-                                                  "detected_share", "annotated_share")})
+        drift_results.append(drift_agreement(dataset, number, params=params))
     errors_t = pd.concat(errors, ignore_index=True)
     maps_t = pd.concat(maps, ignore_index=True).join(design["split"], on="run")
     by_split = maps_t.groupby("split")[["cc", "kld"]].mean().rename(
         columns={"cc": "cc_mean", "kld": "kld_mean"})
     by_split.loc["all"] = maps_t[["cc", "kld"]].mean().to_numpy()
-    pooled = drifts.agreement(np.concatenate(masks["detected"]),
-                              np.concatenate(masks["annotated"]))
     return {
         "errors": errors_t,
         "registration_error": registration_error_table(errors_t, design.reset_index(),
@@ -247,8 +262,8 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
             columns=["run", "t", "offset", "method", "error_px"]),
         "maps": maps_t,
         "pipeline_vs_oracle": by_split,
-        "drift": pd.DataFrame(drift_rows).set_index("run"),
-        "drift_detection": pd.DataFrame([pooled], index=pd.Index(["all runs"], name="scope")),
+        "drift": drift_run_table(drift_results),
+        "drift_detection": drift_detection_table(drift_results),
     }
 
 
@@ -261,7 +276,7 @@ def equalisation_ablation(dataset: data.Dataset, runs: list[int], *, step: int =
     rows = []
     for number in runs:
         run = dataset.run(number)
-        index = gaze.etg_index_per_garmin(run.gaze(), run.n_frames, run.n_etg_frames)
+        index = run.etg_indices()
         frames = range(0, run.n_frames, step)
         pairs = [(run.etg_frame(int(index[t])), run.garmin_frame(t)) for t in frames]
         for equalise in (False, True):

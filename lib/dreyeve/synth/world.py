@@ -17,17 +17,14 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from ..data import CITYSCAPES_CLASSES
 from .design import design_of
 from .motion import GARMIN_FPS, Motion, rng_for
 
 # Cityscapes train ids.
 ROAD, SIDEWALK, BUILDING, WALL, FENCE, POLE, LIGHT, SIGN, VEGETATION, TERRAIN, SKY = range(11)
 PERSON, RIDER, CAR, TRUCK, BUS, TRAIN, MOTORCYCLE, BICYCLE = range(11, 19)
-CLASS_NAMES = (
-    "road", "sidewalk", "building", "wall", "fence", "pole", "traffic light", "traffic sign",
-    "vegetation", "terrain", "sky", "person", "rider", "car", "truck", "bus", "train",
-    "motorcycle", "bicycle",
-)
+CLASS_NAMES = CITYSCAPES_CLASSES
 
 # Ground materials: name, class id, base colour (RGB 0..1), fine / coarse texture weights.
 MATERIALS = (
