@@ -42,11 +42,11 @@ $(ENV_STAMP): environment.lock pyproject.toml
 
 ## reproduce: run every notebook on PROFILE (default: default) into reports/PROFILE/ (NOTEBOOK=... for one)
 reproduce: env
-	$(PY) -m dreyeve.runner --profile $(PROFILE) $(if $(NOTEBOOK),--notebook $(NOTEBOOK))
+	$(PY) -m dreyeve.study.runner --profile $(PROFILE) $(if $(NOTEBOOK),--notebook $(NOTEBOOK))
 
 ## data: make PROFILE's dataset if it is missing (the synthetic world, for ci and default)
 data: env
-	$(PY) -m dreyeve.runner --profile $(PROFILE) --data-only
+	$(PY) -m dreyeve.study.runner --profile $(PROFILE) --data-only
 
 ## test: build the environment, then run the tests (they execute every notebook on the ci profile)
 test: env

@@ -3,7 +3,7 @@ procedure, measured in the same run; and registration frames per second.
 
     .venv/bin/python benchmarks/bench_fixation_maps.py [--frames 16] [--dataset-root DIR]
 
-* ours: :func:`dreyeve.fixmaps.render_maps` (truncated Gaussians, one scatter-max for a batch);
+* ours: :func:`dreyeve.render.render.render_maps` (truncated Gaussians, one scatter-max for a batch);
 * reference: a straightforward implementation of the original procedure: for each point a
   Gaussian pdf evaluated on a 1/5-scale grid (variance 40), pixel-wise max, bicubic upscale to
   1080x1920, normalise to max 1, cut below 1e-4.
@@ -20,7 +20,8 @@ import time
 import cv2
 import numpy as np
 
-from dreyeve import fixmaps, registration
+from dreyeve.data import MAP_CUTOFF
+from dreyeve.fixmaps import homography, render
 
 FULL = (1080, 1920)
 
@@ -50,7 +51,7 @@ def reference_maps(points: list[np.ndarray], *, scipy_pdf: bool = True) -> np.nd
         big = cv2.resize(small.astype(np.float32), (FULL[1], FULL[0]),
                          interpolation=cv2.INTER_CUBIC)
         big /= big.max()
-        big[big < fixmaps.CUTOFF] = 0
+        big[big < MAP_CUTOFF] = 0
         out[i] = big
     return out
 
@@ -59,9 +60,9 @@ def bench_maps(n_frames: int) -> None:
     rng = np.random.default_rng(0)
     points = [np.column_stack([rng.normal(960, 150, 60), rng.normal(500, 60, 60)])
               for _ in range(n_frames)]
-    fixmaps.render_maps(points[:2], FULL, sigma=fixmaps.sigma_at(FULL))  # warm up
+    render.render_maps(points[:2], FULL, sigma=render.sigma_at(FULL))  # warm up
     start = time.perf_counter()
-    ours = fixmaps.render_maps(points, FULL, sigma=fixmaps.sigma_at(FULL))
+    ours = render.render_maps(points, FULL, sigma=render.sigma_at(FULL))
     t_ours = time.perf_counter() - start
     start = time.perf_counter()
     ref = reference_maps(points)
@@ -81,7 +82,8 @@ def bench_maps(n_frames: int) -> None:
 
 def bench_registration(dataset_root: str | None, n_frames: int) -> None:
     if dataset_root:
-        from dreyeve import data, gaze
+        from dreyeve import data
+        from dreyeve.fixmaps import pipeline, registration
 
         run = data.open_dataset(dataset_root).run(data.open_dataset(dataset_root).runs[0])
         index = run.etg_indices()
@@ -101,20 +103,22 @@ def bench_registration(dataset_root: str | None, n_frames: int) -> None:
     previous = None
     ok = 0
     for glasses, roof in pairs:
-        roof_f = registration.detect(roof)
-        ok += registration.register(registration.detect(glasses), roof_f).ok
+        roof_f = homography.detect(roof)
+        ok += homography.register(homography.detect(glasses), roof_f).ok
         if previous is not None:
-            registration.register(previous, roof_f)
+            homography.register(previous, roof_f)
         previous = roof_f
     elapsed = time.perf_counter() - start
     print(f"registration on {where}: {len(pairs) / elapsed:.2f} garmin frames/s "
           f"(ETG->roof and roof->roof per frame; {ok}/{len(pairs)} ETG frames registered)")
     if dataset_root:
         for mode in ("composed", "binary", "direct"):
-            params = gaze.GazeParams(roof_homographies=mode,
-                                     registration=registration.RegistrationParams(equalise=True))
+            params = pipeline.GazeParams(roof_homographies=mode,
+                                     registration=homography.RegistrationParams(equalise=True))
             start = time.perf_counter()
-            reg = gaze.register_run(run, params)
+            reg = registration.register_run(
+                run, params.registration,
+                pipeline.direct_offsets(mode, params.half_window))
             elapsed = time.perf_counter() - start
             print(f"  whole run {run.number:02d} ({reg.n_frames} frames, CLAHE, roof mode "
                   f"{mode!r}): {reg.n_frames / elapsed:.2f} garmin frames/s in one process")

@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from dreyeve import metrics as M
+from dreyeve.evaluation import metrics as M
 
 H, W = 1080, 1920
 

@@ -49,7 +49,7 @@ def main(argv=None) -> int:
     rate = frames / wall
     default_frames = a.default_runs * a.default_frames
     roof, etg = rig.sizes(a.scale)
-    print(f"cpus: {os.cpu_count()}  workers: {a.workers}  scale: {a.scale} (roof {roof[0]}x{roof[1]}, glasses {etg[0]}x{etg[1]})")
+    print(f"cpus: {os.cpu_count()}  workers: {a.workers}  scale: {a.scale} (roof {roof[1]}x{roof[0]}, glasses {etg[1]}x{etg[0]})")
     print(f"generated {len(runs)} runs x {a.frames} frames = {frames} garmin frames in {wall:.1f} s")
     print(f"rate: {rate:.1f} frames/s ({1000 * wall / frames * a.workers:.1f} ms per frame per worker)")
     print(f"projected default profile ({a.default_runs} runs x {a.default_frames} frames = {default_frames} frames): "

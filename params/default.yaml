@@ -2,7 +2,7 @@
 # Flat keys shared by all notebooks: each notebook receives those its parameters cell declares.
 # Per-notebook overrides may go in params/default/<notebook>.yaml.
 
-# Dataset: where it lives and how the runner makes it when missing (see dreyeve.profiles).
+# Dataset: where it lives and how the runner makes it when missing (see dreyeve.study.profiles).
 dataset_source: synthetic          # the synthetic DR(eye)VE world (dreyeve.synth), generated when missing
 dataset_root: data/synthetic/default
 seed: 0

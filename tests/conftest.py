@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from dreyeve import fixture
+from dreyeve.data import fixture
 
 SPEC = fixture.FixtureSpec(runs=(1, 2, 38), n_frames=50)
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from dreyeve import baselines as B
-from dreyeve import metrics as M
+from dreyeve.evaluation import baselines as B
+from dreyeve.evaluation import metrics as M
 
 
 @pytest.mark.parametrize("h, w", [(1080, 1920), (45, 80), (7, 5)])

@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dreyeve import data, fixture
+from dreyeve import data
+from dreyeve.data import fixture
 
 from conftest import SPEC
 

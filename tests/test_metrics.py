@@ -8,7 +8,7 @@ import importlib
 import numpy as np
 import pytest
 
-from dreyeve import metrics as M
+from dreyeve.evaluation import metrics as M
 
 EPS = M.EPS32
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import ast
 import json
+import re
 import subprocess
 import sys
 
@@ -12,7 +13,8 @@ import nbformat
 import pytest
 import yaml
 
-from dreyeve import paths, profiles, runner
+from dreyeve import paths
+from dreyeve.study import profiles, runner
 
 NOTEBOOKS = runner.discover_notebooks()
 IDS = [p.stem for p in NOTEBOOKS]
@@ -110,7 +112,8 @@ def test_executed_notebooks_replay_under_nbval(ci_reports):
 
 #: Tables the issues name, with the columns they must have (index column first).
 NAMED_TABLES = {
-    "tab_3_5_trajectory": ["landscape", "still", "straight", "curving"],
+    "tab_3_5_trajectory": ["landscape", "still", "straight", "curving", "thesis_still",
+                           "thesis_straight", "thesis_curving"],
     "annotated_share": [],
     "registration_error": ["group", "median_px", "p95_px", "failed_share"],
     "pipeline_vs_oracle": ["split", "cc_mean", "kld_mean"],
@@ -118,11 +121,13 @@ NAMED_TABLES = {
     "tab_3_6_baselines": ["baseline", "cc", "cc_lo", "cc_hi", "kld", "kld_lo", "kld_hi", "ig",
                           "cc_drift", "cc_drift_lo", "kld_drift", "kld_drift_hi"],
     "tab_3_8_baselines": ["baseline", "cc", "kld", "ig", "cc_acting", "kld_acting",
-                          "ig_acting", "ig_acting_lo", "ig_acting_hi"],
-    "tab_3_5_trajectory_speed_course": [],
-    "tab_3_7_speed_spread": [],
-    "tab_3_9_semantic_classes": [],
-    "sec_3_1_3_statements": ["statement", "thesis", "measured", "holds"],
+                          "ig_acting", "ig_acting_lo", "ig_acting_hi", "cc_thesis",
+                          "kld_acting_thesis"],
+    "fig_3_6_vanishing_point": ["panel", "vp_x", "vp_y", "peak_x", "peak_y"],
+    "fig_3_7_speed_spread": ["speed_range_kmh", "det_sigma"],
+    "fig_3_9_semantic_classes": ["class", "kendall_tau", "trend", "thesis_trend"],
+    "sec_3_1_3_statements": ["claim", "thesis", "ours", "holds"],
+    "baseline_statements": ["claim", "thesis", "ours", "holds"],
 }
 
 
@@ -148,3 +153,86 @@ def test_registration_table_rows(ci_reports):
     assert any(i.startswith("landscape=") for i in table.index)
     assert any(i.startswith("time_of_day=") for i in table.index)
     assert table.loc["overall", "median_px"] < 10  # a few roof pixels, not a broken pipeline
+
+
+#: stderr a report may show: none. (Papermill's own kernel warnings go to the runner's log, not
+#: into the notebook.)
+EXPECTED_STDERR: tuple[str, ...] = ()
+
+
+@pytest.mark.notebooks
+@pytest.mark.parametrize("name", IDS)
+def test_reports_carry_no_stray_warnings(ci_reports, name):
+    """No executed notebook has stderr output or an error output that is not expected."""
+    out, _ = ci_reports
+    nb = nbformat.read(out / f"{name}.ipynb", as_version=4)
+    stray = []
+    for index, cell in enumerate(nb.cells):
+        for output in cell.get("outputs", []):
+            if output.get("output_type") == "error":
+                stray.append((index, output.get("ename"), output.get("evalue")))
+            elif output.get("name") == "stderr":
+                text = output.get("text", "")
+                if not any(pattern in text for pattern in EXPECTED_STDERR):
+                    stray.append((index, "stderr", text[:300]))
+    assert not stray, f"{name}: {stray}"
+
+
+def _listed_products() -> dict[str, str]:
+    """``reports/README.md``'s table: product file name -> notebook."""
+    rows = {}
+    for line in (paths.REPORTS_DIR / "README.md").read_text().splitlines():
+        cells = [c.strip().strip("`") for c in line.strip().strip("|").split("|")]
+        if len(cells) >= 3 and cells[0].endswith((".csv", ".png")):
+            rows[cells[0]] = cells[1]
+    return rows
+
+
+@pytest.mark.notebooks
+def test_every_product_is_listed_in_the_reports_readme(ci_reports):
+    out, _ = ci_reports
+    listed = _listed_products()
+    made = {f"{p.parent.name}/{p.name}" for p in (out / "figures").glob("*.png")} | \
+        {f"{p.parent.name}/{p.name}" for p in (out / "tables").glob("*.csv")}
+    assert not sorted(made - set(listed)), "add to reports/README.md"
+    stale = sorted(n for n in set(listed) - made if n != "tables/vanishing_point_validation.csv")
+    assert not stale, "listed in reports/README.md but no longer made"
+    for name, notebook in listed.items():
+        assert notebook in IDS, (name, notebook)
+
+
+@pytest.mark.notebooks
+def test_output_names_follow_the_thesis(ci_reports):
+    """``tab_3_N_*`` only for thesis tables (each with the thesis's values beside ours)."""
+    import pandas as pd
+
+    out, _ = ci_reports
+    for path in (out / "tables").glob("tab_3_*.csv"):
+        columns = pd.read_csv(path).columns
+        assert any("thesis" in c for c in columns), f"{path.name}: no thesis column beside ours"
+    assert not list((out / "figures").glob("tab_*"))
+
+
+@pytest.mark.notebooks
+def test_results_page(ci_reports):
+    """index.html: thesis tables, merged claims, figure thumbnails linking into the reports,
+    the synthetic caveat and the provenance."""
+    from dreyeve.study import report, results
+
+    out, manifest = ci_reports
+    page = (out / "index.html").read_text()
+    for table in (out / "tables").glob("tab_3_*.csv"):
+        assert f"tables/{table.name}" in page
+        assert results.thesis_item(table.stem) in page
+    claims = results.claims_table(out / "tables", results.collect_products(out, manifest))
+    assert len(claims) >= 8 and set(claims["notebook"]) >= {"03_metrics_and_baselines",
+                                                             "04_attention_analysis"}
+    for claim in claims["claim"]:
+        assert claim.replace(">", "&gt;").replace("<", "&lt;")[:40] in page
+    for figure in (out / "figures").glob("*.png"):
+        assert f'src="figures/{figure.name}"' in page
+    anchors = re.findall(r'<a href="(\d\d_[a-z_]+\.html)#([^"]+)"><img', page)
+    assert len(anchors) == len(list((out / "figures").glob("*.png")))
+    for html_name, anchor in anchors:
+        assert f'id="{anchor}"' in (out / html_name).read_text(), (html_name, anchor)
+    assert report.SYNTHETIC_DISCLAIMER in page and manifest["git_commit"] in page

@@ -6,7 +6,8 @@ import json
 
 import pytest
 
-from dreyeve import data, paths, profiles
+from dreyeve import data, paths
+from dreyeve.study import profiles
 
 
 def synthetic_params(root, seed=0):
@@ -45,6 +46,6 @@ def test_external_dataset_missing_says_how_to_point_at_it(tmp_path, monkeypatch)
 
 
 def test_run_lists():
-    assert profiles._run_list("all") == list(range(1, 75))
-    assert profiles._run_list("1-3,38") == [1, 2, 3, 38]
-    assert profiles._run_list([5, 6]) == [5, 6]
+    assert data.parse_runs("all") == list(range(1, 75))
+    assert data.parse_runs("1-3,38") == [1, 2, 3, 38]
+    assert data.parse_runs([5, 6]) == [5, 6]

@@ -8,7 +8,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-from dreyeve import runner
+from dreyeve.study import runner
 
 
 def make_notebook(path: Path, *, params: str | None, body: str, params_cells: int = 1) -> Path:

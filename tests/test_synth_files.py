@@ -50,10 +50,10 @@ def test_real_reader_opens_it(tiny):
     assert len(sc) == 12 and sc["lat"].notna().sum() == 1
     gz = run.gaze()
     assert len(gz) == 28 and gz["frame_gar"].max() == 11 and gz["frame_etg"].max() == 13
-    roof_w, roof_h = synth.load_meta(tiny, 13)["roof_size"]
+    roof_h, roof_w = synth.load_meta(tiny, 13)["roof_size"]
     assert run.garmin_frame(3).shape == (roof_h, roof_w, 3)
     assert run.saliency_frame(3).ndim == 2
-    etg_w, etg_h = synth.load_meta(tiny, 13)["etg_size"]
+    etg_h, etg_w = synth.load_meta(tiny, 13)["etg_size"]
     assert run.etg_frame(5).shape == (etg_h, etg_w, 3)
     # subsequences: the reader's 0-based ranges are the truth's episodes.
     sub = ds.subsequences()
@@ -112,13 +112,13 @@ def test_oracle_maps_come_from_the_true_gaze(tiny):
     meta = synth.load_meta(tiny, 2)
     with np.load(tiny / "_truth" / "02" / "gaze.npz") as z:
         world, frame_gar = z["world"], z["frame_gar"]
-    w, h = meta["roof_size"]
+    h, w = meta["roof_size"]
     valid = np.isfinite(world).all(1)
     for t in (0, 6, 11):
         sel = valid & (np.abs(frame_gar - t) <= 12)
         pc = (world[sel] - fr["roof_C"][t]) @ fr["roof_R"][t].T
         uv = pc[:, :2] / pc[:, 2:3] * np.diag(fr["roof_K"])[:2] + fr["roof_K"][:2, 2]
-        want = synth.fixation_map(uv[pc[:, 2] > 0.15], (w, h), meta["sigma_px"])
+        want = synth.fixation_map(uv[pc[:, 2] > 0.15], (h, w), meta["sigma_px"])
         got = run.saliency_frame(t).astype(float) / 255
         assert got.max() > 0.9
         assert np.abs(got - want).mean() < 0.02

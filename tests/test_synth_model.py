@@ -9,6 +9,8 @@ import numpy as np
 import pytest
 
 from dreyeve import synth
+from dreyeve.analysis import trajectory
+from dreyeve.data import RunDesign
 from dreyeve.synth.driver import driver_params, schedule_episodes
 from dreyeve.synth.writer import simulate_truth
 
@@ -18,10 +20,10 @@ FRAMES = 300  # the default profile's run length
 def test_design_is_the_thesis_table():
     d = synth.DESIGN
     assert len(d) == 74 and [r.run for r in d] == list(range(1, 75))
-    assert tuple(d[0]) == (1, "Evening", "Sunny", "Countryside", "D8", "training_set")
-    assert tuple(d[37]) == (38, "Night", "Sunny", "Downtown", "D8", "test_set")
-    assert tuple(d[73]) == (74, "Morning", "Rainy", "Downtown", "D4", "test_set")
-    assert sum(r.split == "training_set" for r in d) == 37
+    assert d[0] == RunDesign(1, "Evening", "Sunny", "Countryside", "D8", "train")
+    assert d[37] == RunDesign(38, "Night", "Sunny", "Downtown", "D8", "test")
+    assert d[73] == RunDesign(74, "Morning", "Rainy", "Downtown", "D4", "test")
+    assert sum(r.split == "train" for r in d) == 37
     counts = collections.Counter(r.landscape for r in d)
     assert counts == {"Downtown": 27, "Countryside": 25, "Highway": 22}
     lines = synth.design_text().splitlines()
@@ -30,19 +32,19 @@ def test_design_is_the_thesis_table():
 
 def test_trajectory_rule():
     n = 100
-    still = synth.trajectory_labels(np.zeros(n), np.full(n, 10.0))
+    still = trajectory.trajectory_labels(np.zeros(n), np.full(n, 10.0))
     assert (still == "still").all()
-    straight = synth.trajectory_labels(np.full(n, 50.0), np.full(n, 359.0))
+    straight = trajectory.trajectory_labels(np.full(n, 50.0), np.full(n, 359.0))
     assert (straight == "straight").all()
     # Crossing North (359 -> 1 deg) slowly is not a curve.
-    wrap = synth.trajectory_labels(np.full(n, 50.0), np.mod(358.0 + 0.04 * np.arange(n), 360))
+    wrap = trajectory.trajectory_labels(np.full(n, 50.0), np.mod(358.0 + 0.04 * np.arange(n), 360))
     assert (wrap == "straight").all()
     # 10 deg/s at 25 fps is curving; 3 deg/s is not.
-    fast = synth.trajectory_labels(np.full(n, 30.0), np.mod(10.0 * np.arange(n) / 25, 360))
-    slow = synth.trajectory_labels(np.full(n, 30.0), np.mod(3.0 * np.arange(n) / 25, 360))
+    fast = trajectory.trajectory_labels(np.full(n, 30.0), np.mod(10.0 * np.arange(n) / 25, 360))
+    slow = trajectory.trajectory_labels(np.full(n, 30.0), np.mod(3.0 * np.arange(n) / 25, 360))
     assert (fast[5:-5] == "curving").all() and (slow == "straight").all()
     # Speed below 5 km/h wins over the course.
-    mixed = synth.trajectory_labels(np.r_[np.full(50, 3.0), np.full(50, 40.0)], np.zeros(n))
+    mixed = trajectory.trajectory_labels(np.r_[np.full(50, 3.0), np.full(50, 40.0)], np.zeros(n))
     assert (mixed[:50] == "still").all() and (mixed[50:] == "straight").all()
 
 
@@ -51,14 +53,15 @@ def test_table_3_5_shares_within_5_points(seed):
     labels = collections.defaultdict(list)
     for d in synth.DESIGN:
         labels[d.landscape].append(synth.simulate_motion(d.run, FRAMES, seed).labels())
+    lands = list(labels)
+    shares = trajectory.trajectory_shares(
+        np.concatenate([np.concatenate(labels[g]) for g in lands]),
+        np.concatenate([np.full(sum(len(a) for a in labels[g]), g) for g in lands])) / 100
     for land, target in synth.THESIS_TABLE_3_5.items():
-        shares = synth.trajectory_shares(np.concatenate(labels[land]))
-        got = (shares["still"], shares["straight"], shares["curving"])
+        got = tuple(shares.loc[land, list(trajectory.TRAJECTORIES)])
         assert np.all(np.abs(np.array(got) - target) <= 0.05), (land, got, target)
     # Highway is nearly always straight, downtown stops often: the landscapes differ as in the thesis.
-    hw = synth.trajectory_shares(np.concatenate(labels["Highway"]))
-    dt = synth.trajectory_shares(np.concatenate(labels["Downtown"]))
-    assert hw["straight"] > 0.95 and dt["still"] > 0.15
+    assert shares.loc["Highway", "straight"] > 0.95 and shares.loc["Downtown", "still"] > 0.15
 
 
 def test_motion_is_consistent_and_independent_of_other_runs():
@@ -93,7 +96,7 @@ def truth_sample():
 
 def test_true_gaze_near_vanishing_point_on_straight_roads(truth_sample):
     t = truth_sample
-    w, h = t["size"]
+    h, w = t["size"]
     ok = np.isfinite(t["off"]).all(1) & (t["lab"] == "straight")
     for land in ("Countryside", "Downtown", "Highway"):
         sel = ok & (t["land"] == land)
@@ -141,7 +144,7 @@ def test_fixation_map_settings():
     assert synth.sigma_px(1.0) == pytest.approx(31.62, abs=0.01)
     assert synth.sigma_px(0.25) == pytest.approx(31.62 * 270 / 1080, abs=0.01)
     sig = 8.0
-    m = synth.fixation_map(np.array([[40.0, 30.0], [70.0, 30.0]]), (100, 60), sig)
+    m = synth.fixation_map(np.array([[40.0, 30.0], [70.0, 30.0]]), (60, 100), sig)
     assert m.max() == 1.0 and m[30, 40] == pytest.approx(1.0, abs=1e-6)
     assert m[30, 48] == pytest.approx(np.exp(-0.5), abs=1e-3)  # one sigma away
     assert m[30, 55] == pytest.approx(np.exp(-15**2 / (2 * sig**2)), abs=1e-3)  # max, not sum

@@ -1,11 +1,10 @@
-"""dreyeve: helper library of the dreyeve-study notebooks.
+"""dreyeve: the library of the dreyeve-study notebooks; one room per stage of the study.
 
-Submodules:
-    paths     repository-anchored paths (data/, reports/, params/, notebooks/)
-    data      reader of the public DR(eye)VE release layout
-    profiles  parameter profiles (params/<profile>.yaml) and their datasets
-    runner    papermill runner that regenerates reports/<profile>/
-    report    helpers notebooks use to save figures, tables and provenance
+Rooms: ``data`` (the release: reader, layout, sub-sequences, fixture, truth reader),
+``fixmaps`` (gaze registration and Eq. 3.1 maps), ``analysis`` (where drivers look),
+``evaluation`` (metrics, baselines, protocol), ``study`` (profiles, runner, reports, cache,
+parallel), ``synth`` (the synthetic world); ``paths``, ``thesis`` (reference values) and ``viz``
+(shared drawing) beside them.
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -95,11 +95,9 @@ RELEASE_SUMMARY = {
     "annotated_subsequence_frames": 108_060,
 }
 
-#: Nominal sizes of the release (shared reference, section 1).
-GARMIN_FRAMES_PER_RUN = 7500
-ETG_FRAMES_PER_RUN = 9000
-GARMIN_SIZE = (1080, 1920)  # (height, width)
-ETG_SIZE = (720, 960)
+#: The thesis's stated spatial variance of the fixation-map Gaussian, sigma_s^2 = 200 px (the
+#: released maps used :data:`dreyeve.data.layout.SIGMA_FULL_RES_PX` instead).
+SIGMA_STATED_PX = 200.0 ** 0.5
 
 #: Thesis Table 3.5: car trajectory per landscape, percent of frames.
 TRAJECTORY_SHARES_PERCENT = {
@@ -135,6 +133,12 @@ TABLE_3_8_BASELINES = pd.DataFrame(
     },
     index=pd.Index(["gaussian", "mean_train_gt"], name="baseline"),
 )
+
+#: Thesis Sec. 3.1.3, Fig. 3.9: classes with a positive trend, "the real focus".
+RISING_CLASSES: tuple[str, ...] = ("road", "car", "person")
+#: Thesis Fig. 3.7: det(Sigma) decreases monotonically with speed (no values given in the text;
+#: the figure's numbers are not reproduced here).
+SPREAD_TREND_WITH_SPEED = "decreasing"
 
 #: Thesis Sec. 3.3.3 (Fig. 3.21 discussion): D_KL by weather (rainy < cloudy < sunny).
 KLD_BY_WEATHER = {"Rainy": 1.53, "Cloudy": 1.61, "Sunny": 1.75}

@@ -9,18 +9,19 @@ glasses (``video_etg.avi``, 30 fps, with the car interior), the driver's gaze at
 inclusive garmin frames) and ``missing_gt.txt`` (``run<TAB>frame``, 0-based). Sizes: scale 1.0 is
 1920x1080 roof / 960x720 glasses; gaze X/Y are pixels of ``video_etg.avi`` as written.
 
-Modules: ``design`` (the 74-run table), ``motion`` (ego motion, road, trajectory labels),
-``world`` (boxes, agents, ground raster), ``driver`` (attention model), ``rig`` (cameras,
-interior), ``render`` (rasteriser), ``writer`` (files, resume, parallel), ``truth`` (loaders,
-read-back check), ``plots`` (notebook figures).
-
-Trajectory rule (:func:`trajectory_labels`): still = speed < 5 km/h; curving = |course rate|
-smoothed by a centred 1 s moving average > 5 deg/s; straight otherwise.
+Modules: ``design`` (the 74-run table), ``motion`` (ego motion, road), ``world`` (boxes,
+agents, ground raster), ``driver`` (attention model), ``rig`` (cameras, interior), ``render``
+(rasteriser), ``writer`` (files, resume, parallel), ``check`` (a plain read-back of the files),
+``plots`` (notebook figures). The truth folder is read by :mod:`dreyeve.data.truth`; the
+trajectory rule (still / straight / curving) is the analysis's,
+:func:`dreyeve.analysis.trajectory.trajectory_labels`. The generator imports the core; the core
+never imports the generator (the runner starts ``python -m dreyeve.synth``).
 
 Oracle maps (thesis Eq. 3.1, original code's settings): for garmin frame t, every non-blink TRUE
 gaze sample of frames t-12..t+12 (clipped at the run's ends), whose world point is projected into
 roof frame t with the true camera pose of t (the exact roof(t+i)->roof(t) motion); an isotropic
-Gaussian of sigma = 31.6 px at 1080p (sqrt(40) at 1/5 scale, ``SIGMA_FULL_PX``) times
+Gaussian of sigma = 31.6 px at 1080p (sqrt(40) at 1/5 scale,
+:data:`dreyeve.data.SIGMA_FULL_RES_PX`) times
 height/1080 (7.9 px at 480x270); pixel-wise MAX; divided by its max; < 1e-4 -> 0; 8-bit (255).
 Frames with no such point are listed in ``missing_gt.txt`` and stored as black maps.
 ``mean_gt.png`` is the run's mean map rescaled to max 255; ``mean_frame.png`` the mean RGB frame.
@@ -28,7 +29,7 @@ Frames with no such point are listed in ``missing_gt.txt`` and stored as black m
 Truth (``ROOT/_truth/``, not part of the real layout; only validation may read it):
 
 * ``generation.json``: {version, frames, scale, seed} of the whole root.
-* ``NN/meta.json``: run parameters, design row, ``roof_size``/``etg_size`` (W, H), ``sigma_px``
+* ``NN/meta.json``: run parameters, design row, ``roof_size``/``etg_size`` (H, W), ``sigma_px``
   (working resolution) and ``sigma_full_px``, ``window``, ``episodes`` [[start, end, type]]
   (0-based inclusive garmin frames), ``events`` [[kind, start, end, direction]] (stop, curve,
   lane_change), ``missing`` frames.
@@ -55,33 +56,17 @@ Determinism: every random draw comes from ``SeedSequence((seed, run, stage))``; 
 does not depend on the other runs generated. Two generations with one seed are byte-identical.
 """
 
-from .design import DESIGN, LANDSCAPES, RunDesign, design_of, design_text
+from ..data.truth import load_frames, load_labels, load_meta, load_objects, true_gaze
+from .check import check_dataset
+from .design import DESIGN, RunDesign, design_of, design_text
 from .driver import DriverParams, driver_params, simulate_gaze
-from .motion import (
-    CURVE_DEG_S,
-    CURVE_SMOOTH_S,
-    STILL_KMH,
-    THESIS_TABLE_3_5,
-    simulate_motion,
-    trajectory_labels,
-    trajectory_shares,
-)
-from .truth import check_dataset, load_frames, load_labels, load_meta, load_objects, true_gaze
-from .world import CLASS_NAMES, build_world
-from .writer import (
-    SIGMA_FULL_PX,
-    SYNTH_VERSION,
-    fixation_map,
-    generate,
-    is_complete,
-    sigma_px,
-    simulate_truth,
-)
+from .motion import THESIS_TABLE_3_5, simulate_motion
+from .world import build_world
+from .writer import SYNTH_VERSION, fixation_map, generate, is_complete, sigma_px, simulate_truth
 
 __all__ = [
-    "CLASS_NAMES", "CURVE_DEG_S", "CURVE_SMOOTH_S", "DESIGN", "DriverParams", "LANDSCAPES", "RunDesign",
-    "SIGMA_FULL_PX", "STILL_KMH", "SYNTH_VERSION", "THESIS_TABLE_3_5", "build_world", "check_dataset",
-    "design_of", "design_text", "driver_params", "fixation_map", "generate", "is_complete", "load_frames",
-    "load_labels", "load_meta", "load_objects", "sigma_px", "simulate_gaze", "simulate_motion", "simulate_truth",
-    "trajectory_labels", "trajectory_shares", "true_gaze",
+    "DESIGN", "DriverParams", "RunDesign", "SYNTH_VERSION", "THESIS_TABLE_3_5",
+    "build_world", "check_dataset", "design_of", "design_text", "driver_params", "fixation_map",
+    "generate", "is_complete", "load_frames", "load_labels", "load_meta", "load_objects",
+    "sigma_px", "simulate_gaze", "simulate_motion", "simulate_truth", "true_gaze",
 ]

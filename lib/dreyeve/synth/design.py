@@ -1,42 +1,24 @@
-"""The 74-run design of the DR(eye)VE dataset (thesis Tables 3.3 and 3.4).
+"""The 74-run design of the DR(eye)VE dataset (thesis Tables 3.3 and 3.4) as the generator uses it.
 
-``DESIGN`` is a tuple of :class:`RunDesign` records, one per run, in run order. Values are spelled
-as in the released ``dr(eye)ve_design.txt`` (``Morning``/``Evening``/``Night``,
-``Sunny``/``Cloudy``/``Rainy``, ``Countryside``/``Highway``/``Downtown``, ``D1``..``D8``,
-``training_set``/``test_set``).
+``DESIGN`` is a tuple of :class:`dreyeve.data.RunDesign` records (the reader's own type, split
+``train``/``test``), one per run, in run order; :func:`design_text` spells them as the released
+``dr(eye)ve_design.txt`` does (``training_set``/``test_set``).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 from .. import thesis
-
-
-class RunDesign(NamedTuple):
-    """One row of the design table."""
-
-    run: int
-    time_of_day: str
-    weather: str
-    landscape: str
-    driver: str
-    split: str  # "training_set" or "test_set"
-
-
-_SET_NAME = {"train": "training_set", "test": "test_set"}
-
-
-def _parse() -> tuple[RunDesign, ...]:
-    """The thesis's Tables 3.3/3.4 (:data:`dreyeve.thesis.DESIGN_ROWS`), spelled as the file."""
-    return tuple(RunDesign(run, tod, weather, landscape, driver, _SET_NAME[split])
-                 for run, tod, weather, landscape, driver, split in thesis.DESIGN_ROWS)
-
+from ..data import LANDSCAPES, SET_NAMES, RunDesign
 
 #: The 74 runs, in run order (``DESIGN[r - 1].run == r``).
-DESIGN: tuple[RunDesign, ...] = _parse()
+DESIGN: tuple[RunDesign, ...] = tuple(
+    RunDesign(run=run, time_of_day=tod, weather=weather, landscape=landscape, driver=driver,
+              split=split)
+    for run, tod, weather, landscape, driver, split in thesis.DESIGN_ROWS)
 N_RUNS = len(DESIGN)
-LANDSCAPES = ("Countryside", "Downtown", "Highway")
+
+__all__ = ["DESIGN", "LANDSCAPES", "N_RUNS", "RunDesign", "design_of", "design_text",
+           "landscape_slot"]
 
 
 def design_of(run: int) -> RunDesign:
@@ -49,7 +31,8 @@ def design_of(run: int) -> RunDesign:
 def design_text() -> str:
     """Content of ``dr(eye)ve_design.txt``: one tab-separated line per run, no header."""
     return "".join(
-        f"{d.run:02d}\t{d.time_of_day}\t{d.weather}\t{d.landscape}\t{d.driver}\t{d.split}\n"
+        f"{d.run:02d}\t{d.time_of_day}\t{d.weather}\t{d.landscape}\t{d.driver}\t"
+        f"{SET_NAMES[d.split]}\n"
         for d in DESIGN
     )
 

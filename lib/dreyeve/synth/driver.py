@@ -20,9 +20,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from ..data import ETG_FPS, GARMIN_FPS, GAZE_HZ
 from . import rig
 from .design import design_of
-from .motion import ETG_FPS, GARMIN_FPS, GAZE_HZ, Motion, rng_for
+from .motion import Motion, rng_for
 from .world import (
     BICYCLE,
     BUILDING,
@@ -178,7 +179,7 @@ def _candidates(world: World, t: float, cam, max_dist=90.0):
     roles = [""] * len(world.boxes["x"]) + [a.role for a in world.agents]
     ctr = np.stack([boxes["x"], boxes["y"], boxes["z0"] + boxes["H"] * 0.5], -1)
     uv, z = cam.project(ctr)
-    w, h = cam.size
+    h, w = cam.size
     dist = np.linalg.norm(ctr - cam.C, axis=1)
     ok = (z > 3.0) & (dist < max_dist) & np.isfinite(uv[:, 0])
     ok &= (uv[:, 0] > 0.03 * w) & (uv[:, 0] < 0.97 * w) & (uv[:, 1] > 0.03 * h) & (uv[:, 1] < 0.97 * h)
@@ -299,7 +300,7 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int]) -> Gaze:
             P = _object_track(world, oid, ts, rng)
         elif kind == "scenery":
             ctr, cls, oids, roles, uv, boxes, bidx = _candidates(world, tk, cam, max_dist=150.0)
-            w_img = cam.size[0]
+            w_img = cam.size[1]
             far = [j for j in range(len(cls)) if cls[j] in (BUILDING, VEGETATION, POLE, SIGN) and abs(uv[j, 0] - w_img / 2) > 0.12 * w_img]
             if far and rng.random() < 0.8:
                 j = far[int(rng.integers(len(far)))]

@@ -11,10 +11,8 @@ Conventions (used by the whole ``dreyeve.synth`` package):
   (m, positive to the right of the travel direction) places lanes and objects across it.
 * Time runs on the roof-camera clock: garmin frame ``f`` is at ``f / 25`` s.
 
-Trajectory labels (the rule every share in this project uses, see :func:`trajectory_labels`):
-``still`` where speed < 5 km/h (the reference's STILL rule); otherwise ``curving`` where the
-absolute course rate, smoothed by a centred 1 s moving average, exceeds 5 deg/s; otherwise
-``straight``.
+Trajectory labels come from the analysis rule, :func:`dreyeve.analysis.trajectory.trajectory_labels`;
+the generator shapes the motion so that the shares of thesis Table 3.5 come out of that rule.
 """
 
 from __future__ import annotations
@@ -22,20 +20,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+from scipy.ndimage import gaussian_filter1d
 
 from .. import thesis
+from ..analysis.trajectory import CURVE_DEG_S, STILL_KMH, trajectory_labels
+from ..data import GARMIN_FPS
 from .design import design_of, landscape_slot
-
-GARMIN_FPS = 25.0
-ETG_FPS = 30.0
-GAZE_HZ = 60.0
-
-#: Still rule: speed below this (km/h).
-STILL_KMH = 5.0
-#: Curving rule: |course rate| smoothed over ``CURVE_SMOOTH_S`` above this (deg/s).
-CURVE_DEG_S = 5.0
-CURVE_SMOOTH_S = 1.0
 
 #: Frames simulated beyond the last written frame, so that glasses frames and gaze samples near
 #: the end of a run can be interpolated.
@@ -46,56 +36,6 @@ THESIS_TABLE_3_5 = {
     landscape: tuple(shares[k] / 100 for k in ("still", "straight", "curving"))
     for landscape, shares in thesis.TRAJECTORY_SHARES_PERCENT.items()
 }
-
-
-def trajectory_labels(
-    speed_kmh: np.ndarray,
-    course_deg: np.ndarray,
-    fps: float = GARMIN_FPS,
-    *,
-    still_kmh: float = STILL_KMH,
-    curve_deg_s: float = CURVE_DEG_S,
-    smooth_s: float = CURVE_SMOOTH_S,
-) -> np.ndarray:
-    """Label every frame ``'still'``, ``'straight'`` or ``'curving'``.
-
-    speed_kmh, course_deg: (N,) per-frame speed (km/h) and course (degrees from North, any
-    wrap). Works on any reader output. Rule: still = speed < ``still_kmh``; else curving =
-    |d course / dt| (deg/s, course unwrapped, centred moving average over ``smooth_s`` seconds)
-    > ``curve_deg_s``; else straight. NaNs are filled by linear interpolation first.
-    Returns (N,) array of str.
-    """
-    speed = _fill_nan(np.asarray(speed_kmh, dtype=float))
-    course = _fill_nan(np.asarray(course_deg, dtype=float))
-    n = speed.size
-    labels = np.full(n, "straight", dtype="<U8")
-    if n == 0:
-        return labels
-    unwrapped = np.rad2deg(np.unwrap(np.deg2rad(course)))
-    rate = np.gradient(unwrapped) * fps if n > 1 else np.zeros(1)
-    width = max(1, int(round(smooth_s * fps)))
-    rate = uniform_filter1d(rate, size=width, mode="nearest")
-    labels[np.abs(rate) > curve_deg_s] = "curving"
-    labels[speed < still_kmh] = "still"
-    return labels
-
-
-def trajectory_shares(labels: np.ndarray) -> dict[str, float]:
-    """Fractions of ``still``/``straight``/``curving`` in a label array."""
-    labels = np.asarray(labels)
-    n = max(1, labels.size)
-    return {k: float(np.sum(labels == k)) / n for k in ("still", "straight", "curving")}
-
-
-def _fill_nan(a: np.ndarray) -> np.ndarray:
-    bad = ~np.isfinite(a)
-    if bad.all():
-        return np.zeros_like(a)
-    if bad.any():
-        idx = np.arange(a.size)
-        a = a.copy()
-        a[bad] = np.interp(idx[bad], idx[~bad], a[~bad])
-    return a
 
 
 @dataclass(frozen=True)

@@ -9,17 +9,9 @@ from __future__ import annotations
 import matplotlib.pyplot as plt
 import numpy as np
 
-from . import truth
-from .motion import trajectory_labels
-from .world import CLASS_NAMES
-
-#: Cityscapes colours of the 19 train ids (RGB 0..255).
-CITYSCAPES_RGB = np.array([
-    (128, 64, 128), (244, 35, 232), (70, 70, 70), (102, 102, 156), (190, 153, 153), (153, 153, 153),
-    (250, 170, 30), (220, 220, 0), (107, 142, 35), (152, 251, 152), (70, 130, 180), (220, 20, 60),
-    (255, 0, 0), (0, 0, 142), (0, 0, 70), (0, 60, 100), (0, 80, 100), (0, 0, 230), (119, 11, 32)], np.uint8)
-
-EPISODE_COLORS = {"k": "tab:red", "i": "tab:purple", "u": "tab:olive", "e": "tab:gray"}
+from ..analysis.trajectory import STILL_KMH, TRAJECTORIES, trajectory_labels
+from ..data import CITYSCAPES_CLASSES, GARMIN_FPS, truth
+from ..viz import CITYSCAPES_RGB, SUBSEQUENCE_COLOURS
 
 
 def _title(run) -> str:
@@ -87,16 +79,16 @@ def semantic_overlay(dataset, root, run_number: int, frame: int, alpha: float = 
     run = dataset.run(run_number)
     lab = truth.load_labels(root, run_number)[frame]
     rgb = run.garmin_frame(frame)
-    col = CITYSCAPES_RGB[np.minimum(lab, 18)]
+    col = CITYSCAPES_RGB[np.minimum(lab, len(CITYSCAPES_CLASSES) - 1)]
     fig, axes = plt.subplots(1, 3, figsize=(13, 2.8))
     for ax, im, t in zip(axes, (rgb, col, (rgb * (1 - alpha) + col * alpha).astype(np.uint8)),
                          ("frame", "labels", "overlay"), strict=True):
         ax.imshow(im)
         ax.set_title(t, fontsize=9)
         ax.axis("off")
-    present = np.unique(lab[lab < 19])
+    present = np.unique(lab[lab < len(CITYSCAPES_CLASSES)])
     handles = [plt.Rectangle((0, 0), 1, 1, color=CITYSCAPES_RGB[c] / 255) for c in present]
-    fig.legend(handles, [CLASS_NAMES[c] for c in present], loc="lower center", ncol=min(10, len(present)), fontsize=8)
+    fig.legend(handles, [CITYSCAPES_CLASSES[c] for c in present], loc="lower center", ncol=min(10, len(present)), fontsize=8)
     fig.suptitle(_title(run), fontsize=10)
     fig.tight_layout(rect=(0, 0.1, 1, 1))
     return fig
@@ -110,17 +102,17 @@ def gaze_trace(dataset, root, run_number: int):
     meta = truth.load_meta(root, run_number)
     t = tg.t_s.to_numpy()
     fig, axes = plt.subplots(2, 1, figsize=(11, 4.2), sharex=True)
-    ft = np.arange(run.n_frames) / 25.0
+    ft = np.arange(run.n_frames) / GARMIN_FPS
     for ax, col, j, name in ((axes[0], "x", 0, "x (px)"), (axes[1], "y", 1, "y (px)")):
         ax.plot(t, tg[col], lw=0.8, label="true gaze")
         ax.plot(ft, fr["vp"][:, j], "k--", lw=1, label="vanishing point")
         ax.set_ylabel(name)
         for a, b, ty in meta["episodes"]:
-            ax.axvspan(a / 25.0, (b + 1) / 25.0, color=EPISODE_COLORS[ty], alpha=0.2)
+            ax.axvspan(a / GARMIN_FPS, (b + 1) / GARMIN_FPS, color=SUBSEQUENCE_COLOURS[ty], alpha=0.2)
     axes[1].invert_yaxis()
     axes[1].set_xlabel("time (s)")
-    handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=0.3) for c in EPISODE_COLORS.values()]
-    axes[0].legend(axes[0].get_lines() + handles, ["true gaze", "vanishing point"] + [f"episode {k}" for k in EPISODE_COLORS],
+    handles = [plt.Rectangle((0, 0), 1, 1, color=c, alpha=0.3) for c in SUBSEQUENCE_COLOURS.values()]
+    axes[0].legend(axes[0].get_lines() + handles, ["true gaze", "vanishing point"] + [f"episode {k}" for k in SUBSEQUENCE_COLOURS],
                    fontsize=7, ncol=6, loc="upper right")
     fig.suptitle(_title(run), fontsize=10)
     fig.tight_layout()
@@ -133,7 +125,7 @@ def speed_course(dataset, runs: list[int]):
     for r in runs:
         run = dataset.run(r)
         sc = run.speed_course()
-        t = sc["frame"].to_numpy() / 25.0
+        t = sc["frame"].to_numpy() / GARMIN_FPS
         lab = trajectory_labels(sc["speed_kmh"].to_numpy(), sc["course_deg"].to_numpy())
         line, = axes[0].plot(t, sc["speed_kmh"], lw=1, label=_title(run))
         axes[1].plot(t, np.rad2deg(np.unwrap(np.deg2rad(sc["course_deg"]))) - sc["course_deg"].iloc[0], lw=1,
@@ -141,7 +133,7 @@ def speed_course(dataset, runs: list[int]):
         curv = lab == "curving"
         axes[1].plot(t[curv], (np.rad2deg(np.unwrap(np.deg2rad(sc["course_deg"]))) - sc["course_deg"].iloc[0])[curv],
                      ".", ms=3, color=line.get_color())
-    axes[0].axhline(5, color="k", lw=0.6, ls=":")
+    axes[0].axhline(STILL_KMH, color="k", lw=0.6, ls=":")
     axes[0].set_ylabel("speed (km/h)")
     axes[1].set_ylabel("course change (deg)")
     axes[1].set_xlabel("time (s); dots: curving frames")
@@ -150,7 +142,7 @@ def speed_course(dataset, runs: list[int]):
     return fig
 
 
-def share_bars(table, columns=("still", "straight", "curving")):
+def share_bars(table, columns=TRAJECTORIES):
     """Our trajectory shares beside the thesis references, per landscape."""
     fig, axes = plt.subplots(1, len(columns), figsize=(11, 2.8))
     x = np.arange(len(table))

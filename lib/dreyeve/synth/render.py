@@ -22,7 +22,7 @@ NEAR = 0.15
 
 @dataclass
 class Camera:
-    """Pinhole camera: K (3, 3) px, R (3, 3) world->camera, C (3,) world position (m), size (W, H)."""
+    """Pinhole camera: K (3, 3) px, R (3, 3) world->camera, C (3,) world position (m), size (H, W) px."""
 
     K: np.ndarray
     R: np.ndarray
@@ -39,8 +39,10 @@ class Camera:
         return uv, z
 
 
-def intrinsics(width: int, height: int, hfov_deg: float) -> np.ndarray:
-    """K of a centred pinhole with square pixels and the given horizontal field of view."""
+def intrinsics(size: tuple[int, int], hfov_deg: float) -> np.ndarray:
+    """K of a centred pinhole with square pixels and the given horizontal field of view, for an
+    image of ``size`` (height, width) px."""
+    height, width = size
     f = (width / 2) / np.tan(np.deg2rad(hfov_deg) / 2)
     return np.array([[f, 0, width / 2 - 0.5], [0, f, height / 2 - 0.5], [0, 0, 1.0]])
 
@@ -210,7 +212,7 @@ class Rays:
     def get(cls, K: np.ndarray, size: tuple[int, int]):
         key = (tuple(np.round(K.ravel(), 6)), size)
         if key not in cls._cache:
-            w, h = size
+            h, w = size
             u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
             d = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
             d = d.reshape(-1, 3).astype(np.float32)
@@ -247,7 +249,7 @@ def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, hea
     ``(oid, cls, x0, y0, x1, y1, distance_m)`` per drawn box of an object class (classes >= 5
     except vegetation and terrain), boxes in image pixels.
     """
-    w, h = cam.size
+    h, w = cam.size
     tex = textures()
     look = look_of(world)
     rays_all, norms_all, az_all = Rays.get(cam.K, cam.size)
@@ -364,7 +366,7 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     dist = np.linalg.norm(rel, axis=1)
     radius = 0.5 * np.sqrt(boxes["L"] ** 2 + boxes["W"] ** 2 + boxes["H"] ** 2)
     f = cam.K[0, 0]
-    w, h = cam.size
+    h, w = cam.size
     zc = pcen[:, 2]
     far = 220.0 if world.landscape == "Downtown" else 450.0
     keep = (zc > -radius) & (dist < far) & (radius * f / np.maximum(dist, 1) > 1.5)
@@ -459,7 +461,7 @@ def _draw_lamps(img, cam, quad_c, front):
         if p[2] > NEAR:
             u = cam.K[0, 0] * p[0] / p[2] + cam.K[0, 2]
             v = cam.K[1, 1] * p[1] / p[2] + cam.K[1, 2]
-            if -5 < u < cam.size[0] + 5 and -5 < v < cam.size[1] + 5:
+            if -5 < u < cam.size[1] + 5 and -5 < v < cam.size[0] + 5:
                 r = max(1, int(round(cam.K[0, 0] * 0.12 / p[2])))
                 cv2.circle(img, (int(round(u)), int(round(v))), r, col, -1)
 
@@ -506,7 +508,7 @@ def _draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissive=F
         uv = poly[:, :2] / poly[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
         lo = uv.min(0)
         hi = uv.max(0)
-    w, h = cam.size
+    h, w = cam.size
     x0 = max(int(lo[0]), 0)
     y0 = max(int(lo[1]), 0)
     x1 = min(int(hi[0]) + 2, w)

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..data import ETG_SIZE, GARMIN_SIZE
 from .motion import Motion
 from .render import Camera, car_rotation, intrinsics
 
-ROOF_FULL = (1920, 1080)
-ETG_FULL = (960, 720)
+ROOF_FULL = GARMIN_SIZE  # (height, width) at scale 1
+ETG_FULL = ETG_SIZE
 ROOF_HFOV = 80.0
 ETG_HFOV = 60.0
 ROOF_HEIGHT = 1.65
@@ -24,7 +25,7 @@ ETG_PITCH_DEG = -4.0  # the glasses' scene camera looks slightly down relative t
 
 
 def sizes(scale: float) -> tuple[tuple[int, int], tuple[int, int]]:
-    """(roof (W, H), glasses (W, H)) image sizes at a resolution scale (1.0 = real)."""
+    """(roof (H, W), glasses (H, W)) image sizes at a resolution scale (1.0 = real)."""
     def sz(full):
         return (max(16, int(round(full[0] * scale / 2)) * 2), max(16, int(round(full[1] * scale / 2)) * 2))
     return sz(ROOF_FULL), sz(ETG_FULL)
@@ -47,7 +48,7 @@ def car_to_world(x, y, course, offset) -> np.ndarray:
 def roof_camera(motion: Motion, t: float, size: tuple[int, int]) -> Camera:
     x, y, c, p = car_pose(motion, float(t))
     R = car_rotation(float(c), pitch=np.deg2rad(ROOF_PITCH_DEG + float(p)))
-    return Camera(intrinsics(size[0], size[1], ROOF_HFOV), R, np.array([float(x), float(y), ROOF_HEIGHT]), size)
+    return Camera(intrinsics(size, ROOF_HFOV), R, np.array([float(x), float(y), ROOF_HEIGHT]), size)
 
 
 def eye_position(motion: Motion, t: float) -> np.ndarray:
@@ -61,7 +62,7 @@ def etg_camera(motion: Motion, t: float, head_yaw: float, head_pitch: float, hea
     x, y, c, _ = car_pose(motion, float(t))
     R = car_rotation(float(c), yaw=head_yaw, pitch=head_pitch + np.deg2rad(ETG_PITCH_DEG), roll=head_roll)
     C = car_to_world(float(x), float(y), float(c), EYE_OFFSET + np.array([0, 0.05, 0.03]))
-    K = intrinsics(size[0], size[1], ETG_HFOV)
+    K = intrinsics(size, ETG_HFOV)
     return Camera(K, R, C, size)
 
 

@@ -17,14 +17,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from ..data import CITYSCAPES_CLASSES
+from ..data import GARMIN_FPS
 from .design import design_of
-from .motion import GARMIN_FPS, Motion, rng_for
+from .motion import Motion, rng_for
 
 # Cityscapes train ids.
 ROAD, SIDEWALK, BUILDING, WALL, FENCE, POLE, LIGHT, SIGN, VEGETATION, TERRAIN, SKY = range(11)
 PERSON, RIDER, CAR, TRUCK, BUS, TRAIN, MOTORCYCLE, BICYCLE = range(11, 19)
-CLASS_NAMES = CITYSCAPES_CLASSES
 
 # Ground materials: name, class id, base colour (RGB 0..1), fine / coarse texture weights.
 MATERIALS = (

@@ -7,42 +7,42 @@ import json
 import os
 import shutil
 import zipfile
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
 
-from .. import cache, fixmaps, report
+from ..analysis.trajectory import trajectory_labels
+from ..data import (
+    ETG_FPS,
+    GARMIN_FPS,
+    GARMIN_SIZE,
+    MAP_WINDOW_FRAMES,
+    SET_NAMES,
+    SIGMA_FULL_RES_PX,
+    TRUTH_DIR,
+)
+from ..fixmaps.render import render_maps
+from ..study.atomic import atomic_write_bytes, atomic_write_text
+from ..study.parallel import map_jobs
 from . import rig
 from .design import DESIGN, design_of, design_text
 from .driver import n_etg_frames, simulate_gaze
-from .motion import (
-    ETG_FPS,
-    GARMIN_FPS,
-    rng_for,
-    simulate_motion,
-    speed_course_text,
-    trajectory_labels,
-)
+from .motion import rng_for, simulate_motion, speed_course_text
 from .render import render_view, to_uint8
 from .world import build_world
 
 #: Version of the generator; part of every run's ``.complete`` marker.
-SYNTH_VERSION = "1.1"
-#: Oracle map sigma in full-resolution (1080p-high) roof pixels: sqrt(200) ~ 14.1 is the thesis's
-#: sigma_s^2 = 200 read literally; the original code's variance 40 at 1/5 scale is 31.6 px at
-#: 1080p. We use the original code's value, scaled with the working resolution.
-SIGMA_FULL_PX = float(np.sqrt(40.0) * 5.0)
-WINDOW = 25
-TRUTH_DIR = "_truth"
+#: 1.2: sizes in ``meta.json`` are (height, width).
+SYNTH_VERSION = "1.2"
 
 
 def sigma_px(scale: float) -> float:
-    """Gaussian sigma (roof pixels of the working resolution) of the oracle fixation maps."""
+    """Gaussian sigma (roof pixels of the working resolution) of the oracle fixation maps: the
+    release's :data:`dreyeve.data.SIGMA_FULL_RES_PX`, scaled with the frame height."""
     roof, _ = rig.sizes(scale)
-    return SIGMA_FULL_PX * roof[1] / 1080.0
+    return SIGMA_FULL_RES_PX * roof[0] / GARMIN_SIZE[0]
 
 
 def _params(run: int, frames_per_run: int, scale: float, seed: int) -> dict:
@@ -67,18 +67,20 @@ def save_npz(path: Path, **arrays) -> None:
 
 
 def _write_bytes(path: Path, data: bytes) -> None:
-    report.atomic_write_bytes(path, data)
+    atomic_write_bytes(path, data)
 
 
 def _write_text(path: Path, text: str) -> None:
-    report.atomic_write_text(path, text)
+    atomic_write_text(path, text)
 
 
 class _Video:
     """MJPG AVI writer of RGB frames (intra-only, so seeking is exact)."""
 
     def __init__(self, path: Path, fps: float, size: tuple[int, int]):
-        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps, size)
+        height, width = size
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps,
+                                      (width, height))
         if not self.writer.isOpened():
             raise RuntimeError(f"cannot open a video writer for {path}")
 
@@ -95,11 +97,11 @@ class _Video:
 def fixation_map(points: np.ndarray, size: tuple[int, int], sigma: float) -> np.ndarray | None:
     """Oracle map (thesis Eq. 3.1): pixel-wise max of isotropic Gaussians at ``points`` (n, 2)
     in the target frame's pixels, normalised to max 1, values < 1e-4 set to 0; rendered by the
-    pipeline's own :func:`dreyeve.fixmaps.render_maps`. ``size`` is (W, H). None if empty."""
+    pipeline's own :func:`dreyeve.fixmaps.render.render_maps`. ``size`` is (H, W). None if
+    empty."""
     if len(points) == 0:
         return None
-    w, h = size
-    m = fixmaps.render_maps([np.asarray(points, np.float64)], (h, w), sigma=(sigma, sigma))[0]
+    m = render_maps([np.asarray(points, np.float64)], tuple(size), sigma=(sigma, sigma))[0]
     return m if m.max() > 0 else None
 
 
@@ -116,15 +118,15 @@ def _fit_homography(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float
 
 
 def _grid(size, nx=16, ny=12):
-    w, h = size
+    h, w = size
     u, v = np.meshgrid((np.arange(nx) + 0.5) * w / nx, (np.arange(ny) + 0.5) * h / ny)
     return np.stack([u.ravel(), v.ravel()], -1)
 
 
 def _backproject(cam, uv, depth_img):
     """World points of pixels ``uv`` (n, 2) with z-depths from a depth image (NaN where < 2 m)."""
-    ui = np.clip(uv[:, 0].astype(int), 0, cam.size[0] - 1)
-    vi = np.clip(uv[:, 1].astype(int), 0, cam.size[1] - 1)
+    ui = np.clip(uv[:, 0].astype(int), 0, cam.size[1] - 1)
+    vi = np.clip(uv[:, 1].astype(int), 0, cam.size[0] - 1)
     z = depth_img[vi, ui].astype(float)
     z[z < 2.0] = np.nan
     rays = np.stack([(uv[:, 0] - cam.K[0, 2]) / cam.K[0, 0], (uv[:, 1] - cam.K[1, 2]) / cam.K[1, 1], np.ones(len(uv))], -1)
@@ -188,8 +190,8 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     # Roof camera.
     roof_cams = [rig.roof_camera(motion, f / GARMIN_FPS, roof_size) for f in range(n)]
     video = _Video(out_dir / "video_garmin.avi", GARMIN_FPS, roof_size)
-    mean_acc = np.zeros((roof_size[1], roof_size[0], 3), np.float64)
-    labels = np.zeros((n, roof_size[1], roof_size[0]), np.uint8)
+    mean_acc = np.zeros((*roof_size, 3), np.float64)
+    labels = np.zeros((n, *roof_size), np.uint8)
     roof_depth_grid = []
     objects = []
     grid_roof = _grid(roof_size)
@@ -263,12 +265,12 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
 
     # Oracle fixation maps.
     sig = sigma_px(scale)
-    half = WINDOW // 2
+    half = MAP_WINDOW_FRAMES // 2
     video = _Video(out_dir / "video_saliency.avi", GARMIN_FPS, roof_size)
     valid = np.isfinite(gaze.point).all(1)
     by_frame = [np.where(valid & (gaze.frame_gar == f))[0] for f in range(n)]
     missing = []
-    gt_acc = np.zeros((roof_size[1], roof_size[0]), np.float64)
+    gt_acc = np.zeros(roof_size, np.float64)
     for f in range(n):
         idx = np.concatenate(by_frame[max(0, f - half):min(n, f + half + 1)])
         uv = np.zeros((0, 2))
@@ -278,7 +280,7 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
         m = fixation_map(uv, roof_size, sig)
         if m is None:
             missing.append(f)
-            g8 = np.zeros((roof_size[1], roof_size[0]), np.uint8)
+            g8 = np.zeros(roof_size, np.uint8)
         else:
             g8 = np.round(m * 255).astype(np.uint8)
         gt_acc += g8
@@ -334,8 +336,11 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     save_npz(truth_dir / "objects.npz", frame=obj[:, 0].astype(np.int32), oid=obj[:, 1].astype(np.int32),
              cls=obj[:, 2].astype(np.uint8), box=obj[:, 3:7].astype(np.float32), distance_m=obj[:, 7].astype(np.float32))
     meta = dict(
-        _params(run, n, scale, seed), design=list(des), roof_size=list(roof_size), etg_size=list(etg_size),
-        sigma_px=sig, sigma_full_px=SIGMA_FULL_PX, window=WINDOW,
+        _params(run, n, scale, seed),
+        design=[des.run, des.time_of_day, des.weather, des.landscape, des.driver,
+                SET_NAMES[des.split]],
+        roof_size=list(roof_size), etg_size=list(etg_size),
+        sigma_px=sig, sigma_full_px=SIGMA_FULL_RES_PX, window=MAP_WINDOW_FRAMES,
         episodes=[[int(a), int(b), t] for a, b, t in gaze.episodes],
         events=[[e.kind, int(e.start), int(e.end), int(e.direction)] for e in motion.events],
         missing=[int(f) for f in missing],
@@ -423,27 +428,9 @@ def generate(root, *, runs: list[int], frames_per_run: int, scale: float, seed: 
     for tmp in root.glob(".tmp_*"):
         shutil.rmtree(tmp, ignore_errors=True)
     todo = [r for r in runs if not _run_done(root, r, _params(r, frames_per_run, scale, seed))]
-    if todo:
-        jobs = [(r, str(root), frames_per_run, scale, seed) for r in todo]
-        n_workers = max(1, min(workers or os.cpu_count() or 1, len(todo)))
-        bar = None
-        if progress:
-            from tqdm.auto import tqdm
-            bar = tqdm(total=len(todo), desc="synthetic runs", unit="run")
-        if n_workers == 1:
-            for job in jobs:
-                _worker(job)
-                if bar:
-                    bar.update(1)
-        else:
-            with ProcessPoolExecutor(max_workers=n_workers, mp_context=cache.worker_context()) as pool:
-                futures = [pool.submit(_worker, j) for j in jobs]
-                for fut in as_completed(futures):
-                    fut.result()
-                    if bar:
-                        bar.update(1)
-        if bar:
-            bar.close()
+    jobs = [((r, str(root), frames_per_run, scale, seed),) for r in todo]
+    for _ in map_jobs(_worker, jobs, workers=workers, desc="synthetic runs", progress=progress):
+        pass
     _write_root_files(root, frames_per_run, scale, seed)
     return root
 

@@ -11,10 +11,11 @@ frames bridged, runs shorter than ``min_length`` frames dropped (a single-frame 
 from __future__ import annotations
 
 import numpy as np
-import pandas as pd
 
-from . import metrics
+from ..evaluation import metrics
 
+#: A frame whose map has CC below this with the run's mean map is a drift candidate (thesis
+#: Sec. 3.1.2); Table 3.6's drift subset uses the same threshold.
 DRIFT_CC_THRESHOLD = 0.3
 
 
@@ -56,13 +57,8 @@ def segments(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b) - 1) for a, b in zip(change[::2], change[1::2], strict=True)]
 
 
-def annotated_mask(subsequences: pd.DataFrame, n_frames: int,
-                   types: tuple[str, ...] = ("k", "i", "e")) -> np.ndarray:
-    """(N,) mask of frames inside annotated sub-sequences of the given types (0-based rows)."""
-    mask = np.zeros(n_frames, bool)
-    for row in subsequences[subsequences["type"].isin(types)].itertuples():
-        mask[max(row.start, 0):min(row.end, n_frames - 1) + 1] = True
-    return mask
+#: Annotated types that are attention drifts (``u``, attentive but uninteresting, is not).
+DRIFT_TYPES = ("k", "i", "e")
 
 
 def agreement(detected: np.ndarray, annotated: np.ndarray) -> dict[str, float]:

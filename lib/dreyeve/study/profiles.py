@@ -11,23 +11,27 @@ notebook runs (:data:`DATASET_KEYS`):
 ``dataset_source``
     ``external`` (a real download at ``dataset_root`` or ``$DREYEVE_ROOT``; never written),
     ``synthetic`` (the synthetic DR(eye)VE world, generated when missing) or ``fixture`` (the
-    tiny test fixture of :mod:`dreyeve.fixture`).
+    tiny test fixture of :mod:`dreyeve.data.fixture`).
 ``synthetic_runs``, ``synthetic_frames_per_run``, ``synthetic_scale``, ``synthetic_workers``
     the synthetic world's size (``seed`` is the profile's seed).
 ``skip_notebooks``
     notebooks this profile does not run (e.g. the synthetic world's own notebook on real data).
+
+The synthetic world is made by running ``python -m dreyeve.synth`` in a child process: the
+study's core never imports the generator.
 """
 
 from __future__ import annotations
 
-import shutil
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from . import paths
-from .data import ROOT_ENV_VAR
+from .. import paths
+from ..data import ROOT_ENV_VAR, parse_runs
 
 DATASET_KEYS: frozenset[str] = frozenset({
     "dataset_source",
@@ -96,7 +100,7 @@ def load_overrides(profile: str, notebook: str,
 
 def dataset_root(params: dict[str, Any]) -> Path:
     """Absolute dataset root of a profile (``dataset_root``, else ``$DREYEVE_ROOT``)."""
-    from .data import resolve_root
+    from ..data import resolve_root
 
     return resolve_root(params.get("dataset_root") or None)
 
@@ -109,7 +113,7 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
     """
     source = params.get("dataset_source", "external")
     if source == "external":
-        from .data import open_dataset
+        from ..data import open_dataset
 
         try:
             return open_dataset(dataset_root(params)).root
@@ -120,46 +124,36 @@ def ensure_dataset(params: dict[str, Any], *, progress: bool = True) -> Path:
             ) from exc
     root = dataset_root(params)
     if source == "fixture":
-        from . import fixture
+        from ..data import fixture
 
         if not fixture.is_complete(root):
             fixture.write_fixture(root)
     elif source == "synthetic":
-        from . import synth  # heavy: imported only when a profile needs it
-
-        settings = dict(
-            runs=_run_list(params.get("synthetic_runs", "all")),
-            frames_per_run=int(params["synthetic_frames_per_run"]),
-            scale=float(params["synthetic_scale"]),
-            seed=int(params.get("seed", 0)),
-            workers=params.get("synthetic_workers") or None,
-            progress=progress,
-        )
-        try:
-            synth.generate(root, **settings)
-        except ValueError as exc:
-            # A dataset of ours under data/ made with other settings or an older generator is a
-            # stale derived product: make it again. Anything outside data/ is the user's.
-            if not root.resolve().is_relative_to(paths.DATA_DIR.resolve()):
-                raise
-            print(f"{exc}\n-> regenerating {root}", flush=True)
-            shutil.rmtree(root)
-            synth.generate(root, **settings)
+        generate_synthetic(root, params, progress=progress)
     return root
 
 
-def _run_list(value: Any) -> list[int]:
-    """``all``, a list of ints, or a string like ``1-37`` / ``1,2,38``."""
-    if value == "all":
-        return list(range(1, 75))
-    if isinstance(value, list | tuple):
-        return [int(v) for v in value]
-    runs: list[int] = []
-    for part in str(value).split(","):
-        part = part.strip()
-        if "-" in part:
-            lo, hi = part.split("-")
-            runs.extend(range(int(lo), int(hi) + 1))
-        elif part:
-            runs.append(int(part))
-    return runs
+def generate_synthetic(root: Path, params: dict[str, Any], *, progress: bool = True) -> None:
+    """Make (or complete) the profile's synthetic world at ``root`` with ``python -m
+    dreyeve.synth``. A world of ours under ``data/`` made with other settings or an older
+    generator is a stale derived product and is made again; anything outside ``data/`` is the
+    user's and is never deleted.
+
+    Raises:
+        ProfileError: when the generator fails (its message is passed on).
+    """
+    workers = params.get("synthetic_workers") or 0
+    command = [sys.executable, "-m", "dreyeve.synth", "--root", str(root),
+               "--runs", ",".join(str(r) for r in parse_runs(params.get("synthetic_runs", "all"))),
+               "--frames", str(int(params["synthetic_frames_per_run"])),
+               "--scale", repr(float(params["synthetic_scale"])),
+               "--seed", str(int(params.get("seed", 0))), "--workers", str(int(workers))]
+    if root.resolve().is_relative_to(paths.DATA_DIR.resolve()):
+        command.append("--replace-stale")
+    if not progress:
+        command.append("--no-progress")
+    result = subprocess.run(command)
+    if result.returncode != 0:
+        raise ProfileError(f"generating the synthetic world at {root} failed (exit "
+                           f"{result.returncode}); the generator's message is printed above:\n"
+                           f"  {' '.join(command)}")

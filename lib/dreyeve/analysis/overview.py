@@ -1,16 +1,19 @@
 """Dataset overview: thesis Tables 3.1, 3.3/3.4 and Fig. 3.1 recomputed from a release on disk.
 
 Everything here reads through :mod:`dreyeve.data`, so it runs on the real release and on the
-synthetic world alike.
+synthetic world alike. Frames inside annotated sub-sequences are counted once each, by
+:func:`dreyeve.data.annotated_frame_counts`.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
-from . import data, thesis
+from .. import data, thesis
+from ..study.progress import progress_bar
 
 #: Nominal per-run counts of the release (shared reference, section 1).
 NOMINAL_SAMPLES_PER_GARMIN_FRAME = data.GAZE_HZ / data.GARMIN_FPS  # 2.4
@@ -27,7 +30,7 @@ def run_statistics(dataset: data.Dataset, *, progress: bool = True) -> pd.DataFr
         per garmin frame (1.2 in the release).
     """
     rows = []
-    for number in tqdm(dataset.runs, desc="runs", disable=not progress):
+    for number in progress_bar(dataset.runs, desc="runs", enabled=progress):
         run = dataset.run(number)
         gaze = run.gaze()
         n_gar = run.n_frames
@@ -59,9 +62,7 @@ def run_statistics(dataset: data.Dataset, *, progress: bool = True) -> pd.DataFr
 def release_summary(dataset: data.Dataset, stats: pd.DataFrame) -> pd.DataFrame:
     """Thesis Table 3.1 recomputed, with the thesis's values in a separate reference column."""
     design = dataset.design_table()
-    subsequences = dataset.subsequences()
-    present = subsequences[subsequences["run"].isin(dataset.runs)]
-    annotated = int((present["end"] - present["start"] + 1).sum())
+    annotated = int(annotated_counts(dataset, stats)["annotated"].sum())
     total_frames = int(stats["garmin_frames"].sum())
     ours = {
         "videos": len(dataset.runs),
@@ -81,9 +82,9 @@ def release_summary(dataset: data.Dataset, stats: pd.DataFrame) -> pd.DataFrame:
         "hours": thesis.RELEASE_SUMMARY["videos"] * thesis.RELEASE_SUMMARY["minutes_per_video"]
         / 60,
         "drivers": thesis.RELEASE_SUMMARY["drivers"],
-        "weathers": "Cloudy, Rainy, Sunny",
-        "lighting": "Evening, Morning, Night",
-        "landscapes": "Countryside, Downtown, Highway",
+        "weathers": ", ".join(sorted(data.WEATHERS)),
+        "lighting": ", ".join(sorted(data.TIMES_OF_DAY)),
+        "landscapes": ", ".join(sorted(data.LANDSCAPES)),
         "gaze_samples": np.nan,
         "annotated_subsequence_frames": thesis.RELEASE_SUMMARY["annotated_subsequence_frames"],
         "annotated_share": round(thesis.RELEASE_SUMMARY["annotated_subsequence_frames"]
@@ -119,15 +120,33 @@ def condition_counts(dataset: data.Dataset) -> pd.DataFrame:
     return pd.concat(parts).reindex(columns=["train", "test"], fill_value=0)
 
 
+def annotated_counts(dataset: data.Dataset, stats: pd.DataFrame | None = None) -> pd.DataFrame:
+    """:func:`dreyeve.data.annotated_frame_counts` of the runs present; their frame counts come
+    from ``stats`` (:func:`run_statistics`) when given, else from the videos."""
+    if stats is not None:
+        n_frames = dict(zip(stats["run"].astype(int), stats["garmin_frames"].astype(int),
+                            strict=True))
+    else:
+        n_frames = {n: dataset.run(n).n_frames for n in dataset.runs}
+    return data.annotated_frame_counts(dataset.subsequences(), n_frames)
+
+
 def subsequence_summary(dataset: data.Dataset, stats: pd.DataFrame) -> pd.DataFrame:
-    """Annotated sub-sequences of the runs present: count, frames and frame share per type."""
+    """Annotated sub-sequences of the runs present: count, frames and frame share per type.
+
+    ``frames`` counts each frame once per type; the ``total`` row counts a frame once however
+    many sub-sequences cover it.
+    """
     table = dataset.subsequences()
     table = table[table["run"].isin(dataset.runs)]
-    frames = table.assign(frames=table["end"] - table["start"] + 1)
-    summary = frames.groupby("type").agg(subsequences=("run", "size"), frames=("frames", "sum"))
-    summary = summary.reindex(list(data.SUBSEQUENCE_TYPES), fill_value=0)
-    summary.loc["total"] = summary.sum()
-    summary["share_of_frames"] = summary["frames"] / max(int(stats["garmin_frames"].sum()), 1)
+    counts = annotated_counts(dataset, stats)
+    summary = pd.DataFrame({
+        "subsequences": table.groupby("type").size().reindex(list(data.SUBSEQUENCE_TYPES),
+                                                             fill_value=0),
+        "frames": counts[list(data.SUBSEQUENCE_TYPES)].sum()})
+    summary.index.name = "type"
+    summary.loc["total"] = [len(table), int(counts["annotated"].sum())]
+    summary["share_of_frames"] = summary["frames"] / max(int(counts["frames"].sum()), 1)
     return summary
 
 
@@ -143,94 +162,32 @@ def sample_runs(dataset: data.Dataset, n: int) -> list[int]:
     return sorted(picked[:n])
 
 
-def plot_sample_grid(dataset: data.Dataset, runs: list[int], *, frame_fraction: float = 0.5):
-    """Thesis Fig. 3.1 for a few runs: roof frame, glasses frame with its gaze, fixation-map
-    overlay on the roof frame, and the GPS course with the frame's position.
+def annotated_shares(dataset: data.Dataset, stats: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Share of the garmin frames of the runs present inside annotated sub-sequences, per type
+    (k, i, u, e) and in total (a frame counted once). Columns ``frames``, ``share``, indexed by
+    ``type``."""
+    counts = annotated_counts(dataset, stats).sum()
+    total = int(counts["frames"])
+    rows = [{"type": t, "frames": int(counts[t])} for t in data.SUBSEQUENCE_TYPES]
+    rows.append({"type": "total", "frames": int(counts["annotated"])})
+    table = pd.DataFrame(rows).set_index("type")
+    table["share"] = table["frames"] / total if total else math.nan
+    return table
 
-    Returns:
-        The matplotlib figure (one row per run).
+
+def subsequence_shares_by_weather(dataset: data.Dataset,
+                                  stats: pd.DataFrame | None = None) -> pd.DataFrame:
+    """Percent of each weather's frames inside annotated sub-sequences of each type.
+
+    Returns: DataFrame indexed by weather, one column per type (``k`` acting, ``i`` inattentive,
+    ``u`` uninteresting, ``e`` error; percent of all frames of the weather), ``annotated``
+    (percent in any sub-sequence, a frame counted once) and ``frames``.
     """
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(runs), 4, figsize=(16, 2.8 * len(runs)), squeeze=False)
-    for row, number in zip(axes, runs, strict=True):
-        run = dataset.run(number)
-        i = int(round(frame_fraction * (run.n_frames - 1)))
-        roof = run.garmin_frame(i)
-        e = run.etg_index_for_garmin(i)
-        glasses = run.etg_frame(e)
-        gaze = run.gaze()
-        here = gaze[gaze["frame_gar"] == i]
-        fmap = run.saliency_frame(i, size=roof.shape[:2])
-        course = run.speed_course()
-        d = run.design
-        row[0].imshow(roof)
-        row[0].set_title(f"run {number:02d} roof camera, frame {i}\n{d.landscape}, "
-                         f"{d.time_of_day}, {d.weather}", fontsize=9)
-        row[1].imshow(glasses)
-        row[1].scatter(here["x"], here["y"], s=40, facecolors="none", edgecolors="lime",
-                       linewidths=1.5)
-        row[1].set_title(f"glasses frame {e}: {here['x'].notna().sum()} gaze samples", fontsize=9)
-        row[2].imshow(roof)
-        row[2].imshow(fmap, cmap="jet", alpha=0.45, vmin=0, vmax=255)
-        row[2].set_title("released fixation map over the roof frame", fontsize=9)
-        gps = course.dropna(subset=["lat", "lon"])
-        if len(gps):
-            row[3].plot(gps["lon"], gps["lat"], "-", color="0.4")
-            near = gps.iloc[int(np.argmin(np.abs(gps["frame"].to_numpy() - i)))]
-            row[3].plot(near["lon"], near["lat"], "o", color="red")
-            row[3].set_aspect("equal", adjustable="datalim")
-            row[3].ticklabel_format(useOffset=False)
-        row[3].set_title(f"GPS course ({speed_text(course, i)})", fontsize=9)
-        for ax in row[:3]:
-            ax.axis("off")
-        row[3].tick_params(labelsize=7)
-        run.close()
-    fig.tight_layout()
-    return fig
-
-
-def speed_text(course: pd.DataFrame, i: int) -> str:
-    row = course.iloc[min(i, len(course) - 1)]
-    return f"{row['speed_kmh']:.0f} km/h, course {row['course_deg']:.0f} deg"
-
-
-def plot_run_statistics(stats: pd.DataFrame):
-    """Bars of per-run frame counts and gaze-sample rates against the release's nominal values."""
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 3, figsize=(16, 3.2))
-    x = stats["run"].astype(str)
-    axes[0].bar(x, stats["garmin_frames"], color="tab:blue")
-    axes[0].set_title("roof-camera frames per run")
-    axes[1].bar(x, stats["samples_per_garmin_frame"], color="tab:orange")
-    axes[1].axhline(NOMINAL_SAMPLES_PER_GARMIN_FRAME, color="k", ls="--", lw=1,
-                    label="nominal 60 Hz / 25 fps = 2.4")
-    axes[1].set_title("gaze samples per roof frame")
-    axes[1].legend(fontsize=8)
-    axes[2].bar(x, stats["nan_share"], color="tab:red")
-    axes[2].set_title("share of gaze samples without coordinates")
-    for ax in axes:
-        ax.tick_params(axis="x", labelrotation=90, labelsize=6)
-        ax.set_xlabel("run")
-    fig.tight_layout()
-    return fig
-
-
-def annotated_shares(dataset: data.Dataset) -> pd.DataFrame:
-    """Share of garmin frames of the runs present inside annotated sub-sequences, per type
-    (k, i, u, e) and in total; overlapping sub-sequences count a frame once (the later row's
-    type wins). Columns ``frames``, ``share``, indexed by ``type``."""
-    sub = dataset.subsequences()
-    runs = dataset.runs
-    total = sum(dataset.run(r).n_frames for r in runs)
-    marks = {r: np.full(dataset.run(r).n_frames, "", dtype="<U1") for r in runs}
-    for row in sub.itertuples(index=False):
-        if row.run in marks:
-            marks[row.run][int(row.start):int(row.end) + 1] = row.type
-    allm = np.concatenate([marks[r] for r in runs]) if runs else np.zeros(0, "<U1")
-    rows = [{"type": t, "frames": int(np.sum(allm == t)), "share": float(np.mean(allm == t)) if total else np.nan}
-            for t in ("k", "i", "u", "e")]
-    rows.append({"type": "total", "frames": int(np.sum(allm != "")),
-                 "share": float(np.mean(allm != "")) if total else np.nan})
-    return pd.DataFrame(rows).set_index("type")
+    counts = annotated_counts(dataset, stats)
+    counts["weather"] = [dataset.design[n].weather for n in counts.index]
+    sums = counts.groupby("weather").sum().reindex(list(data.WEATHERS), fill_value=0)
+    columns = [*data.SUBSEQUENCE_TYPES, "annotated"]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        table = 100.0 * sums[columns].div(sums["frames"].where(sums["frames"] > 0), axis=0)
+    table["frames"] = sums["frames"]
+    return table

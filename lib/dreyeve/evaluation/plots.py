@@ -1,31 +1,11 @@
-"""Figures shared by several notebooks (matplotlib; every function returns its figure)."""
+"""Figures of the evaluation room (matplotlib; every function returns its figure)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 
-
-def show_maps(maps: dict[str, np.ndarray], *, background: np.ndarray | None = None,
-              cmap: str = "jet", ncols: int | None = None):
-    """A row of saliency maps, optionally blended over a background RGB frame."""
-    import matplotlib.pyplot as plt
-
-    ncols = ncols or len(maps)
-    nrows = int(np.ceil(len(maps) / ncols))
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.2 * ncols, 2.6 * nrows), squeeze=False)
-    for ax, (title, m) in zip(axes.flat, maps.items(), strict=False):
-        if background is not None:
-            ax.imshow(background)
-            ax.imshow(m, cmap=cmap, alpha=0.5, extent=(0, background.shape[1],
-                                                      background.shape[0], 0))
-        else:
-            ax.imshow(m, cmap=cmap)
-        ax.set_title(title, fontsize=9)
-    for ax in axes.flat:
-        ax.axis("off")
-    fig.tight_layout()
-    return fig
+from ..viz import CONDITION_COLOURS
 
 
 def paired_difference(a: np.ndarray, b: np.ndarray, *, label_a: str, label_b: str,
@@ -48,17 +28,16 @@ def paired_difference(a: np.ndarray, b: np.ndarray, *, label_a: str, label_b: st
 
 def condition_bars(table: pd.DataFrame, *, value: str = "mean", ylabel: str = "",
                    reference: dict[str, float] | None = None):
-    """Bars per condition value (rows of :func:`dreyeve.evaluation.by_condition`), grouped by
+    """Bars per condition value (rows of :func:`dreyeve.evaluation.protocol.by_condition`), grouped by
     condition; optional thesis reference values drawn as black ticks."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(10, 3.4))
     labels, heights, colours = [], [], []
-    palette = {"landscape": "tab:green", "time_of_day": "tab:orange", "weather": "tab:blue"}
     for (condition, name), row in table.iterrows():
         labels.append(name)
         heights.append(row[value])
-        colours.append(palette.get(condition, "tab:gray"))
+        colours.append(CONDITION_COLOURS.get(condition, "tab:gray"))
     x = np.arange(len(labels))
     ax.bar(x, heights, color=colours)
     if reference:

@@ -7,7 +7,7 @@ normalised to maximum 1, values below 1e-4 set to 0 (shared reference, section 3
 **Sigma.** The thesis states a spatial variance sigma_s^2 = 200 px (sigma ~ 14.1 px); the original
 code evaluated the Gaussians on a 1/5-scale grid with variance 40, i.e. sigma = sqrt(40) ~ 6.32 px
 at 1/5 scale, which is 31.6 px at full 1080p resolution: the released maps were made with the
-latter, and so is the default here (:data:`SIGMA_FULL_RES_PX`). Sigma is given in full-resolution
+latter, and so is the default here (:data:`dreyeve.data.SIGMA_FULL_RES_PX`). Sigma is given in full-resolution
 (1920x1080) roof-camera pixels and scaled to the working resolution per axis, so the Gaussian is
 isotropic in the camera's pixels even when the working size does not keep the aspect ratio.
 
@@ -25,24 +25,17 @@ import math
 import numpy as np
 import torch
 
-#: Full-resolution frame of the release's roof camera, (height, width).
-FULL_RES = (1080, 1920)
-#: Gaussian standard deviation in full-resolution pixels (the original code's value).
-SIGMA_FULL_RES_PX = math.sqrt(40.0) * 5.0
-#: The thesis's stated value, sigma_s^2 = 200 px, for reference.
-SIGMA_THESIS_PX = math.sqrt(200.0)
-#: Values below this (after normalising to max 1) are set to 0.
-CUTOFF = 1e-4
+from ..data import GARMIN_SIZE, MAP_CUTOFF, SIGMA_FULL_RES_PX
 
 
 def sigma_at(size: tuple[int, int], sigma_full: float = SIGMA_FULL_RES_PX,
-             full_res: tuple[int, int] = FULL_RES) -> tuple[float, float]:
+             full_res: tuple[int, int] = GARMIN_SIZE) -> tuple[float, float]:
     """(sigma_y, sigma_x) in working pixels for a working ``size`` = (height, width)."""
     return sigma_full * size[0] / full_res[0], sigma_full * size[1] / full_res[1]
 
 
 def render_maps(points: list[np.ndarray], size: tuple[int, int], *,
-                sigma: tuple[float, float], cutoff: float = CUTOFF,
+                sigma: tuple[float, float], cutoff: float = MAP_CUTOFF,
                 normalise: bool = True, max_patch_elements: int = 16_000_000) -> np.ndarray:
     """Max-of-Gaussians maps for a batch of frames.
 
@@ -124,7 +117,7 @@ def _render_group(points: list[np.ndarray], out: np.ndarray, sigma: tuple[float,
 
 
 def render_maps_reference(points: list[np.ndarray], size: tuple[int, int], *,
-                          sigma: tuple[float, float], cutoff: float = CUTOFF) -> np.ndarray:
+                          sigma: tuple[float, float], cutoff: float = MAP_CUTOFF) -> np.ndarray:
     """Straightforward Eq. 3.1 (a Gaussian per point over the whole grid, then the max), for
     tests and benchmarks. Same inputs and output as :func:`render_maps`."""
     height, width = size

@@ -1,6 +1,6 @@
-"""Figures of the Sec. 3.1.3 analyses (thesis Figs. 3.6-3.9); the numbers come from
-:mod:`dreyeve.stats`. Every function returns a matplotlib Figure; images are (H, W[, 3]) arrays
-at the analysis size, points ``(x, y)`` px of that size."""
+"""Figures of the analysis room: the dataset overview (Fig. 3.1) and the Sec. 3.1.3 analyses
+(Figs. 3.6-3.9). The numbers come from the room's modules; every function returns a matplotlib
+Figure; images are (H, W[, 3]) arrays at the analysis size, points ``(x, y)`` px of that size."""
 
 from __future__ import annotations
 
@@ -12,22 +12,11 @@ import numpy as np
 import pandas as pd
 from matplotlib.patches import Ellipse
 
-from . import data, stats
-
-
-def _heat(ax, fmap: np.ndarray, title: str) -> None:
-    ax.imshow(stats.normalise_max(fmap), cmap="inferno", vmin=0, vmax=1)
-    ax.set_title(title, fontsize=8)
-    ax.axis("off")
-
-
-def _overlay(frame: np.ndarray, fmap: np.ndarray, alpha: float = 0.6) -> np.ndarray:
-    """RGB (H, W, 3) float image: the frame with the map in red, weighted by the map."""
-    m = stats.normalise_max(fmap)[..., None]
-    base = frame.astype(np.float64) / 255.0
-    red = np.zeros_like(base)
-    red[..., 0] = 1.0
-    return np.clip(base * (1 - alpha * m) + red * alpha * m, 0, 1)
+from .. import data
+from ..data import LANDSCAPES, SUBSEQUENCE_NAMES
+from ..viz import LANDSCAPE_COLOURS, heat, overlay
+from .attention import AttentionData, peak_xy
+from .overview import NOMINAL_SAMPLES_PER_GARMIN_FRAME
 
 
 def mean_frames_and_maps(panels: Sequence[tuple[str, np.ndarray, np.ndarray,
@@ -41,14 +30,14 @@ def mean_frames_and_maps(panels: Sequence[tuple[str, np.ndarray, np.ndarray,
         row[0].plot(*vp, "c+", ms=12, mew=2)
         row[0].set_title(f"{name}: mean frame", fontsize=8)
         row[0].axis("off")
-        _heat(row[1], fmap, f"{name}: mean fixation map")
+        heat(row[1], fmap, f"{name}: mean fixation map")
         row[1].plot(*vp, "c+", ms=12, mew=2)
-        row[1].plot(*stats.peak_xy(fmap), "wo", ms=4)
+        row[1].plot(*peak_xy(fmap), "wo", ms=4)
     fig.tight_layout()
     return fig
 
 
-def speed_spread(att: stats.AttentionData, table: pd.DataFrame):
+def speed_spread(att: AttentionData, table: pd.DataFrame):
     """Fig. 3.7: mean map per speed range with its moment-matched Gaussian (1 and 2 sigma
     ellipses) and det(Sigma); below, the landscape shares of the range's frames."""
     names = att.speed_names
@@ -58,7 +47,7 @@ def speed_spread(att: stats.AttentionData, table: pd.DataFrame):
         ax = axes[0, b]
         row = table.loc[name]
         det = row["det_sigma"]
-        _heat(ax, att.bin_maps[b], f"{name} km/h (n={int(row['frames'])})\n"
+        heat(ax, att.bin_maps[b], f"{name} km/h (n={int(row['frames'])})\n"
               f"det(Sigma) = {det:.3g} px^4" if math.isfinite(det) else f"{name} km/h: empty")
         if math.isfinite(det):
             cov = np.array([[row["sigma_xx"], row["sigma_xy"]], [row["sigma_xy"], row["sigma_yy"]]])
@@ -69,10 +58,10 @@ def speed_spread(att: stats.AttentionData, table: pd.DataFrame):
                                      2 * k * math.sqrt(vals[0]), angle=angle, fill=False,
                                      color="cyan", lw=0.8))
         bx = axes[1, b]
-        shares = [row[f"share_{g.lower()}_pct"] for g in stats.LANDSCAPE_ORDER]
-        bx.bar(range(3), np.nan_to_num(shares), color=[stats.LANDSCAPE_COLOURS[g]
-                                                       for g in stats.LANDSCAPE_ORDER])
-        bx.set_xticks(range(3), [g[:4] for g in stats.LANDSCAPE_ORDER], fontsize=7)
+        shares = [row[f"share_{g.lower()}_pct"] for g in LANDSCAPES]
+        bx.bar(range(3), np.nan_to_num(shares), color=[LANDSCAPE_COLOURS[g]
+                                                       for g in LANDSCAPES])
+        bx.set_xticks(range(3), [g[:4] for g in LANDSCAPES], fontsize=7)
         bx.set_ylim(0, 100)
         bx.set_ylabel("% of frames" if b == 0 else "", fontsize=7)
         bx.tick_params(labelsize=7)
@@ -121,8 +110,8 @@ def sequence_strip(run: data.Run, frames: Sequence[int], size: tuple[int, int]):
         row[0].imshow(roof)
         row[1].imshow(etg)
         row[1].plot(pts["x"], pts["y"], "o", mfc="none", mec="lime", ms=6)
-        _heat(row[2], fmap, "")
-        row[3].imshow(_overlay(roof, fmap))
+        heat(row[2], fmap, "")
+        row[3].imshow(overlay(roof, fmap))
         for ax, title in zip(row, (f"roof frame {f}", f"glasses frame {e} + gaze", "fixation map",
                                    "overlay"), strict=True):
             ax.set_title(title, fontsize=7)
@@ -148,13 +137,87 @@ def condition_spread(frames: pd.DataFrame,
 
 def subsequences_by_weather(table: pd.DataFrame):
     """Stacked bars: percent of each weather's frames in each annotated sub-sequence type."""
-    labels = {"k": "acting", "i": "inattentive", "u": "uninteresting", "e": "error"}
     fig, ax = plt.subplots(figsize=(5, 3))
     bottom = np.zeros(len(table))
-    for k, name in labels.items():
+    for k, name in SUBSEQUENCE_NAMES.items():
         ax.bar(table.index, table[k], bottom=bottom, label=name)
         bottom += table[k].to_numpy()
     ax.set_ylabel("% of the weather's frames")
     ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+# ------------------------------------------------------------------------------------------
+# dataset overview (notebook 00)
+
+
+def plot_sample_grid(dataset: data.Dataset, runs: list[int], *, frame_fraction: float = 0.5):
+    """Thesis Fig. 3.1 for a few runs: roof frame, glasses frame with its gaze, fixation-map
+    overlay on the roof frame, and the GPS course with the frame's position.
+
+    Returns:
+        The matplotlib figure (one row per run).
+    """
+    fig, axes = plt.subplots(len(runs), 4, figsize=(16, 2.8 * len(runs)), squeeze=False)
+    for row, number in zip(axes, runs, strict=True):
+        run = dataset.run(number)
+        i = int(round(frame_fraction * (run.n_frames - 1)))
+        roof = run.garmin_frame(i)
+        e = run.etg_index_for_garmin(i)
+        glasses = run.etg_frame(e)
+        gaze = run.gaze()
+        here = gaze[gaze["frame_gar"] == i]
+        fmap = run.saliency_frame(i, size=roof.shape[:2])
+        course = run.speed_course()
+        d = run.design
+        row[0].imshow(roof)
+        row[0].set_title(f"run {number:02d} roof camera, frame {i}\n{d.landscape}, "
+                         f"{d.time_of_day}, {d.weather}", fontsize=9)
+        row[1].imshow(glasses)
+        row[1].scatter(here["x"], here["y"], s=40, facecolors="none", edgecolors="lime",
+                       linewidths=1.5)
+        row[1].set_title(f"glasses frame {e}: {here['x'].notna().sum()} gaze samples", fontsize=9)
+        row[2].imshow(roof)
+        row[2].imshow(fmap, cmap="jet", alpha=0.45, vmin=0, vmax=255)
+        row[2].set_title("released fixation map over the roof frame", fontsize=9)
+        gps = course.dropna(subset=["lat", "lon"])
+        if len(gps):
+            row[3].plot(gps["lon"], gps["lat"], "-", color="0.4")
+            near = gps.iloc[int(np.argmin(np.abs(gps["frame"].to_numpy() - i)))]
+            row[3].plot(near["lon"], near["lat"], "o", color="red")
+            row[3].set_aspect("equal", adjustable="datalim")
+            row[3].ticklabel_format(useOffset=False)
+        row[3].set_title(f"GPS course ({speed_text(course, i)})", fontsize=9)
+        for ax in row[:3]:
+            ax.axis("off")
+        row[3].tick_params(labelsize=7)
+        run.close()
+    fig.tight_layout()
+    return fig
+
+
+def speed_text(course: pd.DataFrame, i: int) -> str:
+    row = course.iloc[min(i, len(course) - 1)]
+    return f"{row['speed_kmh']:.0f} km/h, course {row['course_deg']:.0f} deg"
+
+
+def plot_run_statistics(stats: pd.DataFrame):
+    """Bars of per-run frame counts and gaze-sample rates against the release's nominal values."""
+    fig, axes = plt.subplots(1, 3, figsize=(16, 3.2))
+    x = stats["run"].astype(str)
+    axes[0].bar(x, stats["garmin_frames"], color="tab:blue")
+    axes[0].set_title("roof-camera frames per run")
+    axes[1].bar(x, stats["samples_per_garmin_frame"], color="tab:orange")
+    axes[1].axhline(NOMINAL_SAMPLES_PER_GARMIN_FRAME, color="k", ls="--", lw=1,
+                    label=f"nominal {data.GAZE_HZ:g} Hz / {data.GARMIN_FPS:g} fps = "
+                    f"{NOMINAL_SAMPLES_PER_GARMIN_FRAME:g}")
+    axes[1].set_title("gaze samples per roof frame")
+    axes[1].legend(fontsize=8)
+    axes[2].bar(x, stats["nan_share"], color="tab:red")
+    axes[2].set_title("share of gaze samples without coordinates")
+    for ax in axes:
+        ax.tick_params(axis="x", labelrotation=90, labelsize=6)
+        ax.set_xlabel("run")
     fig.tight_layout()
     return fig

@@ -1,24 +1,26 @@
 """Helpers the notebooks use to save their products under ``reports/<profile>/``.
 
 Figures go to ``reports/<profile>/figures/<name>.png``, tables to
-``reports/<profile>/tables/<name>.csv``; names are the stable ones the issues give (for example
-``tab_3_5_trajectory``). Every write goes to a temporary name first and is then renamed, so a
-crash never leaves a half-written product behind.
+``reports/<profile>/tables/<name>.csv``. Names are stable across profiles: ``tab_3_N_*`` only for
+thesis tables, ``fig_3_N_*`` for thesis figures and the numbers behind them, a plain topic name
+otherwise (``reports/README.md`` lists them all). Tables of thesis statements are named
+``*_statements`` with columns ``claim, thesis, ours, holds``; the results page merges them.
+Every write goes through :mod:`dreyeve.study.atomic`.
 """
 
 from __future__ import annotations
 
-import os
+import ast
 import platform
 import subprocess
 import sys
-import tempfile
 from collections.abc import Iterable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-from . import paths
+from .. import paths
+from .atomic import atomic_write_bytes, atomic_write_text
 
 #: Distributions whose versions every provenance record lists.
 KEY_PACKAGES: tuple[str, ...] = (
@@ -40,31 +42,6 @@ SYNTHETIC_DISCLAIMER = (
     "They validate the code, not the science: thesis numbers are shown beside ours as "
     "references only."
 )
-
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
-
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder, then rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
-
-
-def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
-    """Text version of :func:`atomic_write_bytes` (UTF-8)."""
-    return atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def save_figure(fig: Any, name: str, profile: str, *, dpi: int = 110) -> Path:
@@ -111,12 +88,43 @@ def package_versions(names: Iterable[str] = KEY_PACKAGES) -> dict[str, str]:
     return versions
 
 
-def provenance(parameters: dict[str, Any], dataset_identity: dict[str, Any] | None = None) -> dict:
-    """What a notebook's closing provenance cell prints: versions, parameters, data identity."""
+def declared_parameter_names(notebook: str | Path) -> list[str]:
+    """Names assigned in the ``parameters``-tagged cell of ``notebooks/<notebook>.ipynb``."""
+    import nbformat
+
+    path = Path(notebook)
+    if not path.suffix:
+        path = paths.NOTEBOOKS_DIR / f"{notebook}.ipynb"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such notebook")
+    nb = nbformat.read(path, as_version=4)
+    cells = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
+    if len(cells) != 1:
+        raise ValueError(f"{path}: expected one cell tagged 'parameters', found {len(cells)}")
+    names = []
+    for node in ast.parse(cells[0].source).body:
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.append(node.target.id)
+        elif isinstance(node, ast.Assign):
+            names.extend(t.id for t in node.targets if isinstance(t, ast.Name))
+    return names
+
+
+def provenance(notebook: str, namespace: dict[str, Any],
+               dataset_identity: dict[str, Any] | None = None) -> dict:
+    """What a notebook's closing provenance cell prints: versions, the parameters it ran with
+    (read from ``namespace``, e.g. ``globals()``, for every name its ``parameters`` cell
+    declares), and the data identity."""
+    names = declared_parameter_names(notebook)
+    missing = [n for n in names if n not in namespace]
+    if missing:
+        raise KeyError(f"notebook {notebook}: parameters {missing} are not defined")
+    parameters = {name: namespace[name] for name in names}
     return {
         "git_commit": git_commit(),
         "executable": sys.executable,
         "packages": package_versions(),
-        "parameters": dict(parameters),
+        "notebook": str(notebook),
+        "parameters": parameters,
         "dataset": dataset_identity or {},
     }

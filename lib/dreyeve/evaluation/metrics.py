@@ -32,27 +32,11 @@ do the same, operation by operation:
   log2(eps + P) - log2(eps + B)`` (bits). This is the code's version, an unweighted mean over the
   support of the ground truth, not the thesis's Eq. 3.6 (see :func:`ig_weighted`).
 
-What float32 eps does to KLD
-----------------------------
-``eps`` sits inside the log and next to ``P`` in the quotient, at the scale of one pixel's
-probability: a 1080x1920 map has 2,073,600 pixels, so a uniform map puts 4.8e-07 = 4 eps on each.
-Wherever ``Q`` is small against eps the term ``Q ln(eps + Q/(eps + Q))`` is far below zero, so the
-original KLD of a map with itself is not 0 but negative, and by an amount set by how much of the
-map's mass lies on pixels of probability near or below eps. Measured with this module
-(tests/test_metrics.py::test_kld_float32_self_divergence_is_not_zero pins these):
-
-* uniform 1080x1920 map: ``kld(P, P) = ln(1 / (1 + M eps) + eps) = -0.2209`` nats
-  (M eps = 0.247);
-* DR(eye)VE-like 1080p ground truths (25 gaze points, max of Gaussians of variance 40 on the
-  1/5 grid, upscaled, divided by the maximum, values below 1e-4 zeroed, 8-bit; 2-17 % of the
-  pixels nonzero): ``kld(Q, Q)`` = -0.006 to -0.036 nats, growing with the spread;
-* the same with :func:`kld_double_eps` (float64, eps = 2.22e-16): |KLD(P, P)| < 1e-9.
-
-The bias also lowers the original KLD of a prediction against a ground truth: for the maps above
-against a broad centred Gaussian, ``kld`` was 0.09-0.11 nats below ``kld_double_eps``
-(e.g. 2.38 vs 2.47), a shift of the size of the differences between models in thesis Tab. 3.8,
-so original-code figures are only comparable to original-code figures. :func:`kld_double_eps` is the corrected value (the MIT benchmark's
-regularisation, in float64); it agrees with pysaliency's ``MIT_KLDiv``.
+Because float32 eps sits inside the log at the scale of one pixel's probability, the original
+KLD of a map with itself is not 0 but slightly negative, and it is biased low against a
+prediction too; :func:`kld_double_eps` is the corrected value (the MIT benchmark's
+regularisation, in float64; it agrees with pysaliency's ``MIT_KLDiv``). Notebook
+``03_metrics_and_baselines`` measures the difference on the same predictions.
 
 MIT saliency benchmark metrics (Bylinskii et al., "What do different evaluation metrics tell us
 about saliency models?", TPAMI 2019)
@@ -88,9 +72,8 @@ where the peaks are no longer exactly equal.
 Precision of the other metrics: computed in float64 when any map argument is float64, otherwise
 in float32 with pairwise or row-blocked summation (relative error of the sums about 1e-7).
 
-Speed: maps are processed one per task (temporaries of one frame), and the frames of a batch are
-spread over up to 8 threads (NumPy releases the GIL); results do not depend on the thread
-count. ``benchmarks/bench_metrics.py`` compares against pysaliency.
+Maps are processed one per task (temporaries of one frame), and the frames of a batch are spread
+over up to 8 threads (NumPy releases the GIL); results do not depend on the thread count.
 """
 
 from __future__ import annotations

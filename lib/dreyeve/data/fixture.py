@@ -1,8 +1,8 @@
 """A tiny dataset in the public-release layout, written independently of the reader.
 
 This writer knows the layout only from the shared reference (section 1) and writes every file
-with plain string formatting and ``cv2.VideoWriter``; it never imports :mod:`dreyeve.data`, so
-the reader's tests check the reader against an independent account of the format. It is what the
+with plain string formatting and ``cv2.VideoWriter``; it never imports the reader (only the release's
+constants of :mod:`dreyeve.data.layout`), so the reader's tests check the reader against an independent account of the format. It is what the
 reader's tests and the ``ci`` profile (until the synthetic world replaces it) read.
 
 Each roof and glasses frame carries its own index as a row of black/white blocks
@@ -21,7 +21,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from . import thesis
+from .. import thesis
+from .layout import ETG_FPS, GARMIN_FPS, GARMIN_SIZE, GAZE_HZ, SET_NAMES, SIGMA_FULL_RES_PX
+
+#: The release's clocks as integers (frames and samples are counted exactly).
+_GAR_FPS, _ETG_FPS, _GAZE_HZ = int(GARMIN_FPS), int(ETG_FPS), int(GAZE_HZ)
 
 INDEX_BITS = 14
 _BLOCK = 6  # pixels per bit block (a side)
@@ -86,8 +90,7 @@ def _scene(size: tuple[int, int], t: float, gaze_xy: tuple[float, float]) -> np.
 
 
 def _design_lines() -> list[str]:
-    split_name = {"train": "training_set", "test": "test_set"}
-    return [f"{run:02d}\t{tod}\t{weather}\t{land}\t{driver}\t{split_name[split]}"
+    return [f"{run:02d}\t{tod}\t{weather}\t{land}\t{driver}\t{SET_NAMES[split]}"
             for run, tod, weather, land, driver, split in thesis.DESIGN_ROWS]
 
 
@@ -96,13 +99,13 @@ def write_run(folder: Path, run: int, spec: FixtureSpec) -> dict[str, object]:
     rng = np.random.default_rng([spec.seed, run])
     folder.mkdir(parents=True, exist_ok=True)
     n_gar = spec.n_frames
-    n_etg = int(round(n_gar * 30 / 25))
+    n_etg = int(round(n_gar * _ETG_FPS / _GAR_FPS))
     gh, gw = spec.garmin_size
     eh, ew = spec.etg_size
 
     # Gaze: 60 Hz samples; sample s is at time s/60 s, in ETG frame floor(s/2) and garmin frame
     # floor(s * 25 / 60). A random walk around the centre with a few blinks (NaN).
-    n_samples = int(n_gar * 60 / 25)
+    n_samples = int(n_gar * _GAZE_HZ / _GAR_FPS)
     walk = np.cumsum(rng.normal(0, 0.8, size=(n_samples, 2)), axis=0)
     gaze_x = np.clip(ew / 2 + walk[:, 0], 0, ew - 1)
     gaze_y = np.clip(eh / 2 + walk[:, 1], 0, eh - 1)
@@ -111,8 +114,8 @@ def write_run(folder: Path, run: int, spec: FixtureSpec) -> dict[str, object]:
     events[blinks] = "Blink"
     gaze_x[blinks] = np.nan
     gaze_y[blinks] = np.nan
-    frame_etg = np.minimum(np.arange(n_samples) // 2, n_etg - 1)
-    frame_gar = np.minimum((np.arange(n_samples) * 25) // 60, n_gar - 1)
+    frame_etg = np.minimum(np.arange(n_samples) // (_GAZE_HZ // _ETG_FPS), n_etg - 1)
+    frame_gar = np.minimum((np.arange(n_samples) * _GAR_FPS) // _GAZE_HZ, n_gar - 1)
     lines = ["frame_etg frame_gar X Y event_type code"]
     for s in range(n_samples):
         x = "NaN" if np.isnan(gaze_x[s]) else f"{gaze_x[s]:.2f}"
@@ -125,7 +128,7 @@ def write_run(folder: Path, run: int, spec: FixtureSpec) -> dict[str, object]:
     course = np.mod(90 + np.cumsum(rng.normal(0, 0.2, n_gar)), 360)
     rows = []
     for f in range(n_gar):
-        if f % 25 == 0:
+        if f % _GAR_FPS == 0:
             gps = f"{44.6 + f * 1e-5:.6f}\t{10.9 + f * 1e-5:.6f}"
         else:
             gps = "\t"
@@ -138,15 +141,15 @@ def write_run(folder: Path, run: int, spec: FixtureSpec) -> dict[str, object]:
         (frame_gar == f) & ~np.isnan(gaze_x)) else ew / 2 for f in range(n_gar)])
     per_frame_y = np.array([np.nanmean(gaze_y[frame_gar == f]) if np.any(
         (frame_gar == f) & ~np.isnan(gaze_y)) else eh / 2 for f in range(n_gar)])
-    garmin = _writer(folder / "video_garmin.avi", 25.0, spec.garmin_size)
-    saliency = _writer(folder / "video_saliency.avi", 25.0, spec.garmin_size)
+    garmin = _writer(folder / "video_garmin.avi", GARMIN_FPS, spec.garmin_size)
+    saliency = _writer(folder / "video_saliency.avi", GARMIN_FPS, spec.garmin_size)
     mean_frame = np.zeros((gh, gw, 3), np.float64)
     mean_gt = np.zeros((gh, gw), np.float64)
     yy, xx = np.mgrid[0:gh, 0:gw]
-    sigma = 31.6 * gh / 1080 * 4  # wide at this tiny size, to stay visible
+    sigma = SIGMA_FULL_RES_PX * gh / GARMIN_SIZE[0] * 4  # wide at this tiny size, to stay visible
     for f in range(n_gar):
         gxy = (per_frame_x[f] * sx, per_frame_y[f] * sy)
-        frame = _scene(spec.garmin_size, f / 25, gxy)
+        frame = _scene(spec.garmin_size, f / GARMIN_FPS, gxy)
         encode_frame_index(frame, f)
         garmin.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
         mean_frame += frame
@@ -157,12 +160,12 @@ def write_run(folder: Path, run: int, spec: FixtureSpec) -> dict[str, object]:
         mean_gt += fmap
     garmin.release()
     saliency.release()
-    etg = _writer(folder / "video_etg.avi", 30.0, spec.etg_size)
+    etg = _writer(folder / "video_etg.avi", ETG_FPS, spec.etg_size)
     for e in range(n_etg):
         samples = frame_etg == e
         ex = float(np.nanmean(gaze_x[samples])) if np.any(samples & ~blinks) else ew / 2
         ey = float(np.nanmean(gaze_y[samples])) if np.any(samples & ~blinks) else eh / 2
-        frame = _scene(spec.etg_size, e / 30 + 0.3, (ex, ey))
+        frame = _scene(spec.etg_size, e / ETG_FPS + 0.3, (ex, ey))
         encode_frame_index(frame, e)
         etg.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
     etg.release()

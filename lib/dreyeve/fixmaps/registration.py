@@ -1,7 +1,7 @@
 """Registration of a whole run: every ETG -> roof and roof -> roof homography it needs.
 
-Kept apart from :mod:`dreyeve.gaze` so that the cache key of a run's registration (the costly
-part of the pipeline) depends only on this code and :mod:`dreyeve.registration`: editing the
+Kept apart from :mod:`.pipeline` so that the cache key of a run's registration (the costly part
+of the pipeline) depends only on this code, :mod:`.homography` and what they import: editing the
 projection or map code does not make anyone register the dataset again.
 """
 
@@ -11,9 +11,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from tqdm.auto import tqdm
 
-from . import data, registration, report
+from .. import data
+from ..study.atomic import atomic_write_bytes
+from ..study.progress import progress_bar
+from . import homography
 
 
 @dataclass
@@ -59,7 +61,7 @@ class RunRegistration:
                             etg_inliers=self.etg_inliers, H_next=self.H_next,
                             next_inliers=self.next_inliers, roof_size=self.roof_size,
                             etg_size=self.etg_size, H_back=self.H_back)
-        report.atomic_write_bytes(path, buf.getvalue())
+        atomic_write_bytes(path, buf.getvalue())
 
     @classmethod
     def load(cls, path: Path) -> RunRegistration:
@@ -71,7 +73,7 @@ class RunRegistration:
                        etg_size=tuple(int(v) for v in z["etg_size"]), H_back=z["H_back"])
 
 
-def register_run(run: data.Run, rp: registration.RegistrationParams,
+def register_run(run: data.Run, rp: homography.RegistrationParams,
                  offsets: tuple[int, ...] = (1,), *, progress: bool = False) -> RunRegistration:
     """Compute every homography of a run (sequential reads of both videos).
 
@@ -91,20 +93,20 @@ def register_run(run: data.Run, rp: registration.RegistrationParams,
     offsets = tuple(sorted(set(offsets) | {1}))
     k = max(offsets)
     H_back = np.full((n, k, 3, 3), np.nan)
-    recent: list[registration.Features] = []  # features of frames t-1, t-2, ... t-k
+    recent: list[homography.Features] = []  # features of frames t-1, t-2, ... t-k
     etg_video = run.video(data.ETG_VIDEO)
-    for t, roof in tqdm(run.garmin_frames(), total=n, desc=f"run {run.number:02d}",
-                        disable=not progress, leave=False):
-        roof_features = registration.detect(roof, rp)
+    for t, roof in progress_bar(run.garmin_frames(), total=n, desc=f"run {run.number:02d}",
+                                enabled=progress, leave=False):
+        roof_features = homography.detect(roof, rp)
         glasses = etg_video.read(int(etg_index[t]))
-        est = registration.register(registration.detect(glasses, rp), roof_features, rp)
+        est = homography.register(homography.detect(glasses, rp), roof_features, rp)
         etg_matches[t], etg_inliers[t] = est.matches, est.inliers
         if est.ok:
             H_etg[t] = est.H
         for i, earlier in enumerate(recent, start=1):
             if i not in offsets:
                 continue
-            step = registration.register(earlier, roof_features, rp)
+            step = homography.register(earlier, roof_features, rp)
             if i == 1:
                 next_inliers[t - 1] = step.inliers
                 if step.ok:

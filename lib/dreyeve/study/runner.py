@@ -2,9 +2,9 @@
 
 Usage (the Makefile's ``reproduce`` and ``data`` targets call this)::
 
-    python -m dreyeve.runner --profile default                 # every notebook, in order
-    python -m dreyeve.runner --profile ci --notebook 00_dataset_overview
-    python -m dreyeve.runner --profile ci --data-only          # only make the dataset
+    python -m dreyeve.study.runner --profile default                 # every notebook, in order
+    python -m dreyeve.study.runner --profile ci --notebook 00_dataset_overview
+    python -m dreyeve.study.runner --profile ci --data-only          # only make the dataset
 
 For each notebook ``NN_topic.ipynb`` it writes under ``reports/<profile>/``:
 
@@ -14,8 +14,8 @@ For each notebook ``NN_topic.ipynb`` it writes under ``reports/<profile>/``:
 
 and after every notebook it rewrites ``manifest.json`` (per notebook: status ``ok``/``failed``,
 duration, parameters; plus git commit, package versions and dataset identity) and
-``index.html`` (links to every report with its status). Notebooks write their figures to
-``figures/`` and tables to ``tables/`` themselves (:mod:`dreyeve.report`).
+``index.html``, the results page (:mod:`dreyeve.study.results`). Notebooks write their figures to
+``figures/`` and tables to ``tables/`` themselves (:mod:`dreyeve.study.report`).
 
 Parameters: the flat profile ``params/<profile>.yaml`` (each notebook receives the keys it
 declares) plus optional per-notebook overrides ``params/<profile>/<notebook>.yaml``. An override
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
-import html
 import json
 import shutil
 import sys
@@ -38,8 +37,10 @@ from typing import Any
 
 import nbformat
 
-from . import paths, profiles, report
-from .data import DatasetError
+from .. import paths
+from ..data import DatasetError
+from . import profiles, report, results
+from .atomic import atomic_write_text
 
 PARAMETERS_TAG = "parameters"
 
@@ -158,11 +159,11 @@ def _render_html(executed: Path, out: Path, *, with_code: bool) -> None:
     exporter = HTMLExporter(exclude_input=not with_code, exclude_input_prompt=not with_code,
                             exclude_output_prompt=not with_code)
     body, _ = exporter.from_notebook_node(nbformat.read(executed, as_version=4))
-    report.atomic_write_text(out, body)
+    atomic_write_text(out, body)
 
 
 def _dataset_identity(params: dict[str, Any]) -> dict[str, Any]:
-    from .data import open_dataset
+    from ..data import open_dataset
 
     try:
         return open_dataset(profiles.dataset_root(params)).identity()
@@ -183,52 +184,9 @@ def _load_manifest(path: Path, profile: str) -> dict[str, Any]:
 
 def _write_manifest(out_dir: Path, manifest: dict[str, Any]) -> None:
     manifest["updated_at"] = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
-    report.atomic_write_text(out_dir / "manifest.json", json.dumps(manifest, indent=2,
+    atomic_write_text(out_dir / "manifest.json", json.dumps(manifest, indent=2,
                                                                    default=str) + "\n")
-    report.atomic_write_text(out_dir / "index.html", render_index(out_dir, manifest))
-
-
-def render_index(out_dir: Path, manifest: dict[str, Any]) -> str:
-    """``index.html``: every report of the profile with its status, figures and tables."""
-    esc = html.escape
-    rows = []
-    for name, entry in sorted(manifest.get("notebooks", {}).items()):
-        status = entry.get("status", "?")
-        colour = "#1a7f37" if status == "ok" else "#cf222e"
-        links = " · ".join(
-            f'<a href="{esc(entry[key])}">{label}</a>'
-            for key, label in (("html", "report"), ("html_full", "with code"),
-                               ("executed", "notebook")) if entry.get(key))
-        rows.append(
-            f"<tr><td>{esc(name)}</td><td style='color:{colour};font-weight:bold'>{esc(status)}"
-            f"</td><td>{entry.get('duration_s', 0):.1f} s</td><td>{links}</td>"
-            f"<td>{esc(entry.get('error') or '')}</td></tr>")
-    figures = sorted((out_dir / "figures").glob("*.png"))
-    tables = sorted((out_dir / "tables").glob("*.csv"))
-    dataset = manifest.get("dataset", {})
-    note = (f"<p><b>{esc(report.SYNTHETIC_DISCLAIMER)}</b></p>" if dataset.get("synthetic")
-            else "")
-    listing = "".join(f'<li><a href="figures/{esc(p.name)}">{esc(p.name)}</a></li>'
-                      for p in figures)
-    table_listing = "".join(f'<li><a href="tables/{esc(p.name)}">{esc(p.name)}</a></li>'
-                            for p in tables)
-    return f"""<!DOCTYPE html>
-<html><head><meta charset="utf-8"><title>dreyeve-study: {esc(manifest['profile'])}</title>
-<style>body{{font-family:sans-serif;margin:2em;max-width:70em}}
-td,th{{padding:.3em .8em;border-bottom:1px solid #ddd;text-align:left}}</style></head>
-<body><h1>dreyeve-study reports: profile <code>{esc(manifest['profile'])}</code></h1>
-{note}
-<p>Commit <code>{esc(str(manifest.get('git_commit', '?')))}</code>, dataset
-<code>{esc(str(dataset.get('root', '?')))}</code> ({esc(str(dataset.get('runs', '?')))} runs,
-fingerprint <code>{esc(str(dataset.get('sha256', '?')))}</code>), updated
-{esc(str(manifest.get('updated_at', '')))}.</p>
-<table><tr><th>notebook</th><th>status</th><th>duration</th><th>reports</th><th>error</th></tr>
-{''.join(rows)}</table>
-<h2>Figures</h2><ul>{listing}</ul>
-<h2>Tables</h2><ul>{table_listing}</ul>
-<p><a href="manifest.json">manifest.json</a></p>
-</body></html>
-"""
+    atomic_write_text(out_dir / "index.html", results.render_index(out_dir, manifest))
 
 
 def execute_plan(profile: str, plans: list[NotebookPlan], *,
@@ -322,7 +280,7 @@ def run(profile: str, notebooks: list[str] | None = None, *,
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dreyeve.runner", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m dreyeve.study.runner", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--profile", default="default", help="params/<profile>.yaml")
     parser.add_argument("--notebook", action="append", default=None,

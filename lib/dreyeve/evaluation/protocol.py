@@ -9,14 +9,16 @@
 * Figures: the test-set figure is the per-frame mean over every evaluated frame; the *acting*
   figure is the nan-mean over frames inside ``k`` sub-sequences within each run, then the
   unweighted mean over runs; the *drift* subset of thesis Table 3.6 holds the frames whose ground
-  truth correlates with the run's mean ground truth by CC < 0.3 (per-frame mean over them).
+  truth correlates with the run's mean ground truth by CC below
+  :data:`dreyeve.fixmaps.drifts.DRIFT_CC_THRESHOLD` (0.3; per-frame mean over them).
 * 95% confidence intervals by bootstrap over runs (runs drawn with replacement, the statistic
   recomputed on their frames).
 
 A predictor is anything with ``name``, ``version`` and ``predict(run, frame) -> (h, w) map``
 (any resolution; it is resized): :class:`ConstantPredictor` wraps a fixed map (the baselines),
 :class:`FunctionPredictor` a callable or a store of predicted maps. Per-frame tables are cached
-under ``data/cache/evaluation/`` keyed by the dataset, the predictor, the protocol and this code.
+under ``data/cache/evaluation/`` keyed by the dataset, the predictor, the protocol and the code
+(this module and everything it imports).
 """
 
 from __future__ import annotations
@@ -29,14 +31,16 @@ from typing import Protocol as TypingProtocol
 import cv2
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
-from . import baselines, cache, data, drifts, metrics
+from .. import data, thesis
+from ..data import subsequence_mask
+from ..fixmaps.drifts import DRIFT_CC_THRESHOLD
+from ..study import cache
+from ..study.progress import progress_bar
+from . import baselines, metrics
 
 #: Columns of the per-frame table that hold metric values.
 METRIC_COLUMNS = ("cc", "kld", "ig", "kld_double_eps", "ig_weighted", "nss", "sim")
-#: CC(GT, run mean) below which a frame belongs to the drift subset (thesis Table 3.6).
-DRIFT_CC_THRESHOLD = drifts.DRIFT_CC_THRESHOLD
 
 
 @dataclass(frozen=True)
@@ -109,10 +113,12 @@ class FunctionPredictor:
         return self.fn(run, frame)
 
 
-def mean_training_map(dataset: data.Dataset, *, size: tuple[int, int] | None = None,
-                      step: int = 5, runs: Iterable[int] | None = None,
-                      progress: bool = True) -> np.ndarray:
-    """Mean of the released fixation maps of the training runs (baseline BM, IG's bias map).
+def mean_of_training_release_maps(dataset: data.Dataset, *, size: tuple[int, int] | None = None,
+                                  step: int = 5, runs: Iterable[int] | None = None,
+                                  progress: bool = True) -> np.ndarray:
+    """Mean of the released fixation maps (``video_saliency.avi``) of the training runs: the
+    baseline BM and IG's bias map. Its counterpart on the pipeline's own maps is
+    :func:`dreyeve.fixmaps.pipeline.mean_of_training_pipeline_maps`.
 
     Args:
         size: (height, width) of the result; None = the maps' own.
@@ -126,11 +132,11 @@ def mean_training_map(dataset: data.Dataset, *, size: tuple[int, int] | None = N
     if not chosen:
         raise ValueError(f"{dataset.root}: no training runs to average")
     key = cache.make_key(dataset=dataset.identity(), size=size, step=step, runs=chosen,
-                         code=cache.code_version(baselines, data, sys.modules[__name__]))
+                         code=(sys.modules[__name__],))
 
     def compute() -> np.ndarray:
         def stream():
-            for number in tqdm(chosen, desc="mean training map", disable=not progress):
+            for number in progress_bar(chosen, desc="mean training map", enabled=progress):
                 run = dataset.run(number)
                 for _, m in run.saliency_frames(0, None, step, size):
                     yield m
@@ -144,11 +150,8 @@ def mean_training_map(dataset: data.Dataset, *, size: tuple[int, int] | None = N
 def _frame_table(dataset: data.Dataset, number: int, frames: np.ndarray) -> pd.DataFrame:
     run = dataset.run(number)
     d = run.design
-    subsequences = run.subsequences()
-    acting = np.zeros(len(frames), dtype=bool)
-    frame_arr = np.asarray(frames)
-    for row in subsequences[subsequences["type"] == "k"].itertuples():
-        acting |= (frame_arr >= row.start) & (frame_arr <= row.end)
+    frame_arr = np.asarray(frames, dtype=np.int64)
+    acting = subsequence_mask(run.subsequences(), run.n_frames, ("k",))[frame_arr]
     return pd.DataFrame({
         "run": number, "frame": frame_arr, "landscape": d.landscape,
         "time_of_day": d.time_of_day, "weather": d.weather, "driver": d.driver,
@@ -166,7 +169,8 @@ def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.nd
     Returns:
         One row per evaluated frame: ``run, frame, landscape, time_of_day, weather, driver,
         acting`` (inside a ``k`` sub-sequence), ``cc_to_run_mean``, ``drift``
-        (``cc_to_run_mean < 0.3``) and the metrics of :data:`METRIC_COLUMNS`.
+        (``cc_to_run_mean`` below :data:`DRIFT_CC_THRESHOLD`) and the metrics of
+        :data:`METRIC_COLUMNS`.
     """
     runs = protocol.select_runs(dataset)
     if not runs:
@@ -174,11 +178,11 @@ def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.nd
     key = cache.make_key(dataset=dataset.identity(), predictor=predictor.name,
                          version=predictor.version, protocol=asdict(protocol),
                          baseline=cache.array_digest(np.asarray(baseline_map, np.float32)),
-                         code=cache.code_version(metrics, data, sys.modules[__name__]))
+                         code=(sys.modules[__name__],))
 
     def compute() -> pd.DataFrame:
         parts = []
-        for number in tqdm(runs, desc=f"evaluating {predictor.name}", disable=not progress):
+        for number in progress_bar(runs, desc=f"evaluating {predictor.name}", enabled=progress):
             parts.append(_evaluate_run(dataset, number, predictor, baseline_map, protocol))
         return pd.concat(parts, ignore_index=True)
 
@@ -337,7 +341,7 @@ def baseline_predictors(dataset: data.Dataset, *, sigma_frac: float = 0.25,
                         mean_map_step: int = 5, progress: bool = True
                         ) -> tuple[dict[str, ConstantPredictor], np.ndarray]:
     """The two baselines at the ground truth's resolution, and the mean training map (B)."""
-    mean_map = mean_training_map(dataset, step=mean_map_step, progress=progress)
+    mean_map = mean_of_training_release_maps(dataset, step=mean_map_step, progress=progress)
     gaussian = baselines.centre_gaussian(*mean_map.shape, sigma_frac=sigma_frac)
     return ({"gaussian": ConstantPredictor("gaussian", gaussian),
              "mean_train_gt": ConstantPredictor("mean_train_gt", mean_map)}, mean_map)
@@ -365,6 +369,14 @@ def beside_reference(ours: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFram
     return pd.DataFrame(parts).reindex(ours.index)
 
 
+def with_thesis_columns(ours: pd.DataFrame, reference: pd.DataFrame) -> pd.DataFrame:
+    """``ours`` unchanged, followed by the thesis's value of each of its columns that the thesis
+    reports, as ``<col>_thesis`` (references beside the results, never mixed into them)."""
+    extra = {f"{c}_thesis": reference[c] for c in reference.columns
+             if not c.endswith("_sd") and c in ours.columns}
+    return ours.join(pd.DataFrame(extra), how="left")
+
+
 def kld_comparison(per_frame: dict[str, pd.DataFrame]) -> pd.DataFrame:
     """The original (float32 eps) and the double-eps KLD on the same predictions, per predictor:
     their means, the mean difference and the largest per-frame difference (nats)."""
@@ -375,3 +387,31 @@ def kld_comparison(per_frame: dict[str, pd.DataFrame]) -> pd.DataFrame:
                       "kld_double_eps": table["kld_double_eps"].mean(),
                       "mean_difference": diff.mean(), "max_abs_difference": diff.abs().max()}
     return pd.DataFrame(rows).T
+
+
+def baseline_statements(table_3_8: pd.DataFrame) -> pd.DataFrame:
+    """The thesis's statements about the two baselines (Table 3.8) against this run's rows
+    (:func:`results_table` with :data:`TABLE_3_8_COLUMNS`, rows ``gaussian``, ``mean_train_gt``).
+
+    Returns: DataFrame ``claim, thesis, ours, holds`` (the results page's convention).
+    """
+    ref = thesis.TABLE_3_8_BASELINES
+    g, m = table_3_8.loc["gaussian"], table_3_8.loc["mean_train_gt"]
+    rows = [
+        ("the mean training map correlates better with the ground truth than a centred "
+         "Gaussian (Table 3.8, CC)",
+         f"CC {ref.at['mean_train_gt', 'cc']:.2f} vs {ref.at['gaussian', 'cc']:.2f}",
+         f"CC {m['cc']:.2f} vs {g['cc']:.2f}", bool(m["cc"] > g["cc"])),
+        ("the mean training map diverges less from the ground truth than a centred Gaussian "
+         "(Table 3.8, KLD)",
+         f"KLD {ref.at['mean_train_gt', 'kld']:.2f} vs {ref.at['gaussian', 'kld']:.2f}",
+         f"KLD {m['kld']:.2f} vs {g['kld']:.2f}", bool(m["kld"] < g["kld"])),
+        ("both baselines correlate worse on acting sub-sequences than on the whole test set "
+         "(Table 3.8)",
+         f"CC {ref.at['mean_train_gt', 'cc_acting']:.2f} / {ref.at['gaussian', 'cc_acting']:.2f}"
+         f" acting vs {ref.at['mean_train_gt', 'cc']:.2f} / {ref.at['gaussian', 'cc']:.2f}",
+         f"CC {m['cc_acting']:.2f} / {g['cc_acting']:.2f} acting vs {m['cc']:.2f} / "
+         f"{g['cc']:.2f}",
+         bool(m["cc_acting"] < m["cc"] and g["cc_acting"] < g["cc"])),
+    ]
+    return pd.DataFrame(rows, columns=["claim", "thesis", "ours", "holds"])

@@ -1,14 +1,20 @@
-"""Figures of the fixation-map notebook (thesis Figs. 3.3-3.6)."""
+"""Figures of the fixation-map room (thesis Figs. 3.3-3.5, drift traces, roof-homography modes).
+
+Every function returns its matplotlib figure and draws what the room's modules computed.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
 
-from . import data, fixmaps, gaze, registration
+from .. import data
+from ..data import SUBSEQUENCE_NAMES, SUBSEQUENCE_TYPES
+from . import homography, pipeline, render
+from .drifts import DRIFT_CC_THRESHOLD
 
 
-def keypoint_matches(run: data.Run, t: int, params: gaze.GazeParams = gaze.GazeParams()):
+def keypoint_matches(run: data.Run, t: int, params: pipeline.GazeParams = pipeline.GazeParams()):
     """Thesis Fig. 3.3: ratio-test matches between the glasses frame of garmin frame ``t`` and
     the roof frame, RANSAC inliers in green, outliers in red, and the glasses frame's outline
     projected into the roof view."""
@@ -16,9 +22,9 @@ def keypoint_matches(run: data.Run, t: int, params: gaze.GazeParams = gaze.GazeP
 
     rp = params.registration
     glasses, roof = run.etg_frame(run.etg_index_for_garmin(t)), run.garmin_frame(t)
-    src, dst = registration.match(registration.detect(glasses, rp),
-                                  registration.detect(roof, rp), rp.ratio)
-    est = registration.estimate(src, dst, rp)
+    src, dst = homography.match(homography.detect(glasses, rp),
+                                homography.detect(roof, rp), rp.ratio)
+    est = homography.estimate(src, dst, rp)
     gh, gw = glasses.shape[:2]
     rh, rw = roof.shape[:2]
     canvas = np.zeros((max(gh, rh), gw + rw, 3), np.uint8)
@@ -27,9 +33,9 @@ def keypoint_matches(run: data.Run, t: int, params: gaze.GazeParams = gaze.GazeP
     fig, ax = plt.subplots(figsize=(12, 4))
     ax.imshow(canvas)
     if est.ok:
-        inlier = np.linalg.norm(registration.apply(est.H, src) - dst, axis=1) < 3.0
+        inlier = np.linalg.norm(homography.apply(est.H, src) - dst, axis=1) < 3.0
         corners = np.array([[0, 0], [gw - 1, 0], [gw - 1, gh - 1], [0, gh - 1], [0, 0]], float)
-        outline = registration.apply(est.H, corners)
+        outline = homography.apply(est.H, corners)
         ax.plot(outline[:, 0] + gw, outline[:, 1], "y-", lw=1.5, label="glasses view in roof")
     else:
         inlier = np.zeros(len(src), bool)
@@ -60,26 +66,20 @@ def pick_integration_frame(points: list[np.ndarray], sigma_px: float) -> int:
     return best
 
 
-def integration(run: data.Run, t: int, params: gaze.GazeParams = gaze.GazeParams()):
+def integration(run: data.Run, t: int, params: pipeline.GazeParams = pipeline.GazeParams()):
     """Thesis Fig. 3.4: the window's gaze points of frame ``t`` coloured by their offset, the
     sum-of-Gaussians map (for contrast) and the Eq. 3.1 max map, which keeps brief glances."""
     import matplotlib.pyplot as plt
 
-    reg = gaze.registration_for(run, params)
-    projected = gaze.project_samples(run, reg, params)
+    reg = pipeline.registration_for(run, params)
+    samples = pipeline.window_samples(pipeline.project_samples(run, reg, params), reg, params)
+    offsets, moved = samples.of_frame(t)
     hw = params.half_window
-    W = gaze.run_window_homographies(reg, hw)
-    src = projected.source_frame
-    inside = np.abs(src - t) <= hw
-    offsets = src[inside] - t
-    moved = registration.apply(W[offsets + hw, t], projected.points[inside])
-    ok = np.isfinite(moved).all(axis=1)
-    offsets, moved = offsets[ok], moved[ok]
     roof = run.garmin_frame(t)
     size = roof.shape[:2]
-    sigma = fixmaps.sigma_at(size, params.sigma_full_px)
-    max_map = gaze.maps_from_points([moved], reg.roof_size, size, params)[0]
-    singles = fixmaps.render_maps([m[None] for m in moved], size, sigma=sigma, normalise=False)
+    sigma = render.sigma_at(size, params.sigma_full_px)
+    max_map = pipeline.maps_from_points([moved], reg.roof_size, size, params)[0]
+    singles = render.render_maps([m[None] for m in moved], size, sigma=sigma, normalise=False)
     sum_map = singles.sum(axis=0)
     sum_map /= max(sum_map.max(), 1e-12)
     fig, axes = plt.subplots(1, 3, figsize=(15, 3.4))
@@ -103,7 +103,7 @@ def integration(run: data.Run, t: int, params: gaze.GazeParams = gaze.GazeParams
     return fig
 
 
-def drift_examples(dataset: data.Dataset, maps_of, *, types=("k", "i", "u", "e")):
+def drift_examples(dataset: data.Dataset, maps_of, *, types=SUBSEQUENCE_TYPES):
     """Thesis Fig. 3.5: one annotated sub-sequence of each type, its middle roof frame with the
     pipeline's map. ``maps_of(run, frames)`` returns maps (N, H, W) at the roof video's size."""
     import matplotlib.pyplot as plt
@@ -117,7 +117,6 @@ def drift_examples(dataset: data.Dataset, maps_of, *, types=("k", "i", "u", "e")
             longest = rows.assign(length=rows["end"] - rows["start"]).sort_values(
                 ["length", "run", "start"], ascending=[False, True, True]).iloc[0]
             chosen.append((kind, longest))
-    names = {"k": "acting", "i": "inattentive", "u": "uninteresting", "e": "error"}
     fig, axes = plt.subplots(1, max(len(chosen), 1), figsize=(4.2 * max(len(chosen), 1), 2.8),
                              squeeze=False)
     for ax, (kind, row) in zip(axes[0], chosen, strict=False):
@@ -125,7 +124,7 @@ def drift_examples(dataset: data.Dataset, maps_of, *, types=("k", "i", "u", "e")
         t = int((row["start"] + row["end"]) // 2)
         ax.imshow(run.garmin_frame(t))
         ax.imshow(maps_of(run, [t])[0], cmap="jet", alpha=0.5)
-        ax.set_title(f"{names[kind]} ({kind}): run {run.number:02d}, frames "
+        ax.set_title(f"{SUBSEQUENCE_NAMES[kind]} ({kind}): run {run.number:02d}, frames "
                      f"{row['start']}-{row['end']}", fontsize=9)
     for ax in axes.flat:
         ax.axis("off")
@@ -133,12 +132,11 @@ def drift_examples(dataset: data.Dataset, maps_of, *, types=("k", "i", "u", "e")
     return fig
 
 
-def transfer_error_plot(errors: pd.DataFrame):
-    """Median transfer error of each roof-homography mode by |offset|."""
+def transfer_error_plot(table: pd.DataFrame):
+    """Median transfer error of each roof-homography mode by |offset|
+    (:func:`dreyeve.fixmaps.truth_checks.transfer_comparison`)."""
     import matplotlib.pyplot as plt
 
-    e = errors.assign(abs_offset=errors["offset"].abs())
-    table = e.groupby(["method", "abs_offset"])["error_px"].median().unstack(0)
     fig, ax = plt.subplots(figsize=(6, 3.4))
     for method in table.columns:
         ax.plot(table.index, table[method], "o-", label=method)
@@ -147,7 +145,7 @@ def transfer_error_plot(errors: pd.DataFrame):
     ax.legend()
     ax.set_title("roof(t+i) -> roof(t) against the truth", fontsize=10)
     fig.tight_layout()
-    return fig, table
+    return fig
 
 
 def drift_trace(result: dict, run: data.Run):
@@ -158,11 +156,11 @@ def drift_trace(result: dict, run: data.Run):
     frames = np.arange(len(cc))
     fig, ax = plt.subplots(figsize=(12, 2.6))
     ax.plot(frames, cc, "k-", lw=1, label="CC(map, run mean)")
-    ax.axhline(0.3, color="gray", ls="--", lw=1)
+    ax.axhline(DRIFT_CC_THRESHOLD, color="gray", ls="--", lw=1)
     ax.fill_between(frames, 0, 1, where=result["annotated"], color="tab:orange", alpha=0.3,
                     label="annotated k / i / e", step="mid")
     ax.fill_between(frames, -0.1, 0, where=result["detected"], color="tab:blue", alpha=0.6,
-                    label="detected (CC < 0.3)", step="mid")
+                    label=f"detected (CC < {DRIFT_CC_THRESHOLD:g})", step="mid")
     ax.set_ylim(-0.1, 1)
     ax.set_xlabel("garmin frame")
     ax.set_title(f"run {run.number:02d}", fontsize=10)

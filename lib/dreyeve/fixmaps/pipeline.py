@@ -3,9 +3,10 @@
 The pipeline the original project never released, from the files every user has
 (``video_etg.avi``, ``etg_samples.txt``, ``video_garmin.avi``):
 
-1. **ETG -> roof homography per garmin frame** (:func:`register_run`): SIFT on the glasses frame
+1. **ETG -> roof homography per garmin frame** (:func:`registration_for`, computed by
+   :func:`dreyeve.fixmaps.registration.register_run`): SIFT on the glasses frame
    that belongs to the garmin frame (the median ``frame_etg`` of its gaze samples) and on the roof
-   frame, ratio test, RANSAC (:mod:`dreyeve.registration`, the original settings). A frame with
+   frame, ratio test, RANSAC (:mod:`.homography`, the original settings). A frame with
    fewer than 8 inliers has no projection: its samples are dropped, and it is reported
    (``RunRegistration.etg_ok``).
 2. **Roof -> roof homographies** between consecutive roof frames, *composed* into
@@ -16,7 +17,7 @@ The pipeline the original project never released, from the files every user has
    original) goes to its own roof frame; samples below the run's lower bound (in that frame's
    coordinates) are dropped as projection errors; then each is moved into every frame t of the
    window with ``H_{s -> t}``.
-4. **Maps** (:func:`fixation_maps`): Eq. 3.1 by :mod:`dreyeve.fixmaps` at any working size.
+4. **Maps** (:func:`fixation_maps`): Eq. 3.1 by :mod:`.render` at any working size.
 
 **Lower bound.** The original clicked, on each run's mean frame, a row below which gaze was
 discarded (road just ahead and bonnet; 795-1029 px at 1080p). Here it is derived from the run's
@@ -25,57 +26,47 @@ roof-frame rows, clipped to [0.70, 1.0] of the frame height (:func:`lower_bound`
 below the bulk of a run's fixations is what the manual bound removed.
 
 Everything per run is cached under ``data/cache/gaze/`` keyed by the run's input files, the
-parameters and this code (:mod:`dreyeve.cache`).
+parameters and the code (:mod:`dreyeve.study.cache`).
 """
 
 from __future__ import annotations
 
-import os
 import sys
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-from tqdm.auto import tqdm
 
-from . import cache, data, fixmaps, registration, run_registration
-from .data import etg_index_per_garmin  # noqa: F401 (re-exported)
-from .run_registration import RunRegistration
-
-WINDOW = 25  # frames, centred on t (thesis k = 25)
+from .. import data
+from ..data import MAP_CUTOFF, MAP_WINDOW_FRAMES, SIGMA_FULL_RES_PX
+from ..study import cache
+from ..study.parallel import map_jobs
+from . import homography, registration, render
+from .registration import RunRegistration
 
 
 @dataclass(frozen=True)
 class GazeParams:
     """Every setting of the pipeline; part of the cache key."""
 
-    registration: registration.RegistrationParams = field(
-        default_factory=registration.RegistrationParams)
-    window: int = WINDOW
+    registration: homography.RegistrationParams = field(
+        default_factory=homography.RegistrationParams)
+    window: int = MAP_WINDOW_FRAMES  # frames, centred on t (thesis k = 25)
     #: How roof(t+i) -> roof(t) is obtained for |i| <= window // 2 (see :func:`direct_offsets`):
     #: "composed" chains consecutive homographies; "direct" estimates every pair by SIFT;
     #: "binary" estimates the pairs 1, 2, 4, 8 frames apart and composes any other offset from
     #: at most three of them. Where an estimate is missing the consecutive chain stands in.
     roof_homographies: str = "binary"
-    sigma_full_px: float = fixmaps.SIGMA_FULL_RES_PX
-    cutoff: float = fixmaps.CUTOFF
+    sigma_full_px: float = SIGMA_FULL_RES_PX
+    cutoff: float = MAP_CUTOFF
     lower_bound_mads: float = 6.0  # robust standard deviations below the median gaze row
     lower_bound_min_fraction: float = 0.70  # never above this fraction of the frame height
 
     @property
     def half_window(self) -> int:
         return self.window // 2
-
-
-def register_run(run: data.Run, params: GazeParams = GazeParams(), *,
-                 progress: bool = False) -> RunRegistration:
-    """Every homography of a run the pipeline needs (see :mod:`dreyeve.run_registration`)."""
-    return run_registration.register_run(
-        run, params.registration, direct_offsets(params.roof_homographies, params.half_window),
-        progress=progress)
 
 
 def window_homographies(H_next: np.ndarray, half_window: int) -> np.ndarray:
@@ -142,7 +133,7 @@ def project_samples(run: data.Run, reg: RunRegistration,
     xy = gaze[["x", "y"]].to_numpy(np.float64)
     keep = np.isfinite(xy).all(axis=1) & (frames < reg.n_frames)
     frames, xy = frames[keep], xy[keep]
-    roof = registration.apply(reg.H_etg2roof[frames], xy)
+    roof = homography.apply(reg.H_etg2roof[frames], xy)
     registered = np.isfinite(roof).all(axis=1)
     bound = lower_bound(roof[registered, 1], reg.roof_size[0], params)
     valid = registered & (roof[:, 1] <= bound)
@@ -203,27 +194,56 @@ def run_window_homographies(reg: RunRegistration, half_window: int,
     return W
 
 
-def window_points(projected: ProjectedGaze, reg: RunRegistration,
-                  params: GazeParams = GazeParams()) -> list[np.ndarray]:
-    """Per garmin frame t, the (P_t, 2) points of the window's samples moved into frame t."""
+@dataclass
+class WindowSamples:
+    """Every registered gaze sample moved into every frame of its window.
+
+    Attributes:
+        target: (P,) garmin frame t the sample was moved into.
+        offset: (P,) i = source frame - t, in [-half_window, half_window].
+        points: (P, 2) the sample in roof frame t (pixels of the roof video).
+    """
+
+    target: np.ndarray
+    offset: np.ndarray
+    points: np.ndarray
+
+    def of_frame(self, t: int) -> tuple[np.ndarray, np.ndarray]:
+        """(offsets (P_t,), points (P_t, 2)) of the samples moved into frame ``t``."""
+        sel = self.target == t
+        return self.offset[sel], self.points[sel]
+
+
+def window_samples(projected: ProjectedGaze, reg: RunRegistration,
+                   params: GazeParams = GazeParams()) -> WindowSamples:
+    """Each sample of frame s = t + i moved into every frame t of its window with
+    ``H_{s -> t}`` (samples whose homography is missing are left out), sorted by target frame."""
     hw = params.half_window
     W = run_window_homographies(reg, hw)
     n = reg.n_frames
     src = projected.source_frame
-    all_t, all_points = [], []
+    all_t, all_i, all_points = [], [], []
     for i in range(-hw, hw + 1):
         targets = src - i  # a sample of frame s = t + i lands in frame t
         inside = (targets >= 0) & (targets < n)
         t = targets[inside]
-        moved = registration.apply(W[i + hw, t], projected.points[inside])
+        moved = homography.apply(W[i + hw, t], projected.points[inside])
         ok = np.isfinite(moved).all(axis=1)
         all_t.append(t[ok])
+        all_i.append(np.full(int(ok.sum()), i))
         all_points.append(moved[ok])
     t = np.concatenate(all_t)
-    points = np.concatenate(all_points).reshape(-1, 2)
     order = np.argsort(t, kind="stable")
-    bounds = np.searchsorted(t[order], np.arange(1, n))
-    return np.split(points[order], bounds)
+    return WindowSamples(target=t[order], offset=np.concatenate(all_i)[order],
+                         points=np.concatenate(all_points).reshape(-1, 2)[order])
+
+
+def window_points(projected: ProjectedGaze, reg: RunRegistration,
+                  params: GazeParams = GazeParams()) -> list[np.ndarray]:
+    """Per garmin frame t, the (P_t, 2) points of the window's samples moved into frame t."""
+    samples = window_samples(projected, reg, params)
+    bounds = np.searchsorted(samples.target, np.arange(1, reg.n_frames))
+    return np.split(samples.points, bounds)
 
 
 # --------------------------------------------------------------------------------------------
@@ -245,7 +265,7 @@ def registration_key(run: data.Run, params: GazeParams) -> str:
                           inputs=_input_identity(run),
                           registration=asdict(params.registration),
                           offsets=direct_offsets(params.roof_homographies, params.half_window),
-                          code=cache.code_version(data, registration, run_registration))
+                          code=(registration,))
 
 
 def registration_path(run: data.Run, params: GazeParams = GazeParams()) -> Path:
@@ -258,7 +278,9 @@ def registration_for(run: data.Run, params: GazeParams = GazeParams(), *,
     path = registration_path(run, params)
     if path.is_file():
         return RunRegistration.load(path)
-    reg = register_run(run, params, progress=progress)
+    reg = registration.register_run(
+        run, params.registration, direct_offsets(params.roof_homographies, params.half_window),
+        progress=progress)
     reg.save(path)
     return reg
 
@@ -283,20 +305,10 @@ def register_dataset(dataset: data.Dataset, runs: Iterable[int] | None = None,
     todo = [r for r in chosen if not registration_path(dataset.run(r), params).is_file()]
     if not todo:
         return []
-    workers = workers or min(len(todo), os.cpu_count() or 1)
-    bar = tqdm(total=len(todo), desc="registering runs", disable=not progress)
-    if workers == 1:
-        for number in todo:
-            registration_for(dataset.run(number), params)
-            bar.update()
-    else:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=cache.worker_context()) as pool:
-            futures = [pool.submit(_register_worker, str(dataset.root), r, params)
-                       for r in todo]
-            for future in as_completed(futures):
-                future.result()
-                bar.update()
-    bar.close()
+    jobs = [(str(dataset.root), r, params) for r in todo]
+    for _ in map_jobs(_register_worker, jobs, workers=workers, desc="registering runs",
+                      progress=progress):
+        pass
     return todo
 
 
@@ -314,9 +326,8 @@ def maps_from_points(points: Sequence[np.ndarray], video_size: tuple[int, int],
     sy, sx = size[0] / video_size[0], size[1] / video_size[1]
     scaled = [np.column_stack([(p[:, 0] + 0.5) * sx - 0.5, (p[:, 1] + 0.5) * sy - 0.5])
               if len(p) else p for p in points]
-    return fixmaps.render_maps(scaled, size,
-                               sigma=fixmaps.sigma_at(size, params.sigma_full_px),
-                               cutoff=params.cutoff)
+    return render.render_maps(scaled, size, sigma=render.sigma_at(size, params.sigma_full_px),
+                              cutoff=params.cutoff)
 
 
 def fixation_maps(run: data.Run, frames: Iterable[int] | None = None,
@@ -333,8 +344,7 @@ def fixation_maps(run: data.Run, frames: Iterable[int] | None = None,
     reg_key = registration_key(run, params)
     video = run.video(data.GARMIN_VIDEO)
     size = tuple(size) if size is not None else (video.height, video.width)
-    key = cache.make_key(registration=reg_key, size=size,
-                         code=cache.code_version(fixmaps, sys.modules[__name__]))
+    key = cache.make_key(registration=reg_key, size=size, code=(sys.modules[__name__],))
 
     def compute() -> np.ndarray:
         points, _, reg = run_window_points(run, params)
@@ -372,14 +382,16 @@ def registration_summary(dataset: data.Dataset, runs: Iterable[int] | None = Non
     return pd.DataFrame(rows).set_index("run")
 
 
-def mean_training_map(dataset: data.Dataset, size: tuple[int, int] | None = None,
-                      params: GazeParams = GazeParams(), *, step: int = 1) -> np.ndarray:
-    """Mean of the pipeline's fixation maps over the training runs present (split ``train``,
-    runs 1-37): the IG baseline and the perceptual experiment's central baseline.
+def mean_of_training_pipeline_maps(dataset: data.Dataset, size: tuple[int, int] | None = None,
+                                   params: GazeParams = GazeParams(), *,
+                                   step: int = 1) -> np.ndarray:
+    """Mean of the pipeline's fixation maps (:func:`fixation_maps`) over the training runs
+    present (split ``train``, runs 1-37). Its counterpart on the released maps is
+    :func:`dreyeve.evaluation.protocol.mean_of_training_release_maps`.
 
     Cached under ``data/cache/gaze/mean_map``. Returns float32 (H, W), sum 1.
     """
-    from . import baselines
+    from ..evaluation import baselines
 
     train = [r for r in dataset.runs if dataset.run(r).design.split == "train"]
     if not train:
@@ -387,8 +399,7 @@ def mean_training_map(dataset: data.Dataset, size: tuple[int, int] | None = None
     first = dataset.run(train[0]).video(data.GARMIN_VIDEO)
     size = tuple(size) if size is not None else (first.height, first.width)
     key = cache.make_key(runs=[registration_key(dataset.run(r), params) for r in train],
-                         size=size, step=step,
-                         code=cache.code_version(fixmaps, baselines, sys.modules[__name__]))
+                         size=size, step=step, code=(sys.modules[__name__], baselines))
 
     def compute() -> np.ndarray:
         def stream():

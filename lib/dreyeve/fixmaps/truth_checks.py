@@ -1,70 +1,28 @@
-"""The fixation-map pipeline measured against the synthetic world's truth (``_truth/``).
+"""The fixation-map pipeline checked against the synthetic world's truth.
 
-Only validation reads the truth folder (the real release has none). Per run it holds
-``frames.npz`` (roof and glasses cameras, true homographies, vanishing point, episodes) and
-``gaze.npz`` (per gaze sample: the true roof-frame point ``roof_xy``, the true glasses point
-``etg_xy``, the written measurement ``written_xy``, the 3-D point ``world``); see
-:mod:`dreyeve.synth` for the full format.
-
-Errors are in pixels of the roof video (the working resolution of the dataset).
+The truth is read through :mod:`dreyeve.data.truth` (the real release has none): per gaze sample
+the true roof-frame point, the true glasses point, the written measurement and the 3-D point;
+per frame the true roof camera. Errors are in pixels of the roof video. The drift tables need no
+truth and run on real data too.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 
 import numpy as np
 import pandas as pd
 
-from . import data, drifts, gaze, metrics, registration
-
-TRUTH_DIR = "_truth"
-
-
-@dataclass
-class RunTruth:
-    """The parts of a run's truth the validation uses."""
-
-    frame_gar: np.ndarray  # (S,) garmin frame of each sample
-    etg_xy: np.ndarray  # (S, 2) true gaze point in glasses pixels (NaN: blink / lost)
-    written_xy: np.ndarray  # (S, 2) what etg_samples.txt holds (with measurement error)
-    roof_xy: np.ndarray  # (S, 2) true gaze point in its own roof frame
-    world: np.ndarray  # (S, 3) 3-D gaze point
-    roof_K: np.ndarray  # (3, 3)
-    roof_R: np.ndarray  # (N, 3, 3) world -> camera rotation per garmin frame
-    roof_C: np.ndarray  # (N, 3) camera centre per garmin frame
-    H_roof_next: np.ndarray  # (N, 3, 3) best-fit true roof t -> t+1 homography
-
-    def project_into(self, samples: np.ndarray, frames: np.ndarray) -> np.ndarray:
-        """True position of the samples' 3-D points as seen by the roof camera of ``frames``."""
-        P = self.world[samples]
-        R, C = self.roof_R[frames], self.roof_C[frames]
-        cam = np.einsum("nij,nj->ni", R, P - C)
-        with np.errstate(invalid="ignore", divide="ignore"):
-            uv = cam @ self.roof_K.T
-            out = uv[:, :2] / uv[:, 2:3]
-        out[cam[:, 2] <= 0] = np.nan
-        return out
-
-
-def truth_available(dataset: data.Dataset) -> bool:
-    return (dataset.root / TRUTH_DIR).is_dir()
-
-
-def load_truth(dataset: data.Dataset, number: int) -> RunTruth:
-    from .synth import truth
-
-    f = truth.load_frames(dataset.root, number)
-    with np.load(truth.truth_dir(dataset.root, number) / "gaze.npz") as g:
-        return RunTruth(frame_gar=g["frame_gar"], etg_xy=g["etg_xy"].astype(np.float64),
-                        written_xy=g["written_xy"].astype(np.float64),
-                        roof_xy=g["roof_xy"].astype(np.float64), world=g["world"],
-                        roof_K=f["roof_K"], roof_R=f["roof_R"], roof_C=f["roof_C"],
-                        H_roof_next=f["H_roof_next"])
+from .. import data
+from ..data import subsequence_mask
+from ..data.truth import load_run_truth
+from ..evaluation import metrics
+from ..study.progress import progress_bar
+from . import drifts, homography, pipeline
 
 
 def projection_errors(dataset: data.Dataset, number: int,
-                      params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+                      params: pipeline.GazeParams = pipeline.GazeParams()) -> pd.DataFrame:
     """Per gaze sample with a true point: the pipeline's projection into its own roof frame
     against the truth.
 
@@ -73,13 +31,13 @@ def projection_errors(dataset: data.Dataset, number: int,
     noisy sample: what the fixation maps actually use).
     """
     run = dataset.run(number)
-    reg = gaze.registration_for(run, params)
-    truth = load_truth(dataset, number)
+    reg = pipeline.registration_for(run, params)
+    truth = load_run_truth(dataset.root, number)
     ok = np.isfinite(truth.etg_xy).all(axis=1) & np.isfinite(truth.roof_xy).all(axis=1)
     frames = truth.frame_gar[ok]
     H = reg.H_etg2roof[frames]
-    est_true = registration.apply(H, truth.etg_xy[ok])
-    est_written = registration.apply(H, truth.written_xy[ok])
+    est_true = homography.apply(H, truth.etg_xy[ok])
+    est_written = homography.apply(H, truth.written_xy[ok])
     target = truth.roof_xy[ok]
     return pd.DataFrame({
         "run": number,
@@ -129,12 +87,12 @@ def _stats(e: pd.DataFrame, f: pd.DataFrame) -> dict[str, float]:
 
 def roof_transfer_errors(dataset: data.Dataset, number: int, *, offsets=(1, 2, 4, 6, 8, 12),
                          every: int = 5,
-                         params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+                         params: pipeline.GazeParams = pipeline.GazeParams()) -> pd.DataFrame:
     """The ways of getting roof(t+i) -> roof(t) homographies, against the truth.
 
     The run is registered with every pair estimated directly (``roof_homographies="direct"``,
     cached separately); from those estimates the three modes of
-    :func:`dreyeve.gaze.run_window_homographies` are formed: ``composed`` (consecutive chain),
+    :func:`dreyeve.pipeline.run_window_homographies` are formed: ``composed`` (consecutive chain),
     ``direct`` and ``binary``. For target frames t (every ``every``-th) and offsets i (both
     signs), the true gaze points of frame t+i (their true roof positions) are moved into frame t
     and compared with the true positions of the same 3-D points in frame t.
@@ -142,14 +100,12 @@ def roof_transfer_errors(dataset: data.Dataset, number: int, *, offsets=(1, 2, 4
     Returns:
         Rows ``run, t, offset, method, error_px`` (NaN where a homography is missing).
     """
-    from dataclasses import replace
-
     direct_params = replace(params, roof_homographies="direct")
     run = dataset.run(number)
-    reg = gaze.registration_for(run, direct_params)
-    truth = load_truth(dataset, number)
+    reg = pipeline.registration_for(run, direct_params)
+    truth = load_run_truth(dataset.root, number)
     hw = direct_params.half_window
-    windows = {mode: gaze.run_window_homographies(reg, hw, mode)
+    windows = {mode: pipeline.run_window_homographies(reg, hw, mode)
                for mode in ("composed", "direct", "binary")}
     valid = np.isfinite(truth.roof_xy).all(axis=1)
     rows = []
@@ -161,19 +117,26 @@ def roof_transfer_errors(dataset: data.Dataset, number: int, *, offsets=(1, 2, 4
             target = truth.project_into(samples, np.full(samples.size, t))
             start = truth.roof_xy[samples]
             for mode, W in windows.items():
-                err = np.linalg.norm(registration.apply(W[i + hw, t], start) - target, axis=1)
+                err = np.linalg.norm(homography.apply(W[i + hw, t], start) - target, axis=1)
                 rows.extend({"run": number, "t": t, "offset": i, "method": mode,
                              "error_px": float(v)} for v in err)
     return pd.DataFrame(rows)
 
 
+def transfer_comparison(errors: pd.DataFrame) -> pd.DataFrame:
+    """Median error (px) of each roof-homography mode (columns) by |offset| (rows), from
+    :func:`roof_transfer_errors` rows."""
+    e = errors.assign(abs_offset=errors["offset"].abs())
+    return e.groupby(["method", "abs_offset"])["error_px"].median().unstack(0)
+
+
 def maps_vs_oracle(dataset: data.Dataset, number: int, *, step: int = 5,
-                   params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+                   params: pipeline.GazeParams = pipeline.GazeParams()) -> pd.DataFrame:
     """CC and KLD (original definitions) between the pipeline's maps and the release's
     (oracle) maps, every ``step``-th frame, at the release maps' resolution."""
     run = dataset.run(number)
     frames = np.arange(0, run.n_frames, step)
-    ours = gaze.fixation_maps(run, frames, params=params)
+    ours = pipeline.fixation_maps(run, frames, params=params)
     oracle = np.stack([m for _, m in run.saliency_frames(0, None, step)]).astype(np.float32)
     has = ours.reshape(len(frames), -1).any(axis=1) & oracle.reshape(len(frames), -1).any(axis=1)
     out = pd.DataFrame({"run": number, "frame": frames, "cc": np.nan, "kld": np.nan})
@@ -184,14 +147,14 @@ def maps_vs_oracle(dataset: data.Dataset, number: int, *, step: int = 5,
 
 
 def drift_agreement(dataset: data.Dataset, number: int, *,
-                    params: gaze.GazeParams = gaze.GazeParams(),
-                    types: tuple[str, ...] = ("k", "i", "e")) -> dict[str, object]:
+                    params: pipeline.GazeParams = pipeline.GazeParams(),
+                    types: tuple[str, ...] = drifts.DRIFT_TYPES) -> dict[str, object]:
     """Drifts detected on the pipeline's maps of a run, against the run's annotated episodes."""
     run = dataset.run(number)
-    maps = gaze.fixation_maps(run, params=params)
+    maps = pipeline.fixation_maps(run, params=params)
     cc = drifts.cc_to_mean(maps)
     detected = drifts.detect(cc)
-    annotated = drifts.annotated_mask(run.subsequences(), run.n_frames, types)
+    annotated = subsequence_mask(run.subsequences(), run.n_frames, types)
     return {"run": number, "cc": cc, "detected": detected, "annotated": annotated,
             **drifts.agreement(detected, annotated)}
 
@@ -200,7 +163,7 @@ _AGREEMENT = ("precision", "recall", "detected_share", "annotated_share")
 
 
 def drift_results(dataset: data.Dataset, runs: list[int] | None = None, *,
-                  params: gaze.GazeParams = gaze.GazeParams()) -> list[dict[str, object]]:
+                  params: pipeline.GazeParams = pipeline.GazeParams()) -> list[dict[str, object]]:
     """:func:`drift_agreement` of every run (default: all present); needs no truth."""
     return [drift_agreement(dataset, r, params=params)
             for r in (runs if runs is not None else dataset.runs)]
@@ -219,30 +182,27 @@ def drift_detection_table(results: list[dict[str, object]]) -> pd.DataFrame:
 
 
 def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
-             params: gaze.GazeParams = gaze.GazeParams(), map_step: int = 5,
+             params: pipeline.GazeParams = pipeline.GazeParams(), map_step: int = 5,
              transfer_runs: int = 4, progress: bool = True) -> dict[str, pd.DataFrame]:
     """Every validation table of the pipeline over ``runs`` (default: all present).
 
     Returns:
-        ``errors`` (per sample), ``registration_error`` (the issue's table), ``transfer``
-        (roof homography modes, on ``transfer_runs`` runs spread over landscapes), ``maps`` (per evaluated frame CC/KLD against the oracle),
+        ``errors`` (per sample), ``registration_error`` (median / p95 px by group),
+        ``transfer`` (roof homography modes, on ``transfer_runs`` runs spread over
+        landscapes), ``maps`` (per evaluated frame CC/KLD against the oracle),
         ``pipeline_vs_oracle`` (per split means), ``drift`` (per run) and
         ``drift_detection`` (pooled precision / recall).
     """
-    from tqdm.auto import tqdm
-
     runs = list(runs) if runs is not None else list(dataset.runs)
     design = dataset.design_table().set_index("run")
     by_landscape = design.loc[runs].groupby("landscape").head(
         max(1, -(-transfer_runs // 3))).index.tolist()[:transfer_runs]
     if by_landscape:  # the comparison's all-pairs registrations, in parallel, cached
-        from dataclasses import replace
-
-        gaze.register_dataset(dataset, by_landscape, replace(params, roof_homographies="direct"),
+        pipeline.register_dataset(dataset, by_landscape, replace(params, roof_homographies="direct"),
                               progress=progress)
     errors, failed, transfer, maps, drift_results = [], [], [], [], []
-    for number in tqdm(runs, desc="validating", disable=not progress):
-        reg = gaze.registration_for(dataset.run(number), params)
+    for number in progress_bar(runs, desc="validating", enabled=progress):
+        reg = pipeline.registration_for(dataset.run(number), params)
         errors.append(projection_errors(dataset, number, params))
         failed.append(pd.DataFrame({"run": number, "failed": ~reg.etg_ok}))
         if number in by_landscape and reg.n_frames > params.window + 5:
@@ -268,11 +228,9 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
 
 
 def equalisation_ablation(dataset: data.Dataset, runs: list[int], *, step: int = 5,
-                          params: gaze.GazeParams = gaze.GazeParams()) -> pd.DataFrame:
+                          params: pipeline.GazeParams = pipeline.GazeParams()) -> pd.DataFrame:
     """ETG -> roof registration on every ``step``-th frame of ``runs`` with the original
     settings and with CLAHE equalisation before SIFT: failed share and median inliers."""
-    from dataclasses import replace
-
     rows = []
     for number in runs:
         run = dataset.run(number)
@@ -281,7 +239,7 @@ def equalisation_ablation(dataset: data.Dataset, runs: list[int], *, step: int =
         pairs = [(run.etg_frame(int(index[t])), run.garmin_frame(t)) for t in frames]
         for equalise in (False, True):
             rp = replace(params.registration, equalise=equalise)
-            est = [registration.register(registration.detect(g, rp), registration.detect(r, rp),
+            est = [homography.register(homography.detect(g, rp), homography.detect(r, rp),
                                          rp) for g, r in pairs]
             rows.append({"run": number, "time_of_day": run.design.time_of_day,
                          "equalise": equalise,

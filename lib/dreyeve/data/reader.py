@@ -51,40 +51,28 @@ import cv2
 import numpy as np
 import pandas as pd
 
-DESIGN_FILE = "dr(eye)ve_design.txt"
-SUBSEQUENCES_FILE = "subsequences.txt"
-MISSING_GT_FILE = "missing_gt.txt"
-GARMIN_VIDEO = "video_garmin.avi"
-ETG_VIDEO = "video_etg.avi"
-SALIENCY_VIDEO = "video_saliency.avi"
-GAZE_FILE = "etg_samples.txt"
-SPEED_FILE = "speed_course_coord.txt"
-MEAN_FRAME_FILE = "mean_frame.png"
-MEAN_GT_FILE = "mean_gt.png"
-
-#: Nominal rates of the release (roof camera, glasses camera, gaze samples).
-GARMIN_FPS = 25.0
-ETG_FPS = 30.0
-GAZE_HZ = 60.0
-
-TIMES_OF_DAY = ("Morning", "Evening", "Night")
-WEATHERS = ("Sunny", "Cloudy", "Rainy")
-LANDSCAPES = ("Countryside", "Highway", "Downtown")
-DRIVERS = tuple(f"D{i}" for i in range(1, 9))
-#: ``set`` column value -> split name used throughout the project.
-SPLITS = {"training_set": "train", "test_set": "test"}
-#: Sub-sequence types: acting, inattentive, attentive-but-uninteresting, error.
-SUBSEQUENCE_TYPES = ("k", "i", "u", "e")
-GAZE_EVENTS = ("Fixation", "Saccade", "Blink", "-")
-#: The 19 Cityscapes classes in train-id order (segmentation labels, shared reference sec. 5).
-CITYSCAPES_CLASSES = (
-    "road", "sidewalk", "building", "wall", "fence", "pole", "traffic light", "traffic sign",
-    "vegetation", "terrain", "sky", "person", "rider", "car", "truck", "bus", "train",
-    "motorcycle", "bicycle",
+from .layout import (
+    DESIGN_FILE,
+    DRIVERS,
+    ETG_VIDEO,
+    GARMIN_FPS,
+    GARMIN_VIDEO,
+    GAZE_EVENTS,
+    GAZE_FILE,
+    LANDSCAPES,
+    MEAN_FRAME_FILE,
+    MEAN_GT_FILE,
+    MISSING_GT_FILE,
+    ROOT_ENV_VAR,
+    SALIENCY_VIDEO,
+    SPEED_FILE,
+    SPLITS,
+    SUBSEQUENCE_TYPES,
+    SUBSEQUENCES_FILE,
+    TIMES_OF_DAY,
+    TRUTH_DIR,
+    WEATHERS,
 )
-
-#: Environment variable naming the dataset root when no ``dataset_root`` is given.
-ROOT_ENV_VAR = "DREYEVE_ROOT"
 
 
 class DatasetError(Exception):
@@ -638,13 +626,13 @@ class Run:
 
     # means ---------------------------------------------------------------------------------
     def mean_frame(self, size: tuple[int, int] | None = None) -> np.ndarray:
-        """The release's ``mean_frame.png`` (RGB uint8); computed from every 25th frame if absent."""
+        """The release's ``mean_frame.png`` (RGB uint8); computed from one frame a second if absent."""
         path = self.path / MEAN_FRAME_FILE
         if path.is_file():
             return resize(_read_png(path, grey=False), size)
         acc = None
         count = 0
-        for _, frame in self.garmin_frames(step=25, size=size):
+        for _, frame in self.garmin_frames(step=int(GARMIN_FPS), size=size):
             acc = frame.astype(np.float64) if acc is None else acc + frame
             count += 1
         if acc is None:
@@ -748,7 +736,7 @@ class Dataset:
                     stat = path.stat()
                     digest.update(f"{number}/{path.name}:{stat.st_size}:{stat.st_mtime_ns}"
                                   .encode())
-        synthetic_marker = self.root / "_truth"
+        synthetic_marker = self.root / TRUTH_DIR
         return {
             "root": str(self.root),
             "runs": len(self.runs),
@@ -766,7 +754,7 @@ def resolve_root(root: str | os.PathLike[str] | None = None) -> Path:
 
     A relative ``root`` is taken relative to the repository root.
     """
-    from .paths import resolve_repo_path
+    from ..paths import resolve_repo_path
 
     if root is None or str(root) == "":
         env = os.environ.get(ROOT_ENV_VAR, "")

@@ -1,60 +1,14 @@
-"""Loading the synthetic world's truth (``ROOT/_truth/NN/``) and a plain read-back check.
+"""A plain read-back of a generated world: the release files parsed with string operations only.
 
-Only validation code may read the truth; the analyses read the release files through
-``dreyeve.data`` like real data.
+Deliberately independent of :mod:`dreyeve.data` (no shared parser, literal rates and names), so the
+reader and the writer check each other.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from .design import DESIGN, design_text
-from .writer import TRUTH_DIR
-
-
-def truth_dir(root, run: int) -> Path:
-    return Path(root) / TRUTH_DIR / f"{int(run):02d}"
-
-
-def load_meta(root, run: int) -> dict:
-    """``meta.json`` of a run: generation parameters, sizes, sigma, episodes, events, missing."""
-    return json.loads((truth_dir(root, run) / "meta.json").read_text())
-
-
-def load_frames(root, run: int) -> dict[str, np.ndarray]:
-    """Per-garmin-frame truth arrays of ``frames.npz`` (see the package docstring)."""
-    with np.load(truth_dir(root, run) / "frames.npz") as z:
-        return {k: z[k] for k in z.files}
-
-
-def load_labels(root, run: int) -> np.ndarray:
-    """Semantic labels (N, H, W) uint8 Cityscapes train ids of the roof frames."""
-    with np.load(truth_dir(root, run) / "labels.npz") as z:
-        return z["labels"]
-
-
-def load_objects(root, run: int) -> pd.DataFrame:
-    """Objects in view per garmin frame: frame, oid, cls, x0, y0, x1, y1 (roof px), distance_m."""
-    with np.load(truth_dir(root, run) / "objects.npz") as z:
-        box = z["box"]
-        return pd.DataFrame({"frame": z["frame"], "oid": z["oid"], "cls": z["cls"], "x0": box[:, 0],
-                             "y0": box[:, 1], "x1": box[:, 2], "y1": box[:, 3], "distance_m": z["distance_m"]})
-
-
-def true_gaze(root, run: int) -> pd.DataFrame:
-    """True gaze samples: t_s, frame_gar, frame_etg, x, y (roof px of frame_gar), etg_x, etg_y
-    (true, glasses px), event, target_cls, episode ('' outside annotated sub-sequences)."""
-    with np.load(truth_dir(root, run) / "gaze.npz") as z:
-        return pd.DataFrame({
-            "t_s": z["t"], "frame_gar": z["frame_gar"], "frame_etg": z["frame_etg"],
-            "x": z["roof_xy"][:, 0], "y": z["roof_xy"][:, 1], "etg_x": z["etg_xy"][:, 0],
-            "etg_y": z["etg_xy"][:, 1], "event": z["event"], "target_cls": z["target_cls"],
-            "episode": z["episode"],
-        })
 
 
 def check_dataset(root, runs=None) -> dict:

@@ -1,0 +1,52 @@
+"""The one place work is spread over processes: a map of a function over jobs (runs, usually).
+
+Workers are spawned, not forked: forking a process whose torch / OpenMP thread pools are running
+can leave a lock held in the child, which then waits forever; spawned workers start clean (a
+second of imports). Each job must be idempotent and write its results atomically
+(:mod:`dreyeve.study.atomic`), so an interrupted map is resumed by running it again.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from typing import Any, TypeVar
+
+from .progress import progress_bar
+
+T = TypeVar("T")
+
+
+def default_workers(n_jobs: int, workers: int | None = None) -> int:
+    """``workers`` (None or 0: one per CPU core), never more than there are jobs, at least 1."""
+    return max(1, min(workers or os.cpu_count() or 1, n_jobs))
+
+
+def map_jobs(fn: Callable[..., T], jobs: Iterable[tuple[Any, ...]], *, workers: int | None = None,
+             desc: str = "", progress: bool = True) -> Iterator[T]:
+    """Yield ``fn(*job)`` for every job as it completes (in completion order), in up to
+    ``workers`` spawned processes (one process: in this one); a progress bar counts the jobs.
+
+    ``fn`` must be importable (a module-level function) and its arguments picklable.
+    """
+    jobs = list(jobs)
+    if not jobs:
+        return
+    n_workers = default_workers(len(jobs), workers)
+    bar = progress_bar(total=len(jobs), desc=desc, enabled=progress)
+    try:
+        if n_workers == 1:
+            for job in jobs:
+                yield fn(*job)
+                bar.update()
+            return
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=n_workers, mp_context=context) as pool:
+            futures = [pool.submit(fn, *job) for job in jobs]
+            for future in as_completed(futures):
+                yield future.result()
+                bar.update()
+    finally:
+        bar.close()
