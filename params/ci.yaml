@@ -6,7 +6,7 @@
 dataset_source: synthetic          # the synthetic DR(eye)VE world (dreyeve.synth), generated when missing
 dataset_root: data/synthetic/ci    # relative to the repository root
 seed: 0                            # one seed for everything random
-synthetic_runs: [2, 7, 8, 38, 44, 54]  # train and test, all landscapes, night and rain
+synthetic_runs: [2, 7, 8, 39, 48, 52]  # train and test, all landscapes, night and rain; test runs with acting frames
 synthetic_frames_per_run: 80       # roof frames per run (25 fps)
 synthetic_scale: 0.25              # 480x270 roof camera, 240x180 glasses
 synthetic_workers: 0               # 0: one process per CPU core
@@ -44,3 +44,11 @@ vp_cut_frac: 0.1
 
 # 01_synthetic_world
 synthetic_example_run: 2
+
+# 05_model_inputs
+flow_method: dis                   # OpenCV estimator of the flow inputs: dis or farneback
+dis_preset: medium                 # DIS preset: ultrafast, fast or medium
+compare_flow_methods: true         # measure every estimator against the true motion field (synthetic only)
+segmentation_kind: degraded       # segmentation inputs: oracle or degraded (synthetic world), files or model
+segmentation_step: 25              # every n-th frame of each run enters the segmentation quality
+example_clips: 3                   # clips shown in Fig. 3.15

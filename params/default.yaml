@@ -44,3 +44,11 @@ vp_cut_frac: 0.1
 
 # 01_synthetic_world
 synthetic_example_run: 2
+
+# 05_model_inputs
+flow_method: dis                   # OpenCV estimator of the flow inputs: dis or farneback
+dis_preset: medium                 # DIS preset: ultrafast, fast or medium
+compare_flow_methods: true         # measure every estimator against the true motion field (synthetic only)
+segmentation_kind: degraded       # segmentation inputs: oracle or degraded (synthetic world), files or model
+segmentation_step: 25              # every n-th frame of each run enters the segmentation quality
+example_clips: 3                   # clips shown in Fig. 3.15

@@ -150,6 +150,31 @@ def test_segmentation_for_skips_without_a_source(tmp_path):
     assert segmentation.segmentation_for("none", tmp_path)[0] is None
     assert segmentation.segmentation_for("probability_maps", tmp_path, "")[0] is None
     assert segmentation.segmentation_for("synthetic", tmp_path)[0] is None  # no _truth here
+    assert segmentation.segmentation_for("degraded", tmp_path)[0] is None
+    with pytest.raises(FileNotFoundError, match="missing"):  # a named folder must exist
+        segmentation.segmentation_for("probability_maps", tmp_path, str(tmp_path / "missing"))
+
+
+def test_synthetic_labels_are_the_truth_resized_by_nearest(tmp_path):
+    rng = np.random.default_rng(0)
+    blocks = rng.integers(0, 19, size=(3, 3, 4), dtype=np.uint8)
+    labels = np.kron(blocks, np.ones((9, 12), np.uint8))  # (3, 27, 48), blocks of 9x12 px
+    folder = tmp_path / "_truth" / "05"
+    folder.mkdir(parents=True)
+    np.savez_compressed(folder / "labels.npz", labels=labels)
+    source, reason = segmentation.segmentation_for("synthetic", tmp_path)
+    assert source is not None and reason == ""
+    for frame in range(3):
+        got = source.labels(5, frame, (13, 20))
+        assert got.dtype == np.uint8
+        np.testing.assert_array_equal(
+            got, cv2.resize(labels[frame], (20, 13), interpolation=cv2.INTER_NEAREST))
+        np.testing.assert_array_equal(source.labels(5, frame, (27, 48)), labels[frame])
+    degraded, _ = segmentation.segmentation_for("degraded", tmp_path)
+    out = degraded.labels(5, 1, (27, 48))
+    assert out.shape == (27, 48) and 0.3 < (out == labels[1]).mean() < 1.0
+    with pytest.raises(ValueError, match="unknown segmentation source"):
+        segmentation.SegmentationSource("dilation", tmp_path)
 
 
 def test_vanishing_point_of_converging_road_lines():

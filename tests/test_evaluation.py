@@ -59,6 +59,38 @@ def test_bootstrap_interval_brackets_and_is_reproducible():
     assert hi - lo > 0.05
 
 
+def test_bootstrap_resamples_runs_not_frames():
+    """Ten runs, each internally constant (run r's frames all equal r / 10), 50 frames each: a
+    run-level bootstrap spreads like the mean of 10 draws from the run values (sd of the run
+    values / sqrt(10) = 0.287 / 3.16 = 0.091, so a 95% interval about 0.36 wide), while a
+    frame-level bootstrap of 500 frames would be sqrt(50) times narrower (about 0.05)."""
+    values = {r: [r / 10] * 50 for r in range(1, 11)}
+    table = frames_table(values, {r: [True] * 50 for r in values})
+    lo, hi = protocol.bootstrap_ci(table, "cc", n_boot=4000, seed=0)
+    run_values = np.arange(1, 11) / 10
+    expected_width = 2 * 1.96 * run_values.std() / np.sqrt(len(run_values))
+    assert hi - lo == pytest.approx(expected_width, rel=0.15)
+    # the same frames spread over one run each give no run-to-run spread at all
+    pooled = frames_table({1: [v for r in values for v in values[r]]}, {1: [True] * 500})
+    assert protocol.bootstrap_ci(pooled, "cc", n_boot=500) == pytest.approx((0.55, 0.55))
+    # the acting figure (mean of run means) resamples runs too
+    lo_a, hi_a = protocol.bootstrap_ci(table, "cc", "acting", n_boot=4000, seed=0)
+    assert hi_a - lo_a == pytest.approx(expected_width, rel=0.15)
+
+
+def test_bootstrap_level_sets_the_coverage():
+    rng = np.random.default_rng(2)
+    values = {r: list(rng.normal(rng.normal(0.5, 0.2), 0.05, size=10)) for r in range(30)}
+    table = frames_table(values, {r: [True] * 10 for r in values})
+    widths = {}
+    for level in (0.5, 0.8, 0.95):
+        lo, hi = protocol.bootstrap_ci(table, "cc", n_boot=4000, seed=0, level=level)
+        widths[level] = hi - lo
+    # for a roughly normal statistic the width scales with the normal quantile of the level
+    assert widths[0.5] < widths[0.8] < widths[0.95]
+    assert widths[0.95] / widths[0.5] == pytest.approx(1.96 / 0.674, rel=0.15)
+
+
 def test_evaluate_scores_the_oracle_above_the_baselines(release, isolated_cache):
     ds = data.open_dataset(release)
     mean_map = protocol.mean_of_training_release_maps(ds, progress=False)

@@ -26,9 +26,10 @@ def test_rooms_exist_each_with_one_plots_module():
     # no flat modules beside the rooms except the shared ones
     assert sorted(p.name for p in PACKAGE.glob("*.py")) == [
         "__init__.py", "paths.py", "thesis.py", "viz.py"]
-    plots = sorted(p.relative_to(PACKAGE).as_posix() for p in PACKAGE.rglob("*plots*.py"))
-    assert plots == ["analysis/plots.py", "evaluation/plots.py", "fixmaps/plots.py",
-                     "synth/plots.py"]
+    # figures live in one plots.py per room, directly inside it
+    plots = [p.relative_to(PACKAGE) for p in PACKAGE.rglob("*.py") if "plot" in p.name]
+    assert all(p.name == "plots.py" and len(p.parts) == 2 for p in plots), plots
+    assert {p.parts[0] for p in plots} >= {"analysis", "evaluation", "fixmaps", "synth"}
 
 
 @pytest.mark.parametrize("path", [p for p in _modules(PACKAGE)

@@ -49,3 +49,31 @@ def test_run_lists():
     assert data.parse_runs("all") == list(range(1, 75))
     assert data.parse_runs("1-3,38") == [1, 2, 3, 38]
     assert data.parse_runs([5, 6]) == [5, 6]
+
+
+def test_a_key_set_twice_is_an_error_naming_file_key_and_lines(tmp_path):
+    path = tmp_path / "twice.yaml"
+    path.write_text("seed: 0\nanalysis_height: 135\n# comment\nseed: 1\n")
+    with pytest.raises(profiles.ProfileError) as info:
+        profiles.load_profile("twice", params_dir=tmp_path)
+    message = str(info.value)
+    assert str(path) in message and "'seed'" in message
+    assert "line 4" in message and "first on line 1" in message
+    overrides = tmp_path / "twice"
+    overrides.mkdir()
+    path.write_text("seed: 0\n")
+    (overrides / "00_nb.yaml").write_text("step: 2\nstep: 2\n")  # even with the same value
+    with pytest.raises(profiles.ProfileError, match=r"00_nb\.yaml, line 2: parameter 'step'"):
+        profiles.load_overrides("twice", "00_nb", params_dir=tmp_path)
+
+
+def test_profiles_without_repeated_keys_still_load(tmp_path):
+    (tmp_path / "fine.yaml").write_text("base: &b {}\nseed: 3\nruns: [1, 2]\n"
+                                        "dataset_source: fixture\n")
+    with pytest.raises(profiles.ProfileError, match="nested mapping"):
+        profiles.load_profile("fine", params_dir=tmp_path)
+    (tmp_path / "fine.yaml").write_text("seed: 3\nruns: [1, 2]\nname: 'x'\n")
+    assert profiles.load_profile("fine", params_dir=tmp_path) == {
+        "seed": 3, "runs": [1, 2], "name": "x", "profile": "fine"}
+    for name in profiles.available_profiles():  # the project's own profiles
+        assert profiles.load_profile(name)["profile"] == name

@@ -1,14 +1,26 @@
-"""The papermill runner: parameter checks, reports, manifest, failure handling."""
+"""The papermill runner: parameter checks, reports, manifest, failure handling, one runner per
+profile, unwritable reports folders, files that are not notebooks."""
 
 from __future__ import annotations
 
+import errno
 import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
 from pathlib import Path
 
 import nbformat
 import pytest
 
 from dreyeve.study import runner
+
+#: Every test notebook prints a fresh token, so a report can be traced to the execution it shows.
+TOKEN_CELL = "import uuid\nprint('token', uuid.uuid4().hex)"
 
 
 def make_notebook(path: Path, *, params: str | None, body: str, params_cells: int = 1) -> Path:
@@ -19,6 +31,7 @@ def make_notebook(path: Path, *, params: str | None, body: str, params_cells: in
             cell.metadata["tags"] = ["parameters"]
         cells.append(cell)
     cells.append(nbformat.v4.new_code_cell(body))
+    cells.append(nbformat.v4.new_code_cell(TOKEN_CELL))
     nb = nbformat.v4.new_notebook(cells=cells)
     nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3",
                                  "language": "python"}
@@ -41,8 +54,61 @@ def project(tmp_path):
     return {"notebooks_dir": nbs, "params_dir": params, "reports_root": reports}
 
 
-def run(project, profile="mini", notebooks=None):
-    return runner.run(profile, notebooks, ensure_data=False, progress=False, **project)
+def run(project, profile="mini", notebooks=None, **options):
+    return runner.run(profile, notebooks, ensure_data=False, progress=False, **project, **options)
+
+
+def printed(executed: nbformat.NotebookNode) -> str:
+    return "".join(o.get("text", "") for c in executed.cells if c.cell_type == "code"
+                   for o in c.get("outputs", []))
+
+
+def assert_consistent(out: Path) -> dict:
+    """The manifest, the results page and every notebook's three reports describe the same runs:
+    each entry's executed notebook carries the entry's run id, both HTML reports show that
+    execution's token, the page was written with this manifest; no working folder is left."""
+    manifest = json.loads((out / "manifest.json").read_text())
+    index = (out / "index.html").read_text()
+    assert manifest["updated_at"] in index
+    for name, entry in manifest["notebooks"].items():
+        executed = nbformat.read(out / entry["executed"], as_version=4)
+        assert executed.metadata["dreyeve"]["run_id"] == entry["run_id"], name
+        tokens = re.findall(r"token ([0-9a-f]{32})", printed(executed))
+        assert len(tokens) == 1, name
+        for key in ("html", "html_full"):
+            assert tokens[0] in (out / entry[key]).read_text(), (name, key)
+        assert f"{name}.html" in index
+    assert not list(out.glob(f"{runner.WORK_DIR_PREFIX}*"))
+    return manifest
+
+
+def snapshot(out: Path) -> dict[str, bytes]:
+    """Every file of a reports folder (the lock file aside) and its bytes."""
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*"))
+            if p.is_file() and p.name != runner.LOCK_FILE}
+
+
+#: A runner in its own process: ``python -c RUN_SCRIPT <project folder> [notebook ...]``; exit
+#: status 3 and the message on stderr for a RunnerError.
+RUN_SCRIPT = textwrap.dedent("""
+    import sys
+    from pathlib import Path
+    from dreyeve.study import runner
+    root = Path(sys.argv[1])
+    try:
+        runner.run("mini", sys.argv[2:] or None, notebooks_dir=root / "notebooks",
+                   params_dir=root / "params", reports_root=root / "reports",
+                   ensure_data=False, progress=False)
+    except runner.RunnerError as exc:
+        print(exc, file=sys.stderr)
+        raise SystemExit(3)
+""")
+
+
+def runner_process(project, *notebooks, prelude: str = "") -> subprocess.Popen:
+    root = project["notebooks_dir"].parent
+    return subprocess.Popen([sys.executable, "-c", prelude + RUN_SCRIPT, str(root), *notebooks],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
 def test_runs_every_notebook_and_writes_reports(project):
@@ -57,9 +123,7 @@ def test_runs_every_notebook_and_writes_reports(project):
                  "manifest.json"):
         assert (out / name).is_file(), name
     executed = nbformat.read(out / "00_first.ipynb", as_version=4)
-    outputs = "".join(o.get("text", "") for c in executed.cells if c.cell_type == "code"
-                      for o in c.get("outputs", []))
-    assert "answer is 42" in outputs
+    assert "answer is 42" in printed(executed)
     full = (out / "00_first.full.html").read_text()
     reader = (out / "00_first.html").read_text()
     assert "CODE_MARKER" in full and "CODE_MARKER" not in reader  # reader's version hides code
@@ -70,6 +134,7 @@ def test_runs_every_notebook_and_writes_reports(project):
     index = (out / "index.html").read_text()
     assert "00_first.html" in index and "01_second.html" in index and ">ok<" in index
     assert not (out / ".running").exists()
+    assert_consistent(out)
 
 
 def test_single_notebook_by_name_or_number(project):
@@ -152,3 +217,160 @@ def test_profile_can_skip_notebooks(project):
         "dataset_source: external\nanswer: 21\nscale: 0.5\nskip_notebooks: [01_second]\n")
     assert list(run(project)["notebooks"]) == ["00_first"]
     assert "01_second" in run(project, notebooks=["01"])["notebooks"]  # by name: runs
+
+
+# --------------------------------------------------------------------------------------------
+# one runner per profile
+
+#: Holds a profile's lock in its own process: prints ``locked``, then holds it until its stdin
+#: is closed, or, with ``die``, is killed while holding it (leaving a working folder behind).
+HOLD_SCRIPT = textwrap.dedent("""
+    import os, signal, sys
+    from pathlib import Path
+    from dreyeve.study import runner
+    out = Path(sys.argv[1])
+    with runner.profile_lock(out):
+        print("locked", flush=True)
+        if sys.argv[2:] == ["die"]:
+            (out / (runner.WORK_DIR_PREFIX + "of-a-killed-runner")).mkdir()
+            os.kill(os.getpid(), signal.SIGKILL)
+        sys.stdin.read()
+""")
+
+
+def test_two_runners_started_together_both_keep_their_results(project):
+    """Two processes on one profile, each running another notebook: neither loses its report
+    or its manifest entry (the second waits for the first)."""
+    out = project["reports_root"] / "mini"
+    first, second = runner_process(project, "00"), runner_process(project, "01")
+    for proc in (first, second):
+        _, err = proc.communicate(timeout=120)
+        assert proc.returncode == 0, err
+    manifest = assert_consistent(out)
+    entries = manifest["notebooks"]
+    assert {name: e["status"] for name, e in entries.items()} == {"00_first": "ok",
+                                                                 "01_second": "ok"}
+    assert entries["00_first"]["run_id"] != entries["01_second"]["run_id"]
+    assert "answer is 42" in (out / "00_first.html").read_text()
+
+
+def test_a_second_runner_names_the_holder_or_waits_for_it(project, capfd):
+    out = project["reports_root"] / "mini"
+    holder = subprocess.Popen([sys.executable, "-c", HOLD_SCRIPT, str(out)],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        with pytest.raises(runner.RunnerError, match=rf"pid {holder.pid} "):
+            run(project, notebooks=["01"], wait=False)
+        assert not (out / "manifest.json").exists()  # nothing ran
+        threading.Timer(1.0, holder.stdin.close).start()
+        manifest = run(project, notebooks=["01"])  # waits until the holder lets go
+        assert manifest["notebooks"]["01_second"]["status"] == "ok"
+        assert f"waiting for the runner with pid {holder.pid} " in capfd.readouterr().err
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
+    assert_consistent(out)
+
+
+def test_the_lock_of_a_killed_runner_does_not_block(project):
+    out = project["reports_root"] / "mini"
+    killed = subprocess.run([sys.executable, "-c", HOLD_SCRIPT, str(out), "die"],
+                            capture_output=True, text=True, timeout=60)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    assert json.loads((out / runner.LOCK_FILE).read_text())["pid"] != os.getpid()
+    manifest = run(project, notebooks=["01"], wait=False)  # would raise if the lock still held
+    assert manifest["notebooks"]["01_second"]["status"] == "ok"
+    assert_consistent(out)  # the killed runner's working folder is gone too
+
+
+# --------------------------------------------------------------------------------------------
+# unwritable reports folders (tests run as root, for whom a chmod-read-only folder is writable:
+# the failures are made another way)
+
+
+def test_a_reports_folder_that_cannot_be_made_is_named_before_anything_runs(project, tmp_path):
+    """Here the reports root is a regular file, so the profile's folder cannot exist."""
+    blocker = tmp_path / "reports-is-a-file"
+    blocker.write_text("not a folder\n")
+    with pytest.raises(runner.RunnerError) as info:
+        run({**project, "reports_root": blocker})
+    message = str(info.value)
+    assert message.startswith(f"{blocker / 'mini'}: the reports folder cannot be written")
+    assert "\n" not in message
+
+
+def test_a_full_reports_folder_leaves_the_previous_reports_as_they_were(project, tmp_path):
+    """A second run whose process may write no file above 64 kB (``RLIMIT_FSIZE``, which binds
+    root too): its executed notebook is written, its HTML is not. The run ends in a RunnerError
+    naming the folder and the first run's reports, manifest and page are left untouched."""
+    run(project, notebooks=["01"])
+    out = project["reports_root"] / "mini"
+    before = snapshot(out)
+    make_notebook(project["notebooks_dir"] / "01_second.ipynb",
+                  params="scale: float = 1.0  # a scale", body="print('a new result')")
+    prelude = textwrap.dedent("""
+        import resource, signal
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64_000, 64_000))
+    """)
+    proc = runner_process(project, "01", prelude=prelude)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 3, err
+    message = err.strip().splitlines()[-1]  # the kernel may warn on stderr before
+    assert message.startswith(f"{out}: the reports folder cannot be written: File too large")
+    assert snapshot(out) == before
+    assert_consistent(out)
+
+
+def test_a_failure_while_replacing_restores_the_previous_set(project, monkeypatch):
+    """The index cannot be written (a full disk, simulated by the write raising ENOSPC) after
+    the notebook's new reports were moved in: they are moved out again."""
+    run(project, notebooks=["01"])
+    out = project["reports_root"] / "mini"
+    before = snapshot(out)
+    make_notebook(project["notebooks_dir"] / "01_second.ipynb",
+                  params="scale: float = 1.0  # a scale", body="print('a new result')")
+    real_write = runner.atomic_write_text
+
+    def write(path, text):
+        if Path(path).name == "index.html":
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        return real_write(path, text)
+
+    monkeypatch.setattr(runner, "atomic_write_text", write)
+    with pytest.raises(runner.RunnerError, match="no report was replaced") as info:
+        run(project, notebooks=["01"])
+    assert str(out) in str(info.value)
+    assert snapshot(out) == before
+    assert_consistent(out)
+
+
+# --------------------------------------------------------------------------------------------
+# files that are not notebooks
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("{ not json", "line 1, column 3: not valid JSON"),
+    ('{"cells": 3}', "not a valid Jupyter notebook"),
+    ("[1, 2]", "not a valid Jupyter notebook"),
+])
+def test_a_file_that_is_not_a_notebook_is_named_in_one_line(project, text, problem):
+    bad = project["notebooks_dir"] / "02_broken.ipynb"
+    bad.write_text(text)
+    with pytest.raises(runner.RunnerError) as info:
+        run(project, notebooks=["00"])  # a broken notebook not selected is still reported
+    message = str(info.value)
+    assert message.startswith(f"{bad}: ") and problem in message and "\n" not in message
+    assert not (project["reports_root"] / "mini").exists()
+
+
+def test_cli_names_a_broken_notebook_in_one_line(project, monkeypatch, capsys):
+    bad = project["notebooks_dir"] / "02_broken.ipynb"
+    bad.write_text('{"cells": [')
+    for name, key in (("NOTEBOOKS_DIR", "notebooks_dir"), ("PARAMS_DIR", "params_dir"),
+                      ("REPORTS_DIR", "reports_root")):
+        monkeypatch.setattr(runner.paths, name, project[key])
+    assert runner.main(["--profile", "mini", "--list"]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {bad}: line 1, column 12") and err.count("\n") == 1

@@ -178,3 +178,88 @@ def test_cli(tmp_path, capsys):
     assert "done" in capsys.readouterr().out
     assert synth.is_complete(tmp_path / "cli", runs=[2], frames_per_run=6, scale=0.1, seed=0)
     assert not synth.is_complete(tmp_path / "cli", runs=[2, 3], frames_per_run=6, scale=0.1, seed=0)
+
+
+def test_a_corrupted_committed_file_is_regenerated(tiny, tmp_path):
+    """A rerun verifies the committed files (sizes and checksums in the marker), not the marker
+    alone: a video cut in half, or a truth file edited, makes the run be generated again."""
+    root = tmp_path / "corrupt"
+    shutil.copytree(tiny, root)
+    before = _digest(root)
+    video = root / "02" / "video_garmin.avi"
+    video.write_bytes(video.read_bytes()[: video.stat().st_size // 2])
+    flow = root / "_truth" / "13" / "flow.npz"
+    flow.write_bytes(flow.read_bytes()[:-10] + b"0123456789")
+    assert not synth.is_complete(root, **TINY)
+    synth.generate(root, workers=1, progress=False, **TINY)
+    assert _digest(root) == before
+
+
+def test_root_files_list_every_run_present(tmp_path):
+    """Without its generation record, a rerun of a subset keeps the other runs' sub-sequences
+    and missing frames; a rerun with other settings is refused by the runs' own markers."""
+    root = tmp_path / "subset"
+    settings = dict(frames_per_run=80, scale=0.1, seed=0, workers=1, progress=False)
+    synth.generate(root, runs=[2, 13], **settings)  # run 13 has an acting sub-sequence
+    subsequences = (root / "subsequences.txt").read_text()
+    assert any(line.startswith("13\t") for line in subsequences.splitlines())
+    (root / "_truth" / "generation.json").unlink()
+    (root / "subsequences.txt").unlink()
+    synth.generate(root, runs=[2], **settings)
+    assert (root / "subsequences.txt").read_text() == subsequences
+    (root / "_truth" / "generation.json").unlink()
+    with pytest.raises(ValueError, match="no generation record but run 02 was generated with"):
+        synth.generate(root, runs=[2], **{**settings, "seed": 4})
+
+
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        parent = todo.pop()
+        for task in Path(f"/proc/{parent}/task").glob("*"):
+            try:
+                children = (task / "children").read_text().split()
+            except OSError:
+                continue
+            for child in map(int, children):
+                if child not in found:
+                    found.add(child)
+                    todo.append(child)
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
+def test_workers_die_with_a_killed_parent(tmp_path):
+    """SIGKILL of a generation's parent with 2 workers leaves no process behind within 10 s."""
+    import signal
+    import subprocess
+    import sys
+
+    root = tmp_path / "killed"
+    parent = subprocess.Popen(
+        [sys.executable, "-m", "dreyeve.synth", "--root", str(root), "--runs", "2,13,38,44",
+         "--frames", "40", "--scale", "0.1", "--seed", "0", "--workers", "2", "--no-progress"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 60
+    workers: set[int] = set()
+    while time.time() < deadline and len(workers) < 2:
+        workers = {p for p in _descendants(parent.pid)
+                   if "spawn_main" in Path(f"/proc/{p}/cmdline").read_bytes().decode(
+                       errors="replace")} if parent.poll() is None else workers
+        time.sleep(0.2)
+    assert len(workers) >= 2, "the generation did not start its workers"
+    everyone = _descendants(parent.pid)
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    deadline = time.time() + 10
+    while time.time() < deadline and any(_alive(p) for p in everyone):
+        time.sleep(0.2)
+    assert not [p for p in everyone if _alive(p)]

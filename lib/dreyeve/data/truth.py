@@ -45,6 +45,18 @@ def load_labels(root, run: int) -> np.ndarray:
         return z["labels"]
 
 
+def load_true_flow(root, run: int) -> dict[str, np.ndarray]:
+    """The roof camera's true motion field on a sample of frames (``flow.npz``): ``frames`` (K,)
+    the later garmin frame f of each pair, ``flow`` (K, H, W, 2) float16 px from frame f - 1 to
+    f on frame f - 1's grid, ``valid`` (K, H, W) bool where the truth is exact (ground and sky)."""
+    path = truth_dir(root, run) / "flow.npz"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no true flow (a synthetic world older than generator "
+                                f"1.3, or not the synthetic world)")
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
 def load_objects(root, run: int) -> pd.DataFrame:
     """Objects in view per garmin frame: frame, oid, cls, x0, y0, x1, y1 (roof px), distance_m."""
     with np.load(truth_dir(root, run) / "objects.npz") as z:

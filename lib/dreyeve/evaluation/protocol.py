@@ -144,7 +144,13 @@ def mean_of_training_release_maps(dataset: data.Dataset, *, size: tuple[int, int
 
         return baselines.mean_map(stream())
 
-    return cache.cached_array("mean_map", key, compute)
+    if size is None:
+        maps = dataset.run(chosen[0]).video(data.SALIENCY_VIDEO)
+        shape = (maps.height, maps.width)
+    else:
+        shape = tuple(size)
+    return cache.cached_array("mean_map", key, compute, shape=shape, dtype=np.float32,
+                              finite=True)
 
 
 def _frame_table(dataset: data.Dataset, number: int, frames: np.ndarray) -> pd.DataFrame:
@@ -188,7 +194,9 @@ def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.nd
 
     if not use_cache:
         return compute()
-    return cache.cached_table("evaluation", key, compute)
+    return cache.cached_table("evaluation", key, compute, columns=(
+        "run", "frame", "landscape", "time_of_day", "weather", "driver", "acting",
+        "cc_to_run_mean", "drift", *METRIC_COLUMNS))
 
 
 def _evaluate_run(dataset: data.Dataset, number: int, predictor: Predictor,

@@ -268,21 +268,44 @@ def registration_key(run: data.Run, params: GazeParams) -> str:
                           code=(registration,))
 
 
+#: Run registrations in the cache: :meth:`RunRegistration.save`'s ``.npz`` as the payload.
+_REGISTRATION_CODEC = cache.Codec.from_file_io(
+    "run-registration-npz", ".npz", ("numpy",),
+    save=lambda reg, fh: reg.save(fh), load=RunRegistration.load)
+
+
 def registration_path(run: data.Run, params: GazeParams = GazeParams()) -> Path:
-    return cache.entry_path("gaze/registration", registration_key(run, params), ".npz")
+    """Cache entry of the run's registration (it may not exist yet)."""
+    return cache.entry_file("gaze/registration", registration_key(run, params),
+                            _REGISTRATION_CODEC)
 
 
 def registration_for(run: data.Run, params: GazeParams = GazeParams(), *,
                      progress: bool = False) -> RunRegistration:
-    """The run's registration, from the cache or computed (and cached) now."""
-    path = registration_path(run, params)
-    if path.is_file():
-        return RunRegistration.load(path)
-    reg = registration.register_run(
-        run, params.registration, direct_offsets(params.roof_homographies, params.half_window),
-        progress=progress)
-    reg.save(path)
-    return reg
+    """The run's registration, from the cache or computed (and cached) now.
+
+    A cached registration is served only when it reads back intact and covers this run, each of
+    its garmin frames and the roof video's size; otherwise the run is registered again
+    (:func:`dreyeve.study.cache.cached_value`).
+    """
+    video = run.video(data.GARMIN_VIDEO)
+    expected = (run.number, run.n_frames, (video.height, video.width))
+
+    def check(reg: object) -> str | None:
+        if not isinstance(reg, RunRegistration):
+            return f"is a {type(reg).__name__}, not a run registration"
+        found = (reg.run, reg.n_frames, tuple(reg.roof_size))
+        if found != expected:
+            return f"covers (run, frames, roof size) {found}, expected {expected}"
+        return None
+
+    def compute() -> RunRegistration:
+        return registration.register_run(
+            run, params.registration,
+            direct_offsets(params.roof_homographies, params.half_window), progress=progress)
+
+    return cache.cached_value("gaze/registration", registration_key(run, params), compute,
+                              codec=_REGISTRATION_CODEC, check=check)
 
 
 def _register_worker(root: str, number: int, params: GazeParams) -> int:
@@ -351,7 +374,8 @@ def fixation_maps(run: data.Run, frames: Iterable[int] | None = None,
         maps = maps_from_points(points, reg.roof_size, size, params)
         return np.rint(maps * 65535).astype(np.uint16)
 
-    stack = cache.cached_array("gaze/maps", key, compute)
+    stack = cache.cached_array("gaze/maps", key, compute, shape=(run.n_frames, *size),
+                               dtype=np.uint16)
     index = np.arange(run.n_frames) if frames is None else np.asarray(list(frames), np.int64)
     return stack[index].astype(np.float32) / 65535
 
@@ -409,4 +433,5 @@ def mean_of_training_pipeline_maps(dataset: data.Dataset, size: tuple[int, int] 
 
         return baselines.mean_map(stream())
 
-    return cache.cached_array("gaze/mean_map", key, compute)
+    return cache.cached_array("gaze/mean_map", key, compute, shape=size, dtype=np.float32,
+                              finite=True)

@@ -7,8 +7,10 @@ projection or map code does not make anyone register the dataset again.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 
@@ -52,20 +54,27 @@ class RunRegistration:
     def etg_ok(self) -> np.ndarray:
         return np.isfinite(self.H_etg2roof[:, 0, 0])
 
-    def save(self, path: Path) -> None:
-        import io
+    def save(self, target: Path | IO[bytes]) -> None:
+        """Write every field as a compressed ``.npz`` to a binary file, or atomically to a path.
 
+        The cache stores registrations through :func:`dreyeve.fixmaps.pipeline.registration_for`
+        (a self-checking entry around these bytes), not by calling this on a path.
+        """
+        arrays = dict(run=self.run, etg_index=self.etg_index, H_etg2roof=self.H_etg2roof,
+                      etg_matches=self.etg_matches, etg_inliers=self.etg_inliers,
+                      H_next=self.H_next, next_inliers=self.next_inliers,
+                      roof_size=self.roof_size, etg_size=self.etg_size, H_back=self.H_back)
+        if not isinstance(target, str | Path):
+            np.savez_compressed(target, **arrays)
+            return
         buf = io.BytesIO()
-        np.savez_compressed(buf, run=self.run, etg_index=self.etg_index,
-                            H_etg2roof=self.H_etg2roof, etg_matches=self.etg_matches,
-                            etg_inliers=self.etg_inliers, H_next=self.H_next,
-                            next_inliers=self.next_inliers, roof_size=self.roof_size,
-                            etg_size=self.etg_size, H_back=self.H_back)
-        atomic_write_bytes(path, buf.getvalue())
+        np.savez_compressed(buf, **arrays)
+        atomic_write_bytes(target, buf.getbuffer())
 
     @classmethod
-    def load(cls, path: Path) -> RunRegistration:
-        with np.load(path) as z:
+    def load(cls, source: Path | IO[bytes]) -> RunRegistration:
+        """Read what :meth:`save` wrote (a path or a binary file)."""
+        with np.load(source, allow_pickle=False) as z:
             return cls(run=int(z["run"]), etg_index=z["etg_index"], H_etg2roof=z["H_etg2roof"],
                        etg_matches=z["etg_matches"], etg_inliers=z["etg_inliers"],
                        H_next=z["H_next"], next_inliers=z["next_inliers"],

@@ -4,12 +4,21 @@ Workers are spawned, not forked: forking a process whose torch / OpenMP thread p
 can leave a lock held in the child, which then waits forever; spawned workers start clean (a
 second of imports). Each job must be idempotent and write its results atomically
 (:mod:`dreyeve.study.atomic`), so an interrupted map is resumed by running it again.
+
+Workers die with their parent: each asks the kernel for SIGKILL when its parent goes
+(``PR_SET_PDEATHSIG`` on Linux) and also watches its parent's pid, so a parent killed with
+SIGKILL leaves no worker writing into the outputs behind it.
 """
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing
 import os
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any, TypeVar
@@ -17,6 +26,29 @@ from typing import Any, TypeVar
 from .progress import progress_bar
 
 T = TypeVar("T")
+
+
+#: How often (s) a worker checks that its parent is still alive.
+PARENT_POLL_S = 0.5
+
+
+def _die_with_parent(parent_pid: int) -> None:
+    """Worker initializer: exit as soon as the process that started the pool is gone."""
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        except OSError:
+            pass
+
+    def watch() -> None:
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(PARENT_POLL_S)
+
+    if os.getppid() != parent_pid:
+        os._exit(1)
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def default_workers(n_jobs: int, workers: int | None = None) -> int:
@@ -43,7 +75,9 @@ def map_jobs(fn: Callable[..., T], jobs: Iterable[tuple[Any, ...]], *, workers: 
                 bar.update()
             return
         context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=n_workers, mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=n_workers, mp_context=context,
+                                 initializer=_die_with_parent,
+                                 initargs=(os.getpid(),)) as pool:
             futures = [pool.submit(fn, *job) for job in jobs]
             for future in as_completed(futures):
                 yield future.result()

@@ -53,9 +53,47 @@ def available_profiles(params_dir: Path = paths.PARAMS_DIR) -> list[str]:
     return sorted(p.stem for p in params_dir.glob("*.yaml"))
 
 
+class _DuplicateKeyError(Exception):
+    """A mapping of the YAML text sets one key twice."""
+
+    def __init__(self, key: object, first_line: int, line: int):
+        super().__init__(key, first_line, line)
+        self.key, self.first_line, self.line = key, first_line, line
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key repeated in one mapping (where the plain loader
+    keeps the last value). Keys brought in by a ``<<`` merge may still be overridden."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        first_lines: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node, deep=True)
+            try:
+                hash(key)
+            except TypeError:
+                continue  # refused below as "not a Python identifier"
+            line = key_node.start_mark.line + 1
+            if key in first_lines:
+                raise _DuplicateKeyError(key, first_lines[key], line)
+            first_lines[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
 def _load_flat_yaml(path: Path) -> dict[str, Any]:
+    """The mapping of a profile or override file.
+
+    Raises:
+        ProfileError: for invalid YAML, a key set twice, a key that is not a Python identifier,
+            or a nested mapping.
+    """
     try:
-        content = yaml.safe_load(path.read_text(encoding="utf-8"))
+        content = yaml.load(path.read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)
+    except _DuplicateKeyError as exc:
+        raise ProfileError(f"{path}, line {exc.line}: parameter {exc.key!r} is set twice (first "
+                           f"on line {exc.first_line}); remove one of them") from None
     except yaml.YAMLError as exc:
         raise ProfileError(f"{path}: not valid YAML: {exc}") from exc
     if content is None:

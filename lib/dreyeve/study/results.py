@@ -217,7 +217,7 @@ def render_index(out_dir: Path, manifest: dict[str, Any]) -> str:
         heading = title if title.startswith("Table") else f"{item}: {title}"
         thesis_sections.append(
             f"<h3>{esc(heading)}</h3>"
-            f"<p class='source'><code>tables/{esc(path.name)}</code> · made by "
+            f"<p class='source'>{esc(item)} · <code>tables/{esc(path.name)}</code> · made by "
             f"{_link(product, manifest) or 'an unknown notebook'}</p>"
             + _table_html(_read_table(path)))
 

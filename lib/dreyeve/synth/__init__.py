@@ -49,6 +49,10 @@ Truth (``ROOT/_truth/``, not part of the real layout; only validation may read i
   ``event``, ``target_cls`` (class id, -1 road ahead, -2 scenery/sky, -3 road off-centre),
   ``target_oid``, ``episode``, ``head`` (S, 3) yaw/pitch/roll rad. NaN during blinks.
 * ``NN/labels.npz``: ``labels`` (N, H, W) uint8 Cityscapes train ids 0..18 of the roof frames.
+* ``NN/flow.npz``: the roof camera's true motion field for every frame f with f % 50 == 25:
+  ``frames`` (K,), ``flow`` (K, H, W, 2) float16 px from frame f - 1 to f on f - 1's grid,
+  ``valid`` (K, H, W) where it is exact (ground plane and sky; box faces carry one depth each
+  and agents move, so they are left out).
 * ``NN/objects.npz``: per drawn object box (classes pole and above, except vegetation/terrain):
   ``frame``, ``oid``, ``cls``, ``box`` (x0, y0, x1, y1 roof px), ``distance_m``.
 

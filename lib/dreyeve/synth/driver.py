@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from ..data import ETG_FPS, GARMIN_FPS, GAZE_HZ
+from ..data import ETG_FPS, GARMIN_FPS, GAZE_HZ, SUBSEQUENCE_TYPES
 from . import rig
 from .design import design_of
 from .motion import Motion, rng_for
@@ -39,7 +39,9 @@ from .world import (
     World,
 )
 
-EPISODE_TYPES = ("k", "i", "u", "e")
+#: Height above the road of the point the driver follows ahead on the ego lane (m): the road
+#: surface at the look-ahead distance.
+ROAD_ANCHOR_HEIGHT_M = 0.0
 
 
 @dataclass(frozen=True)
@@ -146,7 +148,7 @@ def schedule_episodes(motion: Motion, params: DriverParams, seed: int) -> np.nda
         a = int(rng.choice(starts, p=w / w.sum()))
         v = float(np.mean(speed_kmh[a:a + length]))
         p = np.array([0.25, 0.40 * np.exp(-v / 80), 0.30 * np.exp(-v / 100), 0.12])
-        ep[a:a + length] = EPISODE_TYPES[int(rng.choice(4, p=p / p.sum()))]
+        ep[a:a + length] = SUBSEQUENCE_TYPES[int(rng.choice(4, p=p / p.sum()))]
     return ep
 
 
@@ -217,7 +219,7 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int]) -> Gaze:
         lane = d_ if d_target is None else np.full_like(d_, d_target)
         lane_ahead = np.interp(s_ + ahead, motion.s, motion.d) if d_target is None else lane
         x, y, _ = motion.road.pose(s_ + ahead, lane_ahead)
-        P = np.stack([x, y, np.full_like(x, 1.0)], -1)
+        P = np.stack([x, y, np.full_like(x, ROAD_ANCHOR_HEIGHT_M)], -1)
         return _offset(P, ts, yaw_off, pitch_off)
 
     def _offset(P, ts, yaw_off, pitch_off):

@@ -337,8 +337,10 @@ def speed_course_text(motion: Motion) -> str:
     """Content of ``speed_course_coord.txt`` (tab separated, no header, lat/lon every 25th row)."""
     lines = []
     for f in range(motion.n_frames):
-        head = f"{f}\t{motion.speed_kmh[f]:.2f}\t{motion.course[f]:.2f}"
-        if f % 25 == 0:
+        course = f"{motion.course[f]:.2f}"
+        course = "0.00" if course == "360.00" else course  # [0, 360) after rounding too
+        head = f"{f}\t{motion.speed_kmh[f]:.2f}\t{course}"
+        if f % int(GARMIN_FPS) == 0:
             lines.append(f"{head}\t{motion.lat[f]:.7f}\t{motion.lon[f]:.7f}\n")
         else:
             lines.append(f"{head}\t\t\n")

@@ -34,8 +34,10 @@ from .render import render_view, to_uint8
 from .world import build_world
 
 #: Version of the generator; part of every run's ``.complete`` marker.
-#: 1.2: sizes in ``meta.json`` are (height, width).
-SYNTH_VERSION = "1.2"
+#: 1.2: sizes in ``meta.json`` are (height, width). 1.3: true optical flow in ``flow.npz``.
+SYNTH_VERSION = "1.3"
+#: The truth holds the roof camera's true motion field for frames f with f % every == offset.
+TRUE_FLOW_EVERY, TRUE_FLOW_OFFSET = 50, 25
 
 
 def sigma_px(scale: float) -> float:
@@ -133,6 +135,37 @@ def _backproject(cam, uv, depth_img):
     return (rays * z[:, None]) @ cam.R + cam.C
 
 
+def true_forward_flow(cam0, cam1, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """True motion field of the static scene from camera ``cam0`` to ``cam1`` (consecutive roof
+    frames), on ``cam0``'s pixel grid, from the rendered z-depth of ``cam0``'s frame.
+
+    Only pixels whose depth is exact are valid: the ground plane (the depth equals the analytic
+    ray-ground intersection) and the sky (rendered at 1e4 m, i.e. at infinity). Box and quad faces
+    are drawn with one depth per face, and agents move, so they are left out.
+
+    Returns:
+        flow (H, W, 2) float32 px (u right, v down), valid (H, W) bool.
+    """
+    h, w = depth.shape
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    K0, K1 = cam0.K, cam1.K
+    rays = np.stack([(u - K0[0, 2]) / K0[0, 0], (v - K0[1, 2]) / K0[1, 1], np.ones_like(u)], -1)
+    z = depth.astype(np.float64)
+    world = (rays * z[..., None]).reshape(-1, 3) @ cam0.R + cam0.C
+    pc = (world - cam1.C) @ cam1.R.T
+    with np.errstate(invalid="ignore", divide="ignore"):
+        uv1 = pc[:, :2] / pc[:, 2:3] * np.array([K1[0, 0], K1[1, 1]]) + K1[:2, 2]
+    flow = (uv1.reshape(h, w, 2) - np.stack([u, v], -1)).astype(np.float32)
+    ray_z = (rays.reshape(-1, 3) @ cam0.R)[:, 2].reshape(h, w)  # world up-component of each ray
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ground = np.where(ray_z < -1e-6, -cam0.C[2] / ray_z, np.inf)
+    on_ground = np.isfinite(ground) & (np.abs(z - ground) <= 1e-3 * np.where(
+        np.isfinite(ground), ground, 0.0))
+    valid = on_ground | (z >= 1e4 * (1 - 1e-6))
+    valid &= np.isfinite(flow).all(-1) & (pc[:, 2].reshape(h, w) > 0)
+    return flow, valid
+
+
 def _post_roof(img, look_night, rain, rng):
     rgb = to_uint8(img, gain=1.0 if not look_night else 2.2)
     if rain:
@@ -195,9 +228,15 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     roof_depth_grid = []
     objects = []
     grid_roof = _grid(roof_size)
+    flow_frames, flows, flow_valid = [], [], []
     for f in range(n):
         vis: list = []
         img, lab, depth = render_view(world, roof_cams[f], f / GARMIN_FPS, visible=vis)
+        if f + 1 < n and (f + 1) % TRUE_FLOW_EVERY == TRUE_FLOW_OFFSET:
+            field, valid = true_forward_flow(roof_cams[f], roof_cams[f + 1], depth)
+            flow_frames.append(f + 1)
+            flows.append(field.astype(np.float16))
+            flow_valid.append(valid)
         rgb = _post_roof(img, night, rain, rng_post)
         video.write_rgb(rgb)
         mean_acc += rgb
@@ -332,6 +371,9 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
         head=gaze.head.astype(np.float32),
     )
     save_npz(truth_dir / "labels.npz", labels=labels)
+    save_npz(truth_dir / "flow.npz", frames=np.array(flow_frames, np.int64),
+             flow=np.array(flows, np.float16).reshape(-1, *roof_size, 2),
+             valid=np.array(flow_valid, bool).reshape(-1, *roof_size))
     obj = np.array(objects, dtype=np.float64).reshape(-1, 8)
     save_npz(truth_dir / "objects.npz", frame=obj[:, 0].astype(np.int32), oid=obj[:, 1].astype(np.int32),
              cls=obj[:, 2].astype(np.uint8), box=obj[:, 3:7].astype(np.float32), distance_m=obj[:, 7].astype(np.float32))
@@ -356,14 +398,37 @@ def _marker(root: Path, run: int) -> Path:
     return root / f"{run:02d}" / ".complete"
 
 
+def _file_record(folder: Path) -> dict[str, list]:
+    """``{name: [size, sha256]}`` of every file in a run's folder (the marker itself aside)."""
+    import hashlib
+
+    return {p.relative_to(folder).as_posix(): [p.stat().st_size,
+                                               hashlib.sha256(p.read_bytes()).hexdigest()]
+            for p in sorted(folder.rglob("*")) if p.is_file() and p.name != ".complete"}
+
+
 def _run_done(root: Path, run: int, params: dict) -> bool:
+    """Whether run ``run`` was committed with ``params`` and every file it committed is still
+    there, unchanged (size and SHA-256 recorded in the marker at commit)."""
     m = _marker(root, run)
-    if not m.is_file() or not (root / TRUTH_DIR / f"{run:02d}" / "meta.json").is_file():
+    truth_folder = root / TRUTH_DIR / f"{run:02d}"
+    if not m.is_file() or not (truth_folder / "meta.json").is_file():
         return False
     try:
-        return json.loads(m.read_text()) == params
+        record = json.loads(m.read_text())
     except (OSError, ValueError):
         return False
+    if record.get("params") != params:
+        return False
+    return (record.get("files") == _file_record(root / f"{run:02d}")
+            and record.get("truth_files") == _file_record(truth_folder))
+
+
+def _marker_params(root: Path, run: int) -> dict | None:
+    try:
+        return json.loads(_marker(root, run).read_text()).get("params")
+    except (OSError, ValueError, AttributeError):
+        return None
 
 
 def is_complete(root, *, runs, frames_per_run: int, scale: float, seed: int) -> bool:
@@ -386,7 +451,9 @@ def _worker(args):
         shutil.rmtree(tmp)
     run_tmp, truth_tmp = tmp / f"{run:02d}", tmp / "truth"
     generate_run(run, run_tmp, truth_tmp, frames_per_run=frames_per_run, scale=scale, seed=seed)
-    (run_tmp / ".complete").write_text(json.dumps(_params(run, frames_per_run, scale, seed)))
+    marker = {"params": _params(run, frames_per_run, scale, seed), "files": _file_record(run_tmp),
+              "truth_files": _file_record(truth_tmp)}
+    _write_text(run_tmp / ".complete", json.dumps(marker, sort_keys=True))
     final_run, final_truth = root / f"{run:02d}", root / TRUTH_DIR / f"{run:02d}"
     for p in (final_run, final_truth):
         if p.exists():
@@ -402,10 +469,12 @@ def generate(root, *, runs: list[int], frames_per_run: int, scale: float, seed: 
              workers: int | None = None, progress: bool = True) -> Path:
     """Generate (or complete) a synthetic dataset at ``root``; return the root path.
 
-    Resumable and idempotent: finished runs (``NN/.complete`` matching these parameters) are kept,
-    partial ones (``.tmp_*`` folders, missing markers) are redone. A root generated with another
-    (frames_per_run, scale, seed) or generator version raises ValueError: use a new root or
-    delete it. Runs may be added to an existing root with the same parameters.
+    Resumable and idempotent: finished runs are kept, partial ones (``.tmp_*`` folders, missing
+    markers) and runs whose committed files changed since (sizes and checksums recorded in
+    ``NN/.complete``) are redone. A root generated with another (frames_per_run, scale, seed) or
+    generator version raises ValueError (its generation record, or when that is gone its runs'
+    markers, say so): use a new root or delete it. Runs may be added to an existing root with the
+    same parameters; the root files list every complete run present.
     """
     root = Path(root)
     runs = sorted({int(r) for r in runs})
@@ -421,6 +490,12 @@ def generate(root, *, runs: list[int], frames_per_run: int, scale: float, seed: 
                 f"{root} holds a synthetic dataset generated with {old}, not {gen}; "
                 "use another root or delete this one")
     else:
+        for folder in sorted(root.glob("[0-9][0-9]")):
+            old = _marker_params(root, int(folder.name))
+            if old is not None and old != _params(int(folder.name), frames_per_run, scale, seed):
+                raise ValueError(
+                    f"{root} has no generation record but run {folder.name} was generated with "
+                    f"{old}; use another root or delete this one")
         gen_path.parent.mkdir(parents=True, exist_ok=True)
         _write_text(gen_path, json.dumps(gen, sort_keys=True))
     if is_complete(root, runs=runs, frames_per_run=frames_per_run, scale=scale, seed=seed):

@@ -1,0 +1,36 @@
+"""Foveation as the DR(eye)VE perceptual experiment ran it (thesis Sec. 3.4): an open equivalent
+of the Space Variant Imaging System toolbox (SVIS) with the experiment's multi-fovea resolution
+maps.
+
+``foveate`` (``codec``) blurs a frame away from a set of fixations; ``resolution_map`` and
+``kept_resolution`` (``resmap``) give the map and the share of resolution a frame keeps;
+``top_fixations`` (``fixations``) takes the fixations from an attention map; ``pyramid`` holds the
+pyramid, the expand variants and the blending tables; ``constants`` the toolbox's constants.
+Defaults reproduce the compiled 1.0.5 build the experiment used (5 levels, its odd expand).
+"""
+
+from .codec import foveate, foveate_map
+from .constants import (
+    BLENDING_BLOCKS,
+    BLENDING_DENSE,
+    EXPAND_1_0_5,
+    EXPAND_SOURCE,
+    LEVELS_1_0_5,
+    LEVELS_SOURCE,
+)
+from .fixations import top_fixations
+from .pyramid import blending_table, pyramid_shapes
+from .resmap import (
+    base_map,
+    clip_kept_resolution,
+    half_resolution_px,
+    kept_resolution,
+    resolution_map,
+)
+
+__all__ = [
+    "BLENDING_BLOCKS", "BLENDING_DENSE", "EXPAND_1_0_5", "EXPAND_SOURCE", "LEVELS_1_0_5",
+    "LEVELS_SOURCE", "base_map", "blending_table", "clip_kept_resolution", "foveate",
+    "foveate_map", "half_resolution_px", "kept_resolution", "pyramid_shapes", "resolution_map",
+    "top_fixations",
+]

@@ -1,0 +1,126 @@
+"""Optical flow: colour coding, mirroring, resizing, the generator's true motion field, and the
+estimate measured against it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dreyeve import data
+from dreyeve.data import truth
+from dreyeve.preprocess import flow as F
+from dreyeve.synth import rig, writer
+from dreyeve.synth.render import Camera, car_rotation, intrinsics
+
+WORLD = dict(runs=[2, 38], frames_per_run=30, scale=0.25, seed=0)  # 2: day highway, 38: night
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    root = tmp_path_factory.mktemp("flowworld") / "root"
+    writer.generate(root, workers=1, progress=False, **WORLD)
+    return data.open_dataset(root)
+
+
+def test_colour_coding_round_trips():
+    rng = np.random.default_rng(0)
+    flow = rng.normal(0, 4, (40, 50, 2)).astype(np.float32)
+    colour = F.flow_to_colour(flow)
+    assert colour.dtype == np.uint8 and colour.shape == (40, 50, 3)
+    max_radius = float(np.hypot(flow[..., 0], flow[..., 1]).max())
+    back = F.colour_to_flow(colour, max_radius)
+    error = np.linalg.norm(back - flow, axis=-1)
+    assert error.max() < 0.02 * max_radius  # 8-bit quantisation of radius and hue
+    # zero flow is white; the largest vector is fully saturated (one channel at 0)
+    assert (F.flow_to_colour(np.zeros((2, 2, 2)))[0, 0] == 255).all()
+    assert colour.reshape(-1, 3)[np.argmax(np.hypot(flow[..., 0], flow[..., 1]))].min() == 0
+    # opposite directions get different hues
+    right = F.flow_to_colour(np.array([[[1.0, 0.0]]]))[0, 0]
+    left = F.flow_to_colour(np.array([[[-1.0, 0.0]]]))[0, 0]
+    assert np.abs(right.astype(int) - left.astype(int)).max() > 100
+
+
+def test_colour_coding_normalises_each_frame_by_its_max_radius():
+    small = np.zeros((2, 4, 4, 2), np.float32)
+    small[0, ..., 0] = 1.0
+    small[1, ..., 0] = 10.0
+    colour = F.flow_to_colour(small)
+    assert np.array_equal(colour[0], colour[1])  # same direction, each at its own maximum
+    fixed = F.flow_to_colour(small, max_radius=np.array([10.0, 10.0]))
+    assert fixed[0].min() > fixed[1].min()  # with one radius the weaker flow is paler
+
+
+def test_mirroring_flips_x():
+    flow = np.zeros((3, 4, 2), np.float32)
+    flow[1, 0] = (2.0, -1.0)  # at x = 0, pointing right and up
+    mirrored = F.mirror_flow(flow)
+    assert tuple(mirrored[1, 3]) == (-2.0, -1.0) and not mirrored[1, 0].any()
+    assert np.array_equal(F.mirror_flow(mirrored), flow)
+
+
+def test_resize_scales_vectors_with_the_axes():
+    flow = np.zeros((40, 80, 2), np.float32)
+    flow[..., 0], flow[..., 1] = 4.0, 2.0
+    small = F.resize_flow(flow, (20, 20))
+    assert small.shape == (20, 20, 2)
+    assert small[..., 0] == pytest.approx(1.0) and small[..., 1] == pytest.approx(1.0)
+
+
+def test_true_flow_of_a_camera_moving_over_the_ground():
+    """Forward motion over a flat ground: the truth sends each ground pixel to where its 3-D point
+    projects in the next camera; the sky (at infinity) does not move; a box face is invalid."""
+    size = (60, 80)
+    K = intrinsics(size, rig.ROOF_HFOV)
+    R = car_rotation(0.0)
+    cam0 = Camera(K, R, np.array([0.0, 0.0, 1.65]), size)
+    cam1 = Camera(K, R, np.array([0.0, 1.0, 1.65]), size)  # 1 m north, looking north
+    u, v = np.meshgrid(np.arange(size[1], dtype=float), np.arange(size[0], dtype=float))
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+    up = (rays.reshape(-1, 3) @ R)[:, 2].reshape(size)
+    depth = np.where(up < 0, -1.65 / np.where(up < 0, up, -1), 1e4).astype(np.float32)
+    depth[5:10, 5:10] = 30.0  # a face drawn at one depth: not exact, must be invalid
+    field, valid = writer.true_forward_flow(cam0, cam1, depth)
+    assert not valid[5:10, 5:10].any() and valid[up < 0].mean() > 0.95
+    row, col = 50, 40  # a ground pixel in front of the car
+    point = rays[row, col] * depth[row, col] @ R + cam0.C
+    expected, _ = cam1.project(point[None])
+    assert field[row, col] == pytest.approx(expected[0] - (col, row), abs=1e-4)
+    assert field[row, col, 1] > 0  # the ground below the horizon flows down towards the car
+    sky = valid & (up >= 0)
+    assert sky.any() and np.abs(field[sky]).max() < 0.05
+
+
+def test_the_world_stores_its_true_flow(world):
+    fields = truth.load_true_flow(world.root, 2)
+    h, w = (world.run(2).video(data.GARMIN_VIDEO).height, world.run(2).video(data.GARMIN_VIDEO).width)
+    assert list(fields["frames"]) == [25]  # f % 50 == 25 within 30 frames
+    assert fields["flow"].shape == (1, h, w, 2) and fields["valid"].shape == (1, h, w)
+    assert 0.3 < fields["valid"].mean() < 1.0
+
+
+def test_estimated_flow_against_the_truth(world):
+    """DIS on a daytime highway frame: median end-point error under 1 px at the working size."""
+    errors = F.flow_errors(world)
+    assert set(errors["run"]) == {2, 38}
+    day = errors[errors["time_of_day"] != "Night"]
+    assert (day["epe_median_px"] < 1.0).all(), day
+    table = F.flow_error_table(errors)
+    assert list(table.columns) == ["epe_median_px", "epe_p95_px", "frames"]
+    assert table.loc["overall", "frames"] == 2 and "time_of_day=Night" in table.index
+    # a deliberately poor estimate (zero flow) is far worse: the measure can fail
+    run = world.run(2)
+    fields = truth.load_true_flow(world.root, 2)
+    zero = F.endpoint_error(np.zeros_like(fields["flow"][0], np.float32),
+                            fields["flow"][0].astype(np.float32))[fields["valid"][0]]
+    assert np.median(zero) > 2 * day["epe_median_px"].max()
+    assert run.n_frames == 30
+
+
+def test_run_flow_follows_the_convention(world):
+    run = world.run(2)
+    flows = run_flows = F.run_flow(run, (40, 60), frames=[0, 25])
+    assert flows.shape == (2, 40, 60, 2) and not flows[0].any()
+    direct = F.resize_flow(F.estimate_flow(run.garmin_frame(24), run.garmin_frame(25)), (40, 60))
+    assert np.allclose(run_flows[1], direct)
+    with pytest.raises(ValueError, match="flow method"):
+        F.FlowParams(method="lucas-kanade")
