@@ -18,9 +18,10 @@ demand).
    yet, so the COARSE module of the shared reference (section 5) is built here with torch
    layers: 3x3x3 convolutions of 64, pool (1,2,2), 128, pool (2,2,2), 256, 256, pool (2,2,2),
    512, 512, a pool collapsing time, bilinear upsampling x8 and a 3x3 convolution to one
-   channel (ReLU), channel widths multiplied by ``--width``. The step runs it on the cropped and
-   the resized RGB streams (shared weights, one head each, KLD against each stream's target, as
-   one branch of thesis Alg. 1 without its REFINE module).
+   channel (ReLU), channel widths multiplied by ``--width``. One such branch per modality the
+   loader serves (its own weights, outputs summed as the multi-branch model sums its branches),
+   run on the cropped and the resized streams, KLD against each stream's target (thesis Alg. 1
+   without the REFINE modules).
 
 Prints clips/s of the loader, steps/s and clips/s consumed by training, their ratio, the
 caches' sizes on disk and the loader's resident memory.
@@ -55,16 +56,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--segmentation", default="degraded", help="segmentation source kind")
     p.add_argument("--width", type=float, default=0.25, help="COARSE channel width factor")
     p.add_argument("--batch", type=int, default=8)
-    p.add_argument("--batches", type=int, default=24, help="timed loader batches per setting")
+    p.add_argument("--batches", type=int, default=48, help="timed loader batches per setting")
     p.add_argument("--steps", type=int, default=6, help="timed training steps")
     p.add_argument("--build-workers", type=int, default=1, help="processes building caches")
     p.add_argument("--seed", type=int, default=0)
     return p.parse_args(argv)
 
 
-def coarse_module(width: float):
+def coarse_module(width: float, in_channels: int = 3):
     """The COARSE stream (shared reference, section 5), channel widths times ``width``:
-    (B, 3, T, S, S) clips -> (B, 1, S, S) maps; T must be a multiple of 4, S of 8."""
+    (B, in_channels, T, S, S) clips -> (B, 1, S, S) maps; T a multiple of 4, S of 8."""
     import torch
     from torch import nn
 
@@ -80,7 +81,7 @@ def coarse_module(width: float):
         def __init__(self):
             super().__init__()
             self.encoder = nn.Sequential(
-                *conv(3, c64), nn.MaxPool3d((1, 2, 2)),
+                *conv(in_channels, c64), nn.MaxPool3d((1, 2, 2)),
                 *conv(c64, c128), nn.MaxPool3d((2, 2, 2)),
                 *conv(c128, c256), *conv(c256, c256), nn.MaxPool3d((2, 2, 2)),
                 *conv(c256, c512), *conv(c512, c512))
@@ -136,26 +137,36 @@ def time_loader(dataset, *, workers: int, batch: int, batches: int, seed: int) -
             continue
         assert batch_values["target_full"].shape[0] == batch
         delivered += 1
-        memory = max(memory, loader_memory())
+        if delivered % 8 == 0 or delivered == batches:
+            memory = max(memory, loader_memory())
     elapsed = time.perf_counter() - start
     return {"clips_per_s": delivered * batch / elapsed, "resident_bytes": memory}
 
 
-def time_training(dataset, *, width: float, batch: int, steps: int) -> dict:
+def time_training(dataset, *, width: float, batch: int, steps: int,
+                  modalities: tuple[str, ...]) -> dict:
+    """One training step of one COARSE branch per modality the loader serves (separate
+    weights, outputs summed as the multi-branch model does, KLD on the cropped and the resized
+    stream)."""
     import torch
     from torch.utils.data import DataLoader
 
     device = torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    model = coarse_module(width).to(device)
-    optimiser = torch.optim.Adam(model.parameters(), lr=1e-4)
     values = next(iter(DataLoader(dataset, batch_size=batch, shuffle=False)))
-    cropped, resized = values["rgb_cropped"].to(device), values["rgb_resized"].to(device)
+    branches = torch.nn.ModuleDict({
+        m: coarse_module(width, values[f"{m}_resized"].shape[1]) for m in modalities}).to(device)
+    optimiser = torch.optim.Adam(branches.parameters(), lr=1e-4)
+    inputs = {f"{m}_{s}": values[f"{m}_{s}"].to(device) for m in modalities
+              for s in ("cropped", "resized")}
     target_cropped = values["target_cropped"].to(device)
     target_resized = values["target_resized"].to(device)
 
     def step() -> float:
         optimiser.zero_grad(set_to_none=True)
-        loss = kld(model(cropped), target_cropped) + kld(model(resized), target_resized)
+        cropped = sum(branches[m](inputs[f"{m}_cropped"]) for m in modalities)
+        resized = sum(branches[m](inputs[f"{m}_resized"]) for m in modalities)
+        loss = kld(torch.relu(cropped), target_cropped) + kld(torch.relu(resized),
+                                                              target_resized)
         loss.backward()
         optimiser.step()
         return float(loss.detach())
@@ -170,7 +181,7 @@ def time_training(dataset, *, width: float, batch: int, steps: int) -> dict:
     if device.type == "cuda":
         torch.cuda.synchronize()
     elapsed = time.perf_counter() - start
-    parameters = sum(p.numel() for p in model.parameters())
+    parameters = sum(p.numel() for p in branches.parameters())
     name = (torch.cuda.get_device_name() if device.type == "cuda"
             else f"{platform.machine()}, {os.cpu_count()} cores")
     return {"steps_per_s": steps / elapsed, "device": f"{device.type} ({name})",
@@ -235,6 +246,16 @@ def main(argv=None) -> int:
     statistics_s = time.perf_counter() - t0
     print(f"  statistics of the training runs (mean frame, flow channel means): "
           f"{statistics_s:.1f} s")
+    stats = train.statistics
+    for side in spec.sides:
+        parts = []
+        if side in stats.mean_frames:
+            rgb = stats.mean_frames[side].reshape(-1, 3).mean(axis=0)
+            parts.append(f"mean frame's average RGB ({', '.join(f'{v:.1f}' for v in rgb)})")
+        if side in stats.flow_channel_means:
+            flow_means = ", ".join(f"{v:.1f}" for v in stats.flow_channel_means[side])
+            parts.append(f"flow channel means ({flow_means})")
+        print(f"    {side} px (runs {list(stats.runs)}): {'; '.join(parts)}")
     caches = paths.DATA_DIR / "cache" / clips.CLIP_CACHE_KIND
     on_disk = folder_bytes(caches)
     per_frame = on_disk / frames
@@ -250,14 +271,13 @@ def main(argv=None) -> int:
         print(f"  {workers} worker(s): {loader[workers]['clips_per_s']:8.1f} clips/s, resident "
               f"{loader[workers]['resident_bytes'] / 2**20:.0f} MiB (main process + workers)")
 
-    if "rgb" not in spec.modalities:
-        print("\nno rgb modality: training step not timed")
-        return 0
-    training = time_training(train, width=args.width, batch=args.batch, steps=args.steps)
+    training = time_training(train, width=args.width, batch=args.batch, steps=args.steps,
+                             modalities=spec.modalities)
     consumed = training["steps_per_s"] * args.batch
     print(f"\ntraining step: COARSE stream built in this benchmark (dreyeve.models does not "
-          f"exist yet),\n  width x{args.width} ({training['parameters']:,} parameters), on the "
-          f"cropped and resized RGB streams,\n  forward + backward + Adam, batch {args.batch}, "
+          f"exist yet),\n  one branch per modality served ({', '.join(spec.modalities)}), "
+          f"width x{args.width} ({training['parameters']:,} parameters), outputs summed,\n"
+          f"  on the cropped and resized streams, forward + backward + Adam, batch {args.batch}, "
           f"on {training['device']}, {training['threads']} torch threads:")
     print(f"  {training['steps_per_s']:.2f} steps/s = {consumed:.1f} clips/s consumed")
     for workers, result in loader.items():

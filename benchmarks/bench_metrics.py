@@ -30,6 +30,7 @@ import platform
 import time
 
 import numpy as np
+from timing import best_time
 
 from dreyeve.evaluation import metrics as M
 
@@ -65,15 +66,6 @@ def make_frames(n: int, seed: int = 0):
     preds = np.stack(preds)
     base = gts.astype(np.float32).mean(axis=0)
     return gts, preds, base, M.fixations_from_dense(gts)
-
-
-def best_time(fn, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t)
-    return best
 
 
 def plain_kld32(q, p):

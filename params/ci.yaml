@@ -52,3 +52,8 @@ compare_flow_methods: true         # measure every estimator against the true mo
 segmentation_kind: degraded       # segmentation inputs: oracle or degraded (synthetic world), files or model
 segmentation_step: 25              # every n-th frame of each run enters the segmentation quality
 example_clips: 3                   # clips shown in Fig. 3.15
+clip_full_size: 32                 # side (px) of the last frame and the refined target (paper 448)
+clip_precrop_size: 32              # side (px) of the frames the cropped stream is cut from (paper 256)
+clip_stream_size: 16               # side (px) of the resized and cropped streams (paper 112)
+crop_runs: 3                       # training runs whose samples show the crop policy's effect
+crop_samples: 100                  # training samples drawn for the target-centre histograms

@@ -48,3 +48,8 @@ compare_flow_methods: false        # measure every estimator against the true mo
 segmentation_kind: files          # segmentation inputs: probability files under ROOT/segmentation (no weights can be downloaded)
 segmentation_step: 25              # every n-th frame of each run enters the segmentation quality
 example_clips: 3                   # clips shown in Fig. 3.15
+clip_full_size: 448                # side (px) of the last frame and the refined target (paper 448)
+clip_precrop_size: 256             # side (px) of the frames the cropped stream is cut from (paper 256)
+clip_stream_size: 112              # side (px) of the resized and cropped streams (paper 112)
+crop_runs: 2                       # training runs whose samples show the crop policy's effect
+crop_samples: 300                  # training samples drawn for the target-centre histograms

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
 from pathlib import Path
 
 import pytest
 
+from dreyeve import paths
 from dreyeve.data import fixture
 
 SPEC = fixture.FixtureSpec(runs=(1, 2, 38), n_frames=50)
@@ -26,3 +28,17 @@ def release(_pristine_release, tmp_path) -> Path:
     root = tmp_path / "DREYEVE_DATA"
     shutil.copytree(_pristine_release, root)
     return root
+
+
+@contextlib.contextmanager
+def private_data(folder: Path):
+    """``folder`` as the data folder of this process and of any worker it spawns (through
+    ``DREYEVE_DATA_DIR``), so that no cache lands in the repository's ``data/``; yields the
+    cache folder."""
+    patch = pytest.MonkeyPatch()
+    patch.setattr(paths, "DATA_DIR", folder)
+    patch.setenv("DREYEVE_DATA_DIR", str(folder))
+    try:
+        yield folder / "cache"
+    finally:
+        patch.undo()

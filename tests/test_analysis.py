@@ -220,7 +220,12 @@ def test_check_statements_on_constructed_results():
     growing = attention.check_statements(_speed_table([1e3, np.nan, 2e3, 3e3, 4e3]), trends,
                                      trajectory.assign(straight=[70.0, 99.5, 80.0]), 0.3)
     holds = dict(zip(growing["claim"], growing["holds"], strict=True))
+    ours = dict(zip(growing["claim"], growing["ours"], strict=True))
+    # not held because det(Sigma) grows over the four finite ranges (tau +1), not because the
+    # NaN range made every comparison false
     assert not holds["spread of the mean map shrinks as speed grows (Fig. 3.7)"]
+    spread = ours["spread of the mean map shrinks as speed grows (Fig. 3.7)"]
+    assert spread.endswith("(tau 1.00)") and spread.count(":") == 4, spread
     assert not holds["gaze is attracted to the vanishing point (Fig. 3.6)"]
     assert not holds["Highway: the car goes straight most of the time (Table 3.5)"]
     assert not holds["highway runs go straight the most (up to 98%, Table 3.5)"]

@@ -13,6 +13,7 @@ from dreyeve.evaluation import metrics as M
 def test_centre_gaussian_shape_norm_and_centre(h, w):
     g = B.centre_gaussian(h, w)
     assert g.shape == (h, w) and g.dtype == np.float32
+    assert np.isfinite(g).all() and g.min() > 0  # the symmetry checks below take NaN for NaN
     assert g.sum(dtype=np.float64) == pytest.approx(1.0, rel=1e-5)
     # symmetric about the image centre and peaked there
     np.testing.assert_allclose(g, g[::-1, :], rtol=1e-6)
@@ -93,6 +94,12 @@ def test_mean_map_errors():
         B.mean_map([np.zeros((2, 2))])  # nothing to normalise
     with pytest.raises(ValueError):
         B.mean_map([np.ones(4)])
+    with_nan = np.ones((2, 2))
+    with_nan[0, 1] = np.nan  # a NaN is refused, never averaged into a NaN map
+    with pytest.raises(ValueError):
+        B.mean_map([np.ones((2, 2)), with_nan])
+    with pytest.raises(ValueError):
+        B.mean_map([with_nan], normalise="max")
 
 
 def test_baselines_in_the_metrics():

@@ -24,6 +24,8 @@ import pytest
 from dreyeve import paths
 from dreyeve.study import cache
 
+from conftest import private_data
+
 PROBE = textwrap.dedent("""
     import sys
     import numpy as np
@@ -254,3 +256,287 @@ def test_a_damaged_run_registration_is_registered_again(release, isolated_cache,
     assert_same_registration(again, fresh)
     assert_same_registration(served_without_warning(lambda: pipeline.registration_for(run)),
                              fresh)
+
+
+# ============================================================================================
+# What each cached quantity's key follows (and what it must not follow)
+#
+# For every cached quantity of the study, its key changes when something it depends on
+# changes, and stays when an irrelevant setting or file changes. Keys are read off the cache
+# itself (every entry goes through ``cache.cached_value``), so the quantities are computed for
+# real, at tiny map sizes: on the 50-frame fixture release, or where the pipeline's maps must
+# not be empty (the fixture's scenes do not register) on a 16-frame synthetic world.
+
+from dreyeve import data, synth  # noqa: E402
+from dreyeve.evaluation import baselines, protocol  # noqa: E402
+from dreyeve.fixmaps import homography, pipeline  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def key_cache(tmp_path_factory):
+    """One private cache for this section (registrations of the pristine release are shared
+    between its tests)."""
+    with private_data(tmp_path_factory.mktemp("key-data")) as folder:
+        yield folder
+
+
+@pytest.fixture(scope="module")
+def _pristine_world(tmp_path_factory) -> Path:
+    """Two training runs (1, 2) and a test run (38) of the synthetic world, 16 frames each:
+    unlike the fixture release's scenes, they register, so the pipeline's maps are not empty."""
+    root = tmp_path_factory.mktemp("key-world") / "synth"
+    synth.generate(root, runs=[1, 2, 38], frames_per_run=16, scale=0.25, seed=0, workers=1,
+                   progress=False)
+    return root
+
+
+@pytest.fixture
+def world(_pristine_world, tmp_path) -> Path:
+    """A copy of the world that a test may change."""
+    root = tmp_path / "world"
+    shutil.copytree(_pristine_world, root)
+    return root
+
+
+@pytest.fixture
+def asked(key_cache, monkeypatch):
+    """(kind, key) of every cache entry asked for, in order; the real cache serves them."""
+    seen: list[tuple[str, str]] = []
+    real = cache.cached_value
+
+    def spy(kind, key, compute, **kwargs):
+        seen.append((kind, key))
+        return real(kind, key, compute, **kwargs)
+
+    monkeypatch.setattr(cache, "cached_value", spy)
+    return seen
+
+
+def key_of(asked: list[tuple[str, str]], kind: str, get) -> str:
+    """The key of the ``kind`` entry that ``get()`` asks for (exactly one)."""
+    asked.clear()
+    get()
+    keys = [key for k, key in asked if k == kind]
+    assert len(keys) == 1, (kind, asked)
+    return keys[0]
+
+
+def _touch(path: Path, seconds: int = 1) -> None:
+    """Move a file's modification time ``seconds`` later (its contents unchanged)."""
+    stat = path.stat()
+    os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + seconds * 1_000_000_000))
+
+
+DEFAULT = pipeline.GazeParams()
+
+
+def replace_params(change: dict) -> pipeline.GazeParams:
+    return dataclasses.replace(DEFAULT, **change)
+
+
+#: Settings of the registration, and the roof-homography modes: each is a new registration.
+REGISTRATION_CHANGES = {
+    "max_height": {"registration": homography.RegistrationParams(max_height=270)},
+    "ratio": {"registration": homography.RegistrationParams(ratio=0.7)},
+    "ransac_threshold": {"registration": homography.RegistrationParams(ransac_threshold=0.04)},
+    "min_inliers": {"registration": homography.RegistrationParams(min_inliers=12)},
+    "equalise": {"registration": homography.RegistrationParams(equalise=True)},
+    "sift_features": {"registration": homography.RegistrationParams(sift_features=500)},
+    "mode composed": {"roof_homographies": "composed"},
+    "mode direct": {"roof_homographies": "direct"},
+    "window (binary offsets 1, 2, 4 instead of 1, 2, 4, 8)": {"window": 9},
+}
+
+#: Settings of the maps alone: the registration is the same.
+MAP_SETTINGS = {
+    "sigma_full_px": {"sigma_full_px": 20.0},
+    "cutoff": {"cutoff": 0.05},
+    "lower_bound_mads": {"lower_bound_mads": 3.0},
+    "lower_bound_min_fraction": {"lower_bound_min_fraction": 0.9},
+}
+
+
+def test_registration_key_follows_the_registration_settings(_pristine_release):
+    run = data.open_dataset(_pristine_release).run(1)
+    base = pipeline.registration_key(run, DEFAULT)
+    assert pipeline.registration_key(run, pipeline.GazeParams()) == base  # deterministic
+    keys = {name: pipeline.registration_key(run, replace_params(change))
+            for name, change in REGISTRATION_CHANGES.items()}
+    assert base not in keys.values()
+    assert len(set(keys.values())) == len(keys)  # each change its own registration
+    assert pipeline.registration_key(data.open_dataset(_pristine_release).run(2), DEFAULT) != base
+
+
+@pytest.mark.parametrize("name", [*MAP_SETTINGS, "window in composed mode"])
+def test_registration_key_ignores_the_map_settings(_pristine_release, name):
+    run = data.open_dataset(_pristine_release).run(1)
+    if name == "window in composed mode":  # composed mode estimates consecutive pairs only
+        base = pipeline.registration_key(run, replace_params({"roof_homographies": "composed"}))
+        other = replace_params({"roof_homographies": "composed", "window": 9})
+    else:
+        base, other = pipeline.registration_key(run, DEFAULT), replace_params(MAP_SETTINGS[name])
+    assert pipeline.registration_key(run, other) == base
+
+
+@pytest.mark.parametrize("name", [data.ETG_VIDEO, data.GARMIN_VIDEO, data.GAZE_FILE])
+@pytest.mark.parametrize("how", ["contents", "mtime"])
+def test_registration_key_follows_its_input_files(release, name, how):
+    run = data.open_dataset(release).run(1)
+    before = pipeline.registration_key(run, DEFAULT)
+    path = run.file(name)
+    if how == "contents":
+        path.write_bytes(path.read_bytes() + b"\n")
+    else:
+        _touch(path)
+    assert pipeline.registration_key(data.open_dataset(release).run(1), DEFAULT) != before
+
+
+@pytest.mark.parametrize("name", [data.SALIENCY_VIDEO, data.SPEED_FILE, data.MEAN_FRAME_FILE,
+                                  data.MEAN_GT_FILE])
+def test_registration_key_ignores_other_files(release, name):
+    run = data.open_dataset(release).run(1)
+    before = pipeline.registration_key(run, DEFAULT)
+    _touch(run.file(name))
+    assert pipeline.registration_key(data.open_dataset(release).run(1), DEFAULT) == before
+
+
+def test_a_changed_input_is_registered_again(release, asked):
+    run = data.open_dataset(release).run(1)
+    first = key_of(asked, "gaze/registration", lambda: pipeline.registration_for(run))
+    served = pipeline.registration_path(run)
+    _touch(run.file(data.GAZE_FILE))
+    run = data.open_dataset(release).run(1)
+    second = key_of(asked, "gaze/registration", lambda: pipeline.registration_for(run))
+    assert second != first and pipeline.registration_path(run) != served
+    assert served.is_file() and pipeline.registration_path(run).is_file()
+
+
+MAP_SIZE = (9, 16)
+
+def _map_key(asked, release_root, params=DEFAULT, size=MAP_SIZE, frames=(0,)) -> str:
+    run = data.open_dataset(release_root).run(1)
+    return key_of(asked, "gaze/maps", lambda: pipeline.fixation_maps(run, frames, size, params))
+
+
+def test_map_stack_key_follows_size_and_registration(_pristine_release, asked):
+    base = _map_key(asked, _pristine_release)
+    assert _map_key(asked, _pristine_release, size=(18, 32)) != base
+    assert _map_key(asked, _pristine_release, replace_params(
+        {"registration": homography.RegistrationParams(ratio=0.7)})) != base
+    # which frames are read does not matter: the entry holds every frame of the run
+    assert _map_key(asked, _pristine_release, frames=(3, 7)) == base
+    assert _map_key(asked, _pristine_release, frames=None) == base
+
+
+@pytest.mark.parametrize("name", [*MAP_SETTINGS, "window in composed mode"])
+def test_map_stack_key_follows_the_map_settings(_pristine_release, asked, name):
+    if name == "window in composed mode":
+        base_params = replace_params({"roof_homographies": "composed"})
+        other = replace_params({"roof_homographies": "composed", "window": 9})
+    else:
+        base_params, other = DEFAULT, replace_params(MAP_SETTINGS[name])
+    assert _map_key(asked, _pristine_release, other) != _map_key(asked, _pristine_release,
+                                                                 base_params)
+
+
+def test_maps_with_another_sigma_are_not_served_stale(_pristine_world, key_cache):
+    run = data.open_dataset(_pristine_world).run(2)
+    size = (27, 48)
+    narrow = pipeline.fixation_maps(run, [5], size)[0]  # default sigma, now in the cache
+    wide = replace_params({"sigma_full_px": 3 * DEFAULT.sigma_full_px})
+    points, _, reg = pipeline.run_window_points(run, wide)
+    expected = pipeline.maps_from_points(points, reg.roof_size, size, wide)[5]
+    assert (expected > 0).sum() > 2 * (narrow > 0).sum() > 0  # a wider map, of real gaze
+    got = pipeline.fixation_maps(run, [5], size, wide)[0]
+    np.testing.assert_allclose(got, expected, atol=1 / 65535)
+
+
+def _pipeline_mean_key(asked, root, params=DEFAULT, size=MAP_SIZE, step=5) -> str:
+    ds = data.open_dataset(root)
+    return key_of(asked, "gaze/mean_map",
+                  lambda: pipeline.mean_of_training_pipeline_maps(ds, size, params, step=step))
+
+
+def test_mean_pipeline_map_key(world, asked):
+    """Keyed by the step, the size and the training runs present with their inputs; not by a
+    test run or by a file the pipeline does not read."""
+    base = _pipeline_mean_key(asked, world)
+    assert _pipeline_mean_key(asked, world) == base
+    assert _pipeline_mean_key(asked, world, step=3) != base
+    assert _pipeline_mean_key(asked, world, size=(18, 32)) != base
+    _touch(world / "38" / data.GAZE_FILE)  # a test run: not averaged
+    _touch(world / "01" / data.SALIENCY_VIDEO)  # the release maps: not read
+    assert _pipeline_mean_key(asked, world) == base
+    _touch(world / "01" / data.GAZE_FILE)  # a training run's gaze
+    touched = _pipeline_mean_key(asked, world)
+    assert touched != base
+    shutil.rmtree(world / "02")  # one training run fewer
+    assert _pipeline_mean_key(asked, world) not in (base, touched)
+
+
+def test_mean_pipeline_map_key_follows_the_map_settings(_pristine_world, asked):
+    base = _pipeline_mean_key(asked, _pristine_world)
+    assert _pipeline_mean_key(asked, _pristine_world, replace_params(
+        MAP_SETTINGS["sigma_full_px"])) != base
+
+
+def _release_mean_key(asked, root, **kwargs) -> str:
+    ds = data.open_dataset(root)
+    kwargs = {"size": MAP_SIZE, "step": 5, "progress": False, **kwargs}
+    return key_of(asked, "mean_map", lambda: protocol.mean_of_training_release_maps(ds, **kwargs))
+
+
+def test_mean_release_map_key(release, asked):
+    """Keyed by the step, the size, the runs averaged and the dataset's identity; not by the
+    progress bar or the order the runs are named in."""
+    base = _release_mean_key(asked, release)
+    assert _release_mean_key(asked, release, progress=True) == base
+    assert _release_mean_key(asked, release, runs=[2, 1]) == base  # the training runs present
+    assert _release_mean_key(asked, release, step=10) != base
+    assert _release_mean_key(asked, release, size=(18, 32)) != base
+    assert _release_mean_key(asked, release, size=None) != base
+    assert _release_mean_key(asked, release, runs=[1]) != base
+    _touch(release / "01" / data.SALIENCY_VIDEO)  # another release of the maps
+    assert _release_mean_key(asked, release) != base
+
+
+def _evaluation_key(asked, root, predictor, baseline, **kwargs) -> str:
+    ds = data.open_dataset(root)
+    kwargs = {"progress": False, **kwargs}
+    return key_of(asked, "evaluation", lambda: protocol.evaluate(
+        ds, predictor, baseline_map=baseline, **kwargs))
+
+
+def test_evaluation_key(release, asked):
+    """Keyed by the protocol, the predictor (name and version), the baseline map and the
+    dataset; not by the progress bar, nor by the predictor's callable when its version stays
+    (the version is the predictor's promise, :class:`protocol.FunctionPredictor`)."""
+    flat = np.ones((9, 16), np.float32)
+    gauss = baselines.centre_gaussian(9, 16)
+    pred = protocol.FunctionPredictor("p", lambda run, t: gauss, "v1")
+    base = _evaluation_key(asked, release, pred, flat)
+    assert _evaluation_key(asked, release, pred, flat, progress=True) == base
+    same_version = protocol.FunctionPredictor("p", lambda run, t: flat, "v1")
+    assert _evaluation_key(asked, release, same_version, flat) == base
+    changed = {
+        "version": _evaluation_key(asked, release, protocol.FunctionPredictor(
+            "p", lambda run, t: gauss, "v2"), flat),
+        "name": _evaluation_key(asked, release, protocol.FunctionPredictor(
+            "q", lambda run, t: gauss, "v1"), flat),
+        "baseline": _evaluation_key(asked, release, pred, gauss),
+        "step": _evaluation_key(asked, release, pred, flat, protocol=protocol.Protocol(step=10)),
+        "first frame": _evaluation_key(asked, release, pred, flat,
+                                       protocol=protocol.Protocol(first_frame=20)),
+        "resolution": _evaluation_key(asked, release, pred, flat,
+                                      protocol=protocol.Protocol(resolution=(9, 16))),
+        "runs": _evaluation_key(asked, release, pred, flat,
+                                protocol=protocol.Protocol(runs=(1, 38))),
+        "constant map": _evaluation_key(asked, release, protocol.ConstantPredictor("p", gauss),
+                                        flat),
+    }
+    changed["another constant map"] = _evaluation_key(
+        asked, release, protocol.ConstantPredictor("p", gauss[::-1].copy() + 1e-3), flat)
+    assert base not in changed.values()
+    assert len(set(changed.values())) == len(changed), changed
+    (release / data.MISSING_GT_FILE).write_text("1\t0\n38\t20\n")  # the dataset changed
+    assert _evaluation_key(asked, release, pred, flat) != base

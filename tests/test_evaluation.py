@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pandas as pd
 import pytest
@@ -96,6 +97,10 @@ def test_evaluate_scores_the_oracle_above_the_baselines(release, isolated_cache)
     mean_map = protocol.mean_of_training_release_maps(ds, progress=False)
     assert mean_map.shape == ds.run(1).saliency_frame(0).shape
     assert mean_map.sum() == pytest.approx(1.0, rel=1e-4)
+    # the mean of training runs 1 and 2's maps, every 5th frame, as decoded, sum 1
+    assert np.isfinite(mean_map).all() and mean_map.min() >= 0
+    np.testing.assert_allclose(mean_map, _decoded_mean(ds, [1, 2], 5, None), rtol=1e-5,
+                               atol=1e-9)
     oracle = protocol.FunctionPredictor("oracle", lambda run, t: run.saliency_frame(t), "v1")
     gauss = protocol.ConstantPredictor("gaussian",
                                          baselines.centre_gaussian(*mean_map.shape))
@@ -152,3 +157,68 @@ def test_frames_without_ground_truth_are_not_evaluated(release, isolated_cache):
     table = protocol.evaluate(ds, protocol.ConstantPredictor("m", mean_map),
                                 baseline_map=mean_map, progress=False)
     assert 20 not in set(table["frame"]) and 25 in set(table["frame"])
+
+
+# --------------------------------------------------------------------------------------------
+# the mean training map (baseline BM and IG's bias map) by value, on constructed maps
+
+PEAK_A, PEAK_B = (20, 120), (60, 40)  # (row, column) of the two blobs written below
+
+
+def _write_saliency(path, peaks) -> None:
+    """A 90x160 ``video_saliency.avi`` (MJPG, as the release) whose frame i is a Gaussian blob
+    (sigma 4 px, peak 255) at ``peaks[i]``."""
+    yy, xx = np.mgrid[0:90, 0:160]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25, (160, 90))
+    assert writer.isOpened()
+    for row, col in peaks:
+        blob = np.exp(-((yy - row) ** 2 + (xx - col) ** 2) / (2 * 4.0**2))
+        writer.write(cv2.cvtColor(np.rint(255 * blob).astype(np.uint8), cv2.COLOR_GRAY2BGR))
+    writer.release()
+
+
+@pytest.fixture
+def constructed(release):
+    """Training runs 1 and 2 with constructed maps: run 1 has blob A in every frame, run 2 blob
+    A in every 5th frame (0, 5, ...) and blob B in the others."""
+    _write_saliency(release / "01" / data.SALIENCY_VIDEO, [PEAK_A] * 50)
+    _write_saliency(release / "02" / data.SALIENCY_VIDEO,
+                    [PEAK_A if i % 5 == 0 else PEAK_B for i in range(50)])
+    return release
+
+
+def _decoded_mean(ds, runs, step, size):
+    maps = [m.astype(np.float64) for r in runs for _, m in ds.run(r).saliency_frames(
+        0, None, step, size)]
+    mean = np.mean(maps, axis=0)
+    return mean / mean.sum()
+
+
+@pytest.mark.parametrize("step, runs, share_a", [
+    (5, None, 1.0),  # every 5th frame: blob A only
+    (1, None, 0.6),  # every frame: A in 50 + 10 of 100 frames, B in 40
+    (1, [2], 0.2),  # run 2 alone: A in 10 of 50 frames, B in 40
+])
+def test_mean_training_map_by_value(constructed, isolated_cache, step, runs, share_a):
+    ds = data.open_dataset(constructed)
+    mean = protocol.mean_of_training_release_maps(ds, step=step, runs=runs, progress=False)
+    assert mean.shape == (90, 160) and mean.dtype == np.float32
+    assert np.isfinite(mean).all() and mean.min() >= 0
+    assert mean.sum(dtype=np.float64) == pytest.approx(1.0, abs=1e-5)
+    # the mean of the maps averaged (as decoded, as given: each 8-bit map has maximum 255),
+    # normalised to sum 1
+    np.testing.assert_allclose(mean, _decoded_mean(ds, runs or [1, 2], step, None),
+                               rtol=1e-5, atol=1e-9)
+    # its peaks are where the constructed maps put them, in the constructed proportion
+    # (both blobs decode to 252 at their centres: measured shares 1.0, 0.6, 0.2)
+    a, b = mean[PEAK_A], mean[PEAK_B]
+    assert a / (a + b) == pytest.approx(share_a, abs=0.02)
+    top = PEAK_A if share_a > 0.5 else PEAK_B
+    assert np.unravel_index(np.argmax(mean), mean.shape) == top
+    # at a working size: the same map, the peak scaled with it
+    small = protocol.mean_of_training_release_maps(ds, size=(45, 80), step=step, runs=runs,
+                                                   progress=False)
+    np.testing.assert_allclose(small, _decoded_mean(ds, runs or [1, 2], step, (45, 80)),
+                               rtol=1e-5, atol=1e-9)
+    row, col = np.unravel_index(np.argmax(small), small.shape)
+    assert abs(row - top[0] / 2) <= 1 and abs(col - top[1] / 2) <= 1

@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+import shutil
+from dataclasses import replace
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pandas as pd
 import pytest
 
-from dreyeve import data
-from dreyeve.fixmaps import drifts, homography, pipeline, registration, render
+from dreyeve import data, synth
+from dreyeve.evaluation import metrics
+from dreyeve.fixmaps import drifts, homography, pipeline, registration, render, truth_checks
+
+from conftest import private_data
 
 
 def textured(size=(270, 480), seed=0) -> np.ndarray:
@@ -70,6 +77,25 @@ def test_window_homographies_compose_consecutive_links():
     assert np.isfinite(W[hw - 1, 20]).all()
 
 
+def test_window_homographies_of_a_run_shorter_than_the_window():
+    rng = np.random.default_rng(1)
+    n, hw = 6, 12
+    H_next = random_near_identity(rng, n - 1)
+    W = pipeline.window_homographies(H_next, hw)
+    assert W.shape == (2 * hw + 1, n, 3, 3)
+    np.testing.assert_allclose(W[hw + 1, 0], np.linalg.inv(H_next[0]), atol=1e-12)
+    np.testing.assert_allclose(W[hw - 2, 5], H_next[4] @ H_next[3], atol=1e-12)
+    assert np.isnan(W[hw + n:]).all() and np.isnan(W[: hw - n + 1]).all()
+    reg = registration.RunRegistration(
+        run=1, etg_index=np.zeros(n, int), H_etg2roof=np.tile(np.eye(3), (n, 1, 1)),
+        etg_matches=np.zeros(n), etg_inliers=np.zeros(n), H_next=H_next,
+        next_inliers=np.zeros(n - 1), roof_size=(270, 480), etg_size=(180, 240),
+        H_back=np.full((n, 8, 3, 3), np.nan))
+    binary = pipeline.run_window_homographies(reg, hw, "binary")
+    np.testing.assert_allclose(binary[hw - 2, 5], H_next[4] @ H_next[3], atol=1e-12)
+    assert np.isnan(binary[hw + n:]).all()
+
+
 def test_lower_bound_rule():
     rng = np.random.default_rng(0)
     y = rng.normal(500, 20, 5000)
@@ -96,6 +122,7 @@ def test_scatter_max_maps_equal_the_straightforward_definition(size):
     points.append(np.array([[-20.0, 5.0], [size[1] + 15.0, size[0] + 9.0]]))  # off the image
     fast = render.render_maps(points, size, sigma=sigma, max_patch_elements=200_000)
     slow = render.render_maps_reference(points, size, sigma=sigma)
+    assert np.isfinite(fast).all()  # assert_allclose would take NaN for NaN
     np.testing.assert_allclose(fast, slow, atol=1e-6)
     assert fast.dtype == np.float32 and fast.shape == (8, *size)
     assert not fast[6].any()
@@ -173,7 +200,254 @@ def test_window_modes_use_the_right_estimates():
         expected = true_h(t + i, t)
         np.testing.assert_allclose(binary[hw + i, t] / binary[hw + i, t, 2, 2],
                                    expected / expected[2, 2], atol=1e-8)
-    assert not np.allclose(direct[hw - 3, t], true_h(t - 3, t))
+    # "direct" serves the (wrong) offset-3 estimate itself; NaN would fail here too
+    np.testing.assert_allclose(direct[hw - 3, t], 5 * np.eye(3))
     assert pipeline.direct_offsets("binary", 12) == (1, 2, 4, 8)
     with pytest.raises(ValueError, match="roof_homographies"):
         pipeline.direct_offsets("sideways", 12)
+
+
+# --------------------------------------------------------------------------------------------
+# the library's own pipeline against the synthetic world's truth
+#
+# One tiny world per module: run 2 (a daytime highway, training split) and run 38 (a night
+# downtown run, test split), 40 frames each, roof video 480x270, glasses 240x180. Every bound
+# below is a little looser than what the pipeline measured there (stated beside it); a broken
+# homography (transposed, features at the wrong scale), a disabled lower bound or a map
+# rendered at the wrong scale fails them.
+
+WORLD_RUNS = (2, 38)
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("world") / "synth"
+    synth.generate(root, runs=list(WORLD_RUNS), frames_per_run=40, scale=0.25, seed=0,
+                   workers=1, progress=False)
+    return root
+
+
+@pytest.fixture(scope="module")
+def world_cache(tmp_path_factory):
+    """A private cache for the module (also for any spawned worker, through the environment),
+    so that nothing lands in the repository's ``data/``."""
+    with private_data(tmp_path_factory.mktemp("world-data")) as folder:
+        yield folder
+
+
+@pytest.fixture(scope="module")
+def world_ds(world, world_cache) -> data.Dataset:
+    return data.open_dataset(world)
+
+
+@pytest.fixture(scope="module")
+def validation(world_ds) -> dict[str, pd.DataFrame]:
+    # The roof-mode comparison needs every pair registered directly: done here in this process
+    # (validate would spread it over spawned workers).
+    pipeline.register_dataset(world_ds, list(WORLD_RUNS),
+                              replace(pipeline.GazeParams(), roof_homographies="direct"),
+                              workers=1, progress=False)
+    return truth_checks.validate(world_ds, progress=False)
+
+
+def test_world_cache_is_private(world_ds, world_cache):
+    pipeline.registration_for(world_ds.run(2))
+    assert pipeline.registration_path(world_ds.run(2)).is_relative_to(world_cache)
+    assert pipeline.registration_path(world_ds.run(2)).is_file()
+
+
+#: Bounds on :func:`truth_checks.registration_error_table` rows: (median px, p95 px,
+#: failed share at most, registered samples at least). Measured on this world:
+#: Highway (run 2) median 1.21, p95 7.66, no failed frame, 96 of 96 samples registered;
+#: Night downtown (run 38) median 10.53, p95 19.96, 7 of 40 frames failed (0.175), 79 samples;
+#: overall median 4.09, p95 15.94, failed 0.0875, 175 samples.
+REGISTRATION_BOUNDS = {
+    "landscape=Highway": (1.6, 9.0, 0.0, 96),
+    "time_of_day=Morning": (1.6, 9.0, 0.0, 96),
+    "landscape=Downtown": (12.0, 22.0, 0.2, 75),
+    "time_of_day=Night": (12.0, 22.0, 0.2, 75),
+    "overall": (5.0, 17.5, 0.1, 171),
+}
+
+
+def registration_violations(table: pd.DataFrame) -> list[str]:
+    """Every bound of :data:`REGISTRATION_BOUNDS` the table breaks (NaN breaks every bound)."""
+    out = []
+    for group, (median, p95, failed, samples) in REGISTRATION_BOUNDS.items():
+        row = table.loc[group]
+        if not row["median_px"] < median:
+            out.append(f"{group}: median {row['median_px']:.2f} px, bound {median}")
+        if not row["p95_px"] < p95:
+            out.append(f"{group}: p95 {row['p95_px']:.2f} px, bound {p95}")
+        if not row["failed_share"] <= failed:
+            out.append(f"{group}: failed share {row['failed_share']:.3f}, bound {failed}")
+        if not row["samples"] >= samples:
+            out.append(f"{group}: {row['samples']} registered samples, at least {samples}")
+    return out
+
+
+def test_registration_error_against_the_truth(world_ds, validation):
+    table = validation["registration_error"]
+    assert set(REGISTRATION_BOUNDS) <= set(table.index)
+    assert registration_violations(table) == []
+    # the written (noisy) samples: measured median 2.30 / 10.29 px, p95 7.48 / 20.33 px
+    assert table.loc["landscape=Highway", "median_measured_px"] < 2.8
+    assert table.loc["landscape=Highway", "p95_measured_px"] < 9.0
+    assert table.loc["landscape=Downtown", "median_measured_px"] < 12.0
+    assert table.loc["landscape=Downtown", "p95_measured_px"] < 23.0
+    # the table is the one the per-sample errors and the registrations give
+    errors = pd.concat([truth_checks.projection_errors(world_ds, r) for r in WORLD_RUNS],
+                       ignore_index=True)
+    pd.testing.assert_frame_equal(errors, validation["errors"])
+    failed = pd.concat([pd.DataFrame({"run": r, "failed": ~pipeline.registration_for(
+        world_ds.run(r)).etg_ok}) for r in WORLD_RUNS], ignore_index=True)
+    again = truth_checks.registration_error_table(errors, world_ds.design_table(), failed)
+    pd.testing.assert_frame_equal(again, table)
+    highway = errors[(errors["run"] == 2) & errors["registered"]]["error_px"]
+    assert table.loc["landscape=Highway", "median_px"] == pytest.approx(highway.median())
+    # a registered sample has a finite error, an unregistered one none
+    assert np.isfinite(errors.loc[errors["registered"], "error_px"]).all()
+    assert np.isnan(errors.loc[~errors["registered"], "error_px"]).all()
+
+
+def test_roof_homography_modes_against_the_truth(validation):
+    transfer = validation["transfer"]
+    assert set(transfer["run"]) == set(WORLD_RUNS)  # one run of each landscape
+    assert np.isfinite(transfer["error_px"]).all()
+    table = truth_checks.transfer_comparison(transfer)
+    assert list(table.index) == [1, 2, 4, 6, 8, 12]
+    # "binary" uses the direct estimates at 1, 2, 4 and 8 frames: identical there
+    for offset in (1, 2, 4, 8):
+        assert table.loc[offset, "binary"] == table.loc[offset, "direct"]
+    assert table.loc[1, "composed"] == table.loc[1, "binary"]  # the same consecutive link
+    # Measured median errors (px), pooled over both runs: composed 0.21 .. 1.24,
+    # binary 0.20 .. 0.85, direct 0.20 .. 1.73 (largest at 12 frames).
+    assert table["binary"].max() < 1.0
+    assert table["composed"].max() < 1.4
+    assert table["direct"].max() < 2.0
+    # binary (the default) beats the consecutive chain at every offset past 1
+    # (measured 0.197 vs 0.270 at 2, 0.853 vs 1.242 at 12)
+    assert (table.loc[2:, "binary"] < table.loc[2:, "composed"]).all()
+
+
+def test_pipeline_maps_against_the_oracle(world_ds, validation):
+    maps = validation["maps"]
+    assert maps.groupby("run")["frame"].apply(list).to_dict() == {
+        r: list(range(0, 40, 5)) for r in WORLD_RUNS}
+    assert np.isfinite(maps[["cc", "kld"]].to_numpy()).all()
+    by_run = maps.groupby("run")[["cc", "kld"]].agg(["mean", "min"])
+    # Measured: run 2 CC mean 0.953 (min 0.881), KLD mean 0.113; run 38 CC mean 0.709
+    # (min 0.598), KLD mean 0.670.
+    assert by_run.loc[2, ("cc", "mean")] > 0.93 and by_run.loc[2, ("cc", "min")] > 0.85
+    assert by_run.loc[2, ("kld", "mean")] < 0.14
+    assert by_run.loc[38, ("cc", "mean")] > 0.68 and by_run.loc[38, ("cc", "min")] > 0.57
+    assert by_run.loc[38, ("kld", "mean")] < 0.75
+    split = validation["pipeline_vs_oracle"]
+    assert split.loc["train", "cc_mean"] == pytest.approx(by_run.loc[2, ("cc", "mean")])
+    assert split.loc["test", "cc_mean"] == pytest.approx(by_run.loc[38, ("cc", "mean")])
+    assert split.loc["all", "cc_mean"] == pytest.approx(maps["cc"].mean())
+    # At a working size the maps are the same maps (points rescaled to it): CC against the
+    # oracle resized there within 0.01 of the full-resolution CC (measured 0.954 / 0.710).
+    size = (135, 240)
+    for number in WORLD_RUNS:
+        run = world_ds.run(number)
+        frames = np.arange(0, 40, 5)
+        ours = pipeline.fixation_maps(run, frames, size)
+        assert ours.shape == (8, *size) and ours.dtype == np.float32
+        assert np.isfinite(ours).all() and ours.min() >= 0
+        np.testing.assert_allclose(ours.max(axis=(1, 2)), 1.0, atol=1e-4)
+        oracle = np.stack([m for _, m in run.saliency_frames(0, None, 5, size)])
+        cc = metrics.cc(oracle.astype(np.float32), ours).mean()
+        assert cc == pytest.approx(maps.loc[maps["run"] == number, "cc"].mean(), abs=0.01)
+
+
+def test_drifts_on_the_pipeline_maps_follow_the_oracle(world_ds, validation):
+    """No frame of these 40-frame runs is annotated, and the oracle maps' CC with their run mean
+    never drops below the drift threshold (measured minimum 0.61): no drift may be detected."""
+    assert (validation["drift"][["detected_share", "annotated_share"]] == 0).all().all()
+    for number in WORLD_RUNS:
+        run = world_ds.run(number)
+        result = truth_checks.drift_agreement(world_ds, number)
+        maps = pipeline.fixation_maps(run)
+        np.testing.assert_array_equal(result["cc"], drifts.cc_to_mean(maps))
+        oracle = np.stack([m for _, m in run.saliency_frames()]).astype(np.float32)
+        oracle_cc = drifts.cc_to_mean(oracle)
+        assert np.isfinite(result["cc"]).all() and np.nanmin(oracle_cc) > 0.6
+        # measured |pipeline - oracle| CC: median 0.006 / 0.033, max 0.031 / 0.131
+        diff = np.abs(result["cc"] - oracle_cc)
+        assert np.median(diff) < 0.05 and diff.max() < 0.16
+        assert not result["detected"].any() and not result["annotated"].any()
+        assert result["detected_share"] == 0 and np.isnan(result["precision"])
+
+
+def test_lower_bound_drops_gaze_below_the_road(world, world_ds, tmp_path):
+    """Samples moved (in a copy of run 2's gaze file) to glasses points that the run's own
+    homographies send to roof row 215, below the lower bound (0.70 x 270 = 189: run 2's gaze
+    sits far above it, its median + 6 MADs is clipped there), are dropped, and only they."""
+    run = world_ds.run(2)
+    reg = pipeline.registration_for(run)
+    clean = pipeline.project_samples(run, reg)
+    assert clean.bound_y == pytest.approx(0.70 * 270) and clean.dropped_below_bound == 0
+    assert len(clean.points) == 96 and clean.points[:, 1].max() < 140  # measured 131.9
+
+    root = tmp_path / "bonnet"
+    shutil.copytree(world, root, ignore=shutil.ignore_patterns("_truth"))
+    path = root / "02" / data.GAZE_FILE
+    lines = path.read_text().splitlines()
+    moved = []
+    for k in range(1, len(lines), 7):  # every 7th sample
+        fields = lines[k].split()
+        frame = int(fields[1])
+        if fields[2] == "NaN" or not reg.etg_ok[frame]:
+            continue
+        x, y = homography.apply(np.linalg.inv(reg.H_etg2roof[frame]), np.array([[240.0, 215.0]]))[0]
+        if not (0 <= x < 240 and 0 <= y < 180):
+            continue
+        fields[2:4] = [f"{x:.2f}", f"{y:.2f}"]
+        lines[k] = " ".join(fields)
+        moved.append(k - 1)
+    path.write_text("\n".join(lines) + "\n")
+    assert len(moved) >= 8
+    bonnet = data.open_dataset(root).run(2)
+    projected = pipeline.project_samples(bonnet, reg)
+    assert projected.dropped_below_bound == len(moved)
+    assert projected.bound_y == pytest.approx(0.70 * 270)
+    assert projected.points[:, 1].max() < 140
+    kept = np.ones(96, bool)
+    kept[moved] = False  # every written sample of run 2 is registered (none is NaN here)
+    np.testing.assert_allclose(projected.points, clean.points[kept])
+
+
+def test_registration_summary_and_lower_bounds(world_ds):
+    summary = pipeline.registration_summary(world_ds)
+    assert list(summary.index) == list(WORLD_RUNS)
+    assert summary.loc[2, "etg_failed_share"] == 0
+    assert summary.loc[38, "etg_failed_share"] == pytest.approx(7 / 40)
+    assert (summary["roof_link_failed_share"] == 0).all()
+    # run 2: median + 6 MADs is above the clip, run 38's (measured 209.4) below it
+    assert summary.loc[2, "lower_bound_fraction"] == pytest.approx(0.70)
+    assert 0.70 < summary.loc[38, "lower_bound_fraction"] < 0.80
+    assert summary.loc[38, "samples_unregistered"] == 17
+    assert (summary["samples_below_bound"] == 0).all()
+
+
+def test_mean_of_the_training_pipeline_maps(world_ds):
+    """The mean of the training runs' pipeline maps (run 2 only here) as documented: the mean of
+    the max-normalised maps of every step-th frame, normalised to sum 1; its peak is where the
+    oracle's mean map peaks."""
+    size = (135, 240)
+    mean = pipeline.mean_of_training_pipeline_maps(world_ds, size, step=5)
+    assert mean.shape == size and mean.dtype == np.float32
+    assert np.isfinite(mean).all() and mean.min() >= 0
+    assert mean.sum(dtype=np.float64) == pytest.approx(1.0, abs=1e-5)
+    maps = pipeline.fixation_maps(world_ds.run(2), range(0, 40, 5), size).astype(np.float64)
+    expected = maps.mean(axis=0)
+    np.testing.assert_allclose(mean, expected / expected.sum(), rtol=1e-5, atol=1e-9)
+    every = pipeline.fixation_maps(world_ds.run(2), None, size).astype(np.float64).mean(axis=0)
+    np.testing.assert_allclose(pipeline.mean_of_training_pipeline_maps(world_ds, size, step=1),
+                               every / every.sum(), rtol=1e-5, atol=1e-9)
+    oracle = np.stack([m for _, m in world_ds.run(2).saliency_frames(0, None, 5, size)])
+    oracle_peak = np.unravel_index(np.argmax(oracle.astype(np.float64).mean(axis=0)), size)
+    peak = np.unravel_index(np.argmax(mean), size)
+    # measured: (63, 103) against (62, 105), 2.2 px apart
+    assert np.hypot(peak[0] - oracle_peak[0], peak[1] - oracle_peak[1]) <= 3

@@ -81,7 +81,7 @@ def test_kld_hand_2x2():
     gt = np.array([[1.0, 0.0], [0.0, 1.0]])
     pred = np.ones((2, 2))
     assert M.kld(gt, pred) == pytest.approx(np.log(2), abs=2e-6)
-    assert M.kld(gt, pred) != pytest.approx(np.log(2), abs=1e-8)  # float32 eps is visible
+    assert abs(M.kld(gt, pred) - np.log(2)) > 1e-8  # float32 eps is visible (fails on NaN)
     assert M.kld_double_eps(gt, pred) == pytest.approx(np.log(2), abs=1e-12)
 
 
@@ -373,6 +373,9 @@ def test_batched_equals_per_map(name):
     assert isinstance(got, np.ndarray) and got.shape == (len(gts),) and got.dtype == np.float64
     singles = [fn(*one(i)) for i in range(len(gts))]
     assert all(isinstance(v, float) for v in singles)
+    # assert_allclose takes NaN for NaN: these inputs must give numbers, or a metric that
+    # returned NaN both ways would pass
+    assert np.isfinite(singles).all() and np.isfinite(got).all(), singles
     np.testing.assert_allclose(got, singles, rtol=1e-12, atol=0)
     if name in ("ig", "ig_weighted", "auc_shuffled"):  # a per-map (N, H, W) third argument
         full = np.broadcast_to(batch_args[-1], preds.shape)
@@ -461,11 +464,12 @@ def test_where_pysaliency_differs():
     gt, pred = _random_maps(0)
     # SIM: pysaliency does not min-max normalise, so a positive offset changes its value only
     assert M.sim(gt + 1, pred) == pytest.approx(M.sim(gt, pred))
-    assert pm.SIM(pred, gt + 1) != pytest.approx(pm.SIM(pred, gt), abs=1e-3)
+    assert abs(pm.SIM(pred, gt + 1) - pm.SIM(pred, gt)) > 1e-3  # (NaN would fail)
     # constant maps: pysaliency's CC is 0 when only the first map is constant, ours NaN;
     # pysaliency's NSS of a constant map is 0, ours NaN
     const = np.ones_like(gt)
     assert pm.CC(const, gt) == 0.0 and np.isnan(M.cc(gt, const))
     assert np.isnan(M.nss(gt > 0.5, const))
     # the original (float32-eps) KLD is not pysaliency's MIT KLD
-    assert M.kld(gt, pred) != pytest.approx(pm.MIT_KLDiv(pred, gt), rel=1e-4)
+    mit = pm.MIT_KLDiv(pred, gt)
+    assert abs(M.kld(gt, pred) - mit) > 1e-4 * abs(mit)  # (NaN would fail)

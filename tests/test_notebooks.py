@@ -98,16 +98,31 @@ def test_overview_products(ci_reports):
 
 
 @pytest.mark.notebooks
-def test_executed_notebooks_replay_under_nbval(ci_reports):
-    """nbval re-executes each executed ci notebook; cells marked NBVAL_CHECK_OUTPUT must give
-    the same output again (determinism of the tables)."""
+def test_every_notebook_marks_result_cells(ci_reports):
+    """Each notebook has cells whose output nbval compares on replay (its tables)."""
+    for path in NOTEBOOKS:
+        nb = nbformat.read(path, as_version=4)
+        marked = [c for c in nb.cells if c.cell_type == "code"
+                  and c.source.startswith("# NBVAL_CHECK_OUTPUT")]
+        assert marked, f"{path.name}: mark its result cells with # NBVAL_CHECK_OUTPUT"
+
+
+@pytest.mark.notebooks
+def test_executed_notebooks_replay_under_nbval(ci_reports, tmp_path):
+    """nbval re-executes each executed ci notebook with an EMPTY cache (registration, RANSAC,
+    the bootstrap and every map are recomputed); cells marked NBVAL_CHECK_OUTPUT must give the
+    same output again (determinism of the tables)."""
+    import os
+
     out, _ = ci_reports
     executed = [str(out / f"{name}.ipynb") for name in IDS]
+    env = {**os.environ, "DREYEVE_DATA_DIR": str(tmp_path / "empty-data")}
     result = subprocess.run(
         [sys.executable, "-m", "pytest", "--nbval-lax", "-q", "-p", "no:cacheprovider",
          "--rootdir", str(out), *executed],
-        cwd=paths.NOTEBOOKS_DIR, capture_output=True, text=True, timeout=900)
+        cwd=paths.NOTEBOOKS_DIR, capture_output=True, text=True, timeout=1200, env=env)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
+    assert (tmp_path / "empty-data" / "cache").is_dir(), "the replay did not use the empty cache"
 
 
 #: Tables the issues name, with the columns they must have (index column first).
@@ -131,6 +146,23 @@ NAMED_TABLES = {
 }
 
 
+#: Columns that must hold a value in every row on ci (others may be empty by definition: an
+#: absent class has no trend, an empty drift subset no mean, nothing detected no precision).
+REQUIRED_VALUES = {
+    "tab_3_5_trajectory": ["still", "straight", "curving", "thesis_straight"],
+    "registration_error": ["median_px", "p95_px", "failed_share"],
+    "pipeline_vs_oracle": ["cc_mean", "kld_mean"],
+    "drift_detection": ["recall", "detected_share", "annotated_share"],
+    "tab_3_6_baselines": ["cc", "cc_lo", "cc_hi", "kld", "kld_lo", "kld_hi", "ig"],
+    "tab_3_8_baselines": ["cc", "kld", "ig", "cc_acting", "kld_acting", "ig_acting",
+                          "ig_acting_lo", "ig_acting_hi"],
+    "fig_3_6_vanishing_point": ["vp_x", "vp_y", "peak_x", "peak_y"],
+    "fig_3_9_semantic_classes": ["trend"],
+    "sec_3_1_3_statements": ["claim", "thesis", "ours", "holds"],
+    "baseline_statements": ["claim", "thesis", "ours", "holds"],
+}
+
+
 @pytest.mark.notebooks
 @pytest.mark.parametrize("name", sorted(NAMED_TABLES))
 def test_named_tables_exist_with_their_columns(ci_reports, name):
@@ -141,6 +173,32 @@ def test_named_tables_exist_with_their_columns(ci_reports, name):
     assert len(table) > 0
     missing = [c for c in NAMED_TABLES[name] if c not in table.columns]
     assert not missing, f"{name}: missing columns {missing}"
+    values = table[REQUIRED_VALUES.get(name, [])]
+    if name == "fig_3_7_speed_spread":  # a speed range without frames has no spread
+        values = table.loc[table["frames"] > 0, ["det_sigma"]]
+    assert values.notna().all().all(), f"{name}: empty values in {list(values.columns)}"
+
+
+@pytest.mark.notebooks
+@pytest.mark.parametrize("name", ["tab_3_6_baselines", "tab_3_8_baselines"])
+def test_baseline_tables_hold_real_values(ci_reports, name):
+    """Every figure of the baseline rows is a number inside its own interval, in the metric's
+    range: ci's test runs contain acting frames, so the acting columns are real too."""
+    import pandas as pd
+
+    out, _ = ci_reports
+    table = pd.read_csv(out / "tables" / f"{name}.csv", index_col=0)
+    values = [c for c in table.columns if not c.endswith(("_lo", "_hi", "_thesis"))]
+    if name == "tab_3_6_baselines":  # the drift subset may be empty on a tiny world
+        values = [c for c in values if not c.endswith("_drift") or table[c].notna().any()]
+    for column in values:
+        v, lo, hi = table[column], table[f"{column}_lo"], table[f"{column}_hi"]
+        assert v.notna().all() and lo.notna().all() and hi.notna().all(), column
+        assert ((lo <= v + 1e-9) & (v <= hi + 1e-9)).all(), column
+        metric = column.split("_")[0]
+        bounds = {"cc": (-1, 1), "kld": (-1, 20), "ig": (-20, 20)}[metric]
+        assert v.between(*bounds).all(), column
+    assert table.loc["mean_train_gt", "ig"] == pytest.approx(0.0, abs=1e-6)  # IG(B, B) = 0
 
 
 @pytest.mark.notebooks

@@ -77,3 +77,17 @@ def test_profiles_without_repeated_keys_still_load(tmp_path):
         "seed": 3, "runs": [1, 2], "name": "x", "profile": "fine"}
     for name in profiles.available_profiles():  # the project's own profiles
         assert profiles.load_profile(name)["profile"] == name
+
+
+def test_a_derived_world_holds_exactly_the_profile_runs(tmp_path, monkeypatch):
+    """Runs dropped from a profile are removed from its generated world under data/ (and the
+    root files rebuilt without them)."""
+    monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "data")
+    root = tmp_path / "data" / "synthetic" / "p"
+    params = {**synthetic_params(root), "synthetic_runs": [2, 13]}
+    profiles.ensure_dataset(params, progress=False)
+    assert data.open_dataset(root).runs == [2, 13]
+    profiles.ensure_dataset({**params, "synthetic_runs": [2]}, progress=False)
+    ds = data.open_dataset(root)
+    assert ds.runs == [2] and not (root / "_truth" / "13").exists()
+    assert set(ds.subsequences()["run"]) <= {2}

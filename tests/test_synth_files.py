@@ -8,11 +8,12 @@ import shutil
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 from dreyeve import data, synth
+from dreyeve.data.truth import load_run_truth
+from dreyeve.fixmaps import homography
 
 TINY = dict(runs=[2, 13], frames_per_run=12, scale=0.1, seed=3)
 
@@ -143,31 +144,57 @@ def test_written_gaze_is_the_measured_glasses_gaze(tiny):
     assert np.median(err) < 2.0
 
 
-def test_sift_registers_glasses_to_roof(tmp_path):
-    root = tmp_path / "sift"
+@pytest.fixture(scope="module")
+def sift_world(tmp_path_factory) -> Path:
+    """Eight frames of run 2 (daytime highway) at 480x270 (roof) and 240x180 (glasses)."""
+    root = tmp_path_factory.mktemp("sift") / "world"
     synth.generate(root, runs=[2], frames_per_run=8, scale=0.25, seed=0, workers=1, progress=False)
-    run = data.open_dataset(root).run(2)
-    fr = synth.load_frames(root, 2)
-    sift = cv2.SIFT_create()
-    ok = 0
-    for t in (2, 6):
-        roof = cv2.cvtColor(run.garmin_frame(t), cv2.COLOR_RGB2GRAY)
-        etg = cv2.cvtColor(run.etg_frame(int(fr["etg_frame_of_gar"][t])), cv2.COLOR_RGB2GRAY)
-        k1, d1 = sift.detectAndCompute(etg, None)
-        k2, d2 = sift.detectAndCompute(roof, None)
-        good = [m for m, n in cv2.BFMatcher().knnMatch(d1, d2, k=2) if m.distance < 0.7 * n.distance]
-        if len(good) < 12:
-            continue
-        src = np.float32([k1[m.queryIdx].pt for m in good])
-        dst = np.float32([k2[m.trainIdx].pt for m in good])
-        H, inl = cv2.findHomography(src, dst, cv2.RANSAC, 3.0)
-        if H is None or inl.sum() < 10:
-            continue
-        probe = np.float32([[[80, 60], [160, 60], [120, 90]]])
-        err = np.linalg.norm(cv2.perspectiveTransform(probe, H) - cv2.perspectiveTransform(probe, fr["H_etg_to_roof"][t]), axis=2)
-        assert err.mean() < 25.0  # px at 480x270; the views are not related by a true homography
-        ok += 1
-    assert ok == 2
+    return root
+
+
+@pytest.mark.parametrize("max_height", [540, 150])
+def test_sift_registers_glasses_to_roof(sift_world, max_height):
+    """The library's own SIFT path (``homography.detect`` / ``register``) on glasses / roof pairs
+    of a daytime highway run, against the truth: the homography the generator fitted to the two
+    views (``H_etg_to_roof``) and the true roof position of every gaze sample.
+
+    ``max_height=540`` is the original setting (no downscaling at this 270-row size);
+    ``max_height=150`` detects on the roof frame at 0.556 and on the glasses frame at 0.833 of
+    their size, so the points must be mapped back to each video's own pixels with its own scale.
+
+    The views are not related by a true homography (the scene has depth, the cameras different
+    centres): the truth's least-squares homography itself misses the true gaze points by 6.5 px
+    (median) and fits its own points with an RMS of 4.6-6.2 px on these frames. So the
+    agreement with it is bounded by that, and the gaze-point errors are the tight check.
+    """
+    run = data.open_dataset(sift_world).run(2)
+    fr = synth.load_frames(sift_world, 2)
+    truth = load_run_truth(sift_world, 2)
+    params = homography.RegistrationParams(max_height=max_height)
+    probe = np.array([[80.0, 60.0], [160.0, 60.0], [120.0, 90.0]])  # glasses px (240x180)
+    probe_errors, gaze_errors = [], []
+    for t in range(8):
+        roof = run.garmin_frame(t)
+        glasses = run.etg_frame(int(fr["etg_frame_of_gar"][t]))
+        est = homography.register(homography.detect(glasses, params),
+                                  homography.detect(roof, params), params)
+        assert est.ok and est.inliers >= 10, (t, est.matches, est.inliers)  # measured >= 12
+        probe_errors.append(np.linalg.norm(homography.apply(est.H, probe)
+                                           - homography.apply(fr["H_etg_to_roof"][t], probe),
+                                           axis=1).mean())
+        samples = (truth.frame_gar == t) & np.isfinite(truth.etg_xy).all(axis=1)
+        assert samples.any()
+        gaze_errors.append(np.linalg.norm(homography.apply(est.H, truth.etg_xy[samples])
+                                          - truth.roof_xy[samples], axis=1))
+    probe_errors = np.array(probe_errors)
+    gaze_errors = np.concatenate(gaze_errors)
+    assert gaze_errors.size == 20 and np.isfinite(gaze_errors).all()
+    # Measured (px at 480x270), max_height 540 / 150: mean probe distance to the truth's
+    # homography per frame at most 8.01 / 9.09, median over frames 7.33 / 7.42.
+    assert probe_errors.max() < 10.0 and np.median(probe_errors) < 8.0, probe_errors
+    # Measured: true gaze points through the estimate vs their true roof positions, median
+    # 1.19 / 1.08, max 4.16 / 2.36.
+    assert np.median(gaze_errors) < 1.6 and gaze_errors.max() < 5.0, gaze_errors
 
 
 def test_cli(tmp_path, capsys):

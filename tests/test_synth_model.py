@@ -10,8 +10,8 @@ import pytest
 
 from dreyeve import synth
 from dreyeve.analysis import trajectory
-from dreyeve.data import RunDesign
-from dreyeve.synth.driver import driver_params, schedule_episodes
+from dreyeve.data import GARMIN_FPS, RunDesign
+from dreyeve.synth.driver import LANDSCAPE_EPISODES, driver_params, schedule_episodes
 from dreyeve.synth.writer import simulate_truth
 
 FRAMES = 300  # the default profile's run length
@@ -68,7 +68,9 @@ def test_motion_is_consistent_and_independent_of_other_runs():
     m = synth.simulate_motion(4, 200, 0)
     again = synth.simulate_motion(4, 200, 0)
     assert np.array_equal(m.speed, again.speed) and np.array_equal(m.course, again.course)
-    assert not np.array_equal(m.speed, synth.simulate_motion(4, 200, 1).speed)
+    other = synth.simulate_motion(4, 200, 1).speed
+    assert np.isfinite(m.speed).all() and np.isfinite(other).all()  # NaN differs from all
+    assert np.abs(m.speed - other).max() > 0.1
     # Positions integrate the speed: step lengths equal speed * dt.
     step = np.hypot(np.diff(m.x), np.diff(m.y))
     mid = 0.5 * (m.speed[1:] + m.speed[:-1]) / 25
@@ -103,7 +105,10 @@ def test_true_gaze_near_vanishing_point_on_straight_roads(truth_sample):
         mean = t["off"][sel].mean(0)
         assert abs(mean[0]) < 0.08 * w and abs(mean[1]) < 0.08 * h, (land, mean)
         med = np.median(t["off"][sel], 0)
-        assert abs(med[0]) < 0.03 * w and abs(med[1]) < 0.03 * h, (land, med)
+        # The driver follows the road surface at a look-ahead of 20-110 m, which sits below the
+        # vanishing point by atan(camera height / distance): a few pixels on the highway, about
+        # 9 px (3.3% of the height) at downtown speeds; never above it.
+        assert abs(med[0]) < 0.03 * w and 0 <= med[1] < 0.045 * h, (land, med)
 
 
 def test_gaze_spread_shrinks_with_speed(truth_sample):
@@ -128,16 +133,66 @@ def test_about_20_percent_annotated(truth_sample):
         assert np.mean(ep == kind) > 0.01, kind
 
 
+#: Runs with manoeuvres of every kind (highway lane changes, countryside curves, downtown
+#: stops) and the frame length at which their anticipation fits the annotated budget: at the
+#: default 300 frames half the budget is 22-38 frames, shorter than nearly every anticipation
+#: (46-94 frames), so a manoeuvre is hardly ever anticipated there (measured: 1 of 94 over all
+#: runs, seeds 0 and 1). At 1500 frames it is 110-160 frames.
+EPISODE_RUNS = (2, 3, 7, 10, 15, 23, 25, 41, 62)
+EPISODE_FRAMES = 1500
+
+
+def anticipation_window(event, landscape: str, n: int) -> tuple[int, int] | None:
+    """The frames (inclusive) the ``k`` anticipation of a manoeuvre covers, as documented in
+    :mod:`dreyeve.synth.driver`; None for an event that has none."""
+    fps = int(GARMIN_FPS)
+    if event.kind == "curve":  # from 2 s before the curve to its first third
+        a, b = event.start - 2 * fps, event.start + (event.end - event.start) // 3
+    elif event.kind == "lane_change":  # from 1.5 s before to the manoeuvre's middle
+        a, b = event.start - int(1.5 * fps), (event.start + event.end) // 2
+    elif event.kind == "stop" and landscape == "Downtown":  # traffic lights, pedestrians
+        a, b = event.start - fps // 2, min(event.end, event.start + 3 * fps)
+    else:
+        return None
+    return max(a, 0), min(b, n - 1)
+
+
 def test_drivers_differ_and_episodes_follow_events():
     params = [driver_params(f"D{i}", 0) for i in range(1, 9)]
     assert len({round(p.bias_yaw, 6) for p in params}) == 8
-    m = synth.simulate_motion(2, FRAMES, 0)  # highway: lane changes
-    ep = schedule_episodes(m, params[1], 0)
-    for e in m.events:
-        if e.kind == "lane_change" and e.start > 40:
-            # anticipation ('k') ends at the manoeuvre's middle at the latest; it is annotated or
-            # the annotated budget was spent.
-            assert ep[e.start - 1] in ("k", "") or np.mean(ep != "") > 0.09
+    checked, anticipated, kinds = 0, 0, set()
+    for seed in (0, 1):
+        for run in EPISODE_RUNS:
+            design = synth.DESIGN[run - 1]
+            motion = synth.simulate_motion(run, EPISODE_FRAMES, seed)
+            driver = driver_params(design.driver, seed)
+            ep = schedule_episodes(motion, driver, seed)
+            budget = 0.5 * driver.episode_share * LANDSCAPE_EPISODES[design.landscape] \
+                * EPISODE_FRAMES
+            spent, earlier = 0, []
+            for event in motion.events:
+                window = anticipation_window(event, design.landscape, EPISODE_FRAMES)
+                if window is None:
+                    continue
+                a, b = window
+                checked += 1
+                free = all(b + 8 < a0 or a - 8 > b0 for a0, b0 in earlier)
+                if b - a >= 8 and free and spent + (b - a + 1) <= budget:
+                    # annotated: 'k' from the anticipation's start to (at the latest) the
+                    # manoeuvre's middle, and not beyond
+                    assert (ep[a:b + 1] == "k").all(), (seed, run, event, ep[a:b + 1])
+                    assert b + 1 == EPISODE_FRAMES or ep[b + 1] == "", (seed, run, event)
+                    assert a == 0 or ep[a - 1] == "", (seed, run, event)
+                    spent += b - a + 1
+                    earlier.append((a, b))
+                    anticipated += 1
+                    kinds.add(event.kind)
+                # else: too short, the budget was spent, or an earlier anticipation is too
+                # close
+            assert spent <= budget
+    # measured: 56 manoeuvres checked, 22 anticipated, of every kind
+    assert checked >= 50 and anticipated >= 20, (checked, anticipated)
+    assert kinds == {"curve", "lane_change", "stop"}
 
 
 def test_fixation_map_settings():

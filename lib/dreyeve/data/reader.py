@@ -874,7 +874,8 @@ def _check_size(size) -> tuple[int, int] | None:
 
 
 def resize(frame: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
-    """Resize to ``size`` = (height, width): area averaging when shrinking, bilinear otherwise.
+    """Resize an (H, W) or (H, W, C) image (any C) to ``size`` = (height, width): area averaging
+    when shrinking, bilinear otherwise.
 
     Raises:
         ValueError: for a ``size`` that is not two positive integers (:func:`check_size`).
@@ -886,8 +887,12 @@ def resize(frame: np.ndarray, size: tuple[int, int] | None) -> np.ndarray:
     if frame.shape[:2] == (height, width):
         return frame
     shrink = height * width < frame.shape[0] * frame.shape[1]
-    return cv2.resize(frame, (width, height),
-                      interpolation=cv2.INTER_AREA if shrink else cv2.INTER_LINEAR)
+    interpolation = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+    if frame.ndim == 3 and frame.shape[2] > 4:  # OpenCV's area resize takes at most 4 channels
+        parts = [cv2.resize(np.ascontiguousarray(frame[..., k:k + 4]), (width, height),
+                            interpolation=interpolation) for k in range(0, frame.shape[2], 4)]
+        return np.concatenate([q[..., None] if q.ndim == 2 else q for q in parts], axis=2)
+    return cv2.resize(frame, (width, height), interpolation=interpolation)
 
 
 # --------------------------------------------------------------------------------------------

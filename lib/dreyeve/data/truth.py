@@ -48,13 +48,16 @@ def load_labels(root, run: int) -> np.ndarray:
 def load_true_flow(root, run: int) -> dict[str, np.ndarray]:
     """The roof camera's true motion field on a sample of frames (``flow.npz``): ``frames`` (K,)
     the later garmin frame f of each pair, ``flow`` (K, H, W, 2) float16 px from frame f - 1 to
-    f on frame f - 1's grid, ``valid`` (K, H, W) bool where the truth is exact (ground and sky)."""
+    f on frame f - 1's grid, ``valid`` (K, H, W) bool where the truth is exact (ground and sky)
+    and representable (a displacement beyond float16's range is stored as inf: not valid)."""
     path = truth_dir(root, run) / "flow.npz"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no true flow (a synthetic world older than generator "
                                 f"1.3, or not the synthetic world)")
     with np.load(path) as z:
-        return {k: z[k] for k in z.files}
+        fields = {k: z[k] for k in z.files}
+    fields["valid"] = fields["valid"] & np.isfinite(fields["flow"]).all(axis=-1)
+    return fields
 
 
 def load_objects(root, run: int) -> pd.DataFrame:

@@ -84,7 +84,7 @@ def window_homographies(H_next: np.ndarray, half_window: int) -> np.ndarray:
     with np.errstate(invalid="ignore", over="ignore"):
         inv_next = np.linalg.inv(np.where(np.isfinite(H_next), H_next, np.eye(3)))
     inv_next[~np.isfinite(H_next[:, 0, 0])] = np.nan
-    for i in range(1, half_window + 1):
+    for i in range(1, min(half_window, n - 1) + 1):  # offsets past the run's end stay NaN
         # forward: H_{t+i->t} = H_{t+i-1->t} @ inv(H_{t+i-1 -> t+i})
         prev = out[half_window + i - 1, : n - i]
         out[half_window + i, : n - i] = prev @ inv_next[i - 1: n - 1]
@@ -170,7 +170,8 @@ def run_window_homographies(reg: RunRegistration, half_window: int,
         direct_offsets(mode, half_window))
     direct &= set(range(1, min(available, half_window) + 1))
     hw = half_window
-    for i in range(1, hw + 1):
+    reach = min(hw, n - 1)  # offsets past the run's end stay NaN
+    for i in range(1, reach + 1):
         if i in direct:
             candidate = np.full((n, 3, 3), np.nan)
             candidate[i:] = reg.H_back[i:, i - 1]
@@ -183,7 +184,7 @@ def run_window_homographies(reg: RunRegistration, half_window: int,
             candidate[i:] = W[hw - j, i:] @ W[hw - (i - j), i - j: n - j]
         ok = np.isfinite(candidate[:, 0, 0])
         W[hw - i][ok] = candidate[ok]
-    for i in range(1, hw + 1):
+    for i in range(1, reach + 1):
         back = W[hw - i, i:]  # frame t' - i -> t' for t' = i .. n-1
         ok = np.isfinite(back[:, 0, 0])
         with np.errstate(invalid="ignore"):
@@ -256,6 +257,12 @@ def _input_identity(run: data.Run) -> dict[str, tuple[int, int]]:
         stat = run.file(name).stat()
         out[name] = (stat.st_size, stat.st_mtime_ns)
     return out
+
+
+def map_settings(params: GazeParams) -> dict:
+    """The settings of ``params`` that shape the maps beyond the registration (window, sigma,
+    cutoff, lower bound, roof-homography mode): part of every map cache key."""
+    return {k: v for k, v in asdict(params).items() if k != "registration"}
 
 
 def registration_key(run: data.Run, params: GazeParams) -> str:
@@ -367,7 +374,8 @@ def fixation_maps(run: data.Run, frames: Iterable[int] | None = None,
     reg_key = registration_key(run, params)
     video = run.video(data.GARMIN_VIDEO)
     size = tuple(size) if size is not None else (video.height, video.width)
-    key = cache.make_key(registration=reg_key, size=size, code=(sys.modules[__name__],))
+    key = cache.make_key(registration=reg_key, size=size, maps=map_settings(params),
+                         code=(sys.modules[__name__],))
 
     def compute() -> np.ndarray:
         points, _, reg = run_window_points(run, params)
@@ -423,7 +431,8 @@ def mean_of_training_pipeline_maps(dataset: data.Dataset, size: tuple[int, int] 
     first = dataset.run(train[0]).video(data.GARMIN_VIDEO)
     size = tuple(size) if size is not None else (first.height, first.width)
     key = cache.make_key(runs=[registration_key(dataset.run(r), params) for r in train],
-                         size=size, step=step, code=(sys.modules[__name__], baselines))
+                         size=size, step=step, maps=map_settings(params),
+                         code=(sys.modules[__name__], baselines))
 
     def compute() -> np.ndarray:
         def stream():

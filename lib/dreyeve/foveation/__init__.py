@@ -5,7 +5,8 @@ maps.
 ``foveate`` (``codec``) blurs a frame away from a set of fixations; ``resolution_map`` and
 ``kept_resolution`` (``resmap``) give the map and the share of resolution a frame keeps;
 ``top_fixations`` (``fixations``) takes the fixations from an attention map; ``pyramid`` holds the
-pyramid, the expand variants and the blending tables; ``constants`` the toolbox's constants.
+pyramid, the expand variants and the blending tables; ``constants`` the toolbox's constants,
+``validate`` the argument checks and ``plots`` the figures.
 Defaults reproduce the compiled 1.0.5 build the experiment used (5 levels, its odd expand).
 """
 

@@ -21,7 +21,7 @@ from .constants import (
     TIES_COLUMN_MAJOR,
     TOP_FIXATIONS,
 )
-from .resmap import check_choice
+from .validate import check_choice
 
 
 def top_fixations(saliency_map: ArrayLike, k: int = TOP_FIXATIONS, *,

@@ -1,6 +1,6 @@
 """The toolbox's low-pass pyramid, its two odd-expand upsamplings and the blending tables, in
 vectorised integer NumPy/OpenCV. Level 0 is the (height, width, C) frame; every level above it
-is a list of C contiguous (h, w) uint8 planes, one per colour channel.
+is a (C, h, w) uint8 stack of planes, one per colour channel, all processed alike.
 
 **Reduce.** Level l+1 pixel (i, j) is ``(sum_ab k_a k_b P[2i+a, 2j+b] + 8) >> 4`` with
 k = (1, 2, 1), indices clamped at the right and bottom edges; a level of n pixels has
@@ -23,8 +23,7 @@ neighbours, i.e. replicates the interior outwards. Inside, with S the source and
   order over MATLAB's column-major buffer, but each value depends only on values written before
   it in either order, so the result is the same for both orientations and has this closed form.
 
-The four phases are interleaved with ``cv2.merge`` (columns) and a row stack, and the edges
-replicated with ``cv2.copyMakeBorder``.
+``cv2.merge`` writes the phases as alternate columns straight into the destination's rows.
 
 **Blending tables.** Level l's mask value for resolution p is 0 below the level's critical
 frequency band, 255 above it, and the truncated ``255 (0.5 - t1) / (t0 - t1)`` inside, evaluated
@@ -50,7 +49,7 @@ def pyramid_shapes(shape: tuple[int, int], levels: int) -> list[tuple[int, int]]
 
 
 def sigma(level: int) -> float:
-    """Gaussian scale of ``level``'s pass band (cycles per pixel units of the toolbox)."""
+    """Gaussian scale of ``level``'s pass band, in the toolbox's frequency units."""
     return SIGMA_0 / (1 << level)
 
 
@@ -94,49 +93,68 @@ def support_threshold(level: int) -> int:
     return int(nz[0]) if nz.size else FULL + 1
 
 
-def _column_pairs(x: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray], np.ndarray]:
-    """Even and odd columns of a (h, W) or (h, W, C) array as C planes each (h, W // 2), and the
-    column that follows the last odd one (column W - 1 itself when W is even: the clamp)."""
-    h, width = x.shape[:2]
-    c = x.shape[2] if x.ndim == 3 else 1
-    w = width // 2
-    pairs = x[:, :2 * w].reshape(h, w, 2 * c)
-    planes = [np.empty((h, w), x.dtype) for _ in range(2 * c)]
-    cv2.mixChannels([pairs], planes, [v for k in range(2 * c) for v in (k, k)])
-    last = x[:, min(2 * w, width - 1)].reshape(h, c)
-    return planes[:c], planes[c:], last
+def _horizontal(evens: np.ndarray, odds: np.ndarray, last: np.ndarray) -> np.ndarray:
+    """Finish a reduce: (C, h, w) even and odd column sums of the rows and the (C, h) column
+    after the last odd one to (C, h, w) uint8."""
+    s = np.left_shift(odds, 1)
+    s += evens
+    s[:, :, :-1] += evens[:, :, 1:]
+    s[:, :, -1] += last
+    s += 8
+    return _shift_u8(s, 4)
 
 
-def reduce(level: np.ndarray) -> list[np.ndarray]:
-    """One pyramid step: a (H, W) plane or (H, W, C) frame to C (H // 2, W // 2) uint8 planes."""
-    height = level.shape[0]
-    h = height // 2
-    rows = np.left_shift(level[1:2 * h:2], 1, dtype=np.uint16)
-    rows += level[0:2 * h:2]
-    rows[:h - 1] += level[2:2 * h - 1:2]
-    rows[h - 1] += level[min(2 * h, height - 1)]
-    evens, odds, last = _column_pairs(rows)
-    out = []
-    for k, (ev, od) in enumerate(zip(evens, odds, strict=True)):
-        s = np.left_shift(od, 1)
-        s += ev
-        s[:, :-1] += ev[:, 1:]
-        s[:, -1] += last[:, k]
-        s += 8
-        out.append(np.right_shift(s, 4).astype(np.uint8))
+def _rows(level: np.ndarray, axis: int) -> np.ndarray:
+    """Row sums ``P[2i] + 2 P[2i+1] + P[2i+2]`` (clamped) along ``axis`` (0 or 1), uint16."""
+    n = level.shape[axis]
+    h = n // 2
+
+    def rows(start, stop):
+        return level[start:stop:2] if axis == 0 else level[:, start:stop:2]
+
+    out = np.left_shift(rows(1, 2 * h), 1, dtype=np.uint16)
+    out += rows(0, 2 * h)
+    if axis == 0:
+        out[:h - 1] += rows(2, 2 * h - 1)
+        out[h - 1] += level[min(2 * h, n - 1)]
+    else:
+        out[:, :h - 1] += rows(2, 2 * h - 1)
+        out[:, h - 1] += level[:, min(2 * h, n - 1)]
     return out
 
 
-def build(image: np.ndarray, levels: int) -> list:
-    """The ``levels``-level pyramid of a (H, W, C) uint8 frame: the frame, then lists of C
-    planes."""
-    pyr: list = [image]
-    for _ in range(levels - 1):
-        prev = pyr[-1]
-        if isinstance(prev, np.ndarray):
-            pyr.append(reduce(prev))
-        else:
-            pyr.append([reduce(p)[0] for p in prev])
+def reduce_frame(frame: np.ndarray) -> np.ndarray:
+    """One pyramid step of an (H, W, C) uint8 frame: (C, H // 2, W // 2) uint8 planes."""
+    rows = _rows(frame, 0)  # (h, W, C)
+    h, width, c = rows.shape
+    w = width // 2
+    evens, odds = np.empty((c, h, w), np.uint16), np.empty((c, h, w), np.uint16)
+    cv2.mixChannels([rows[:, :2 * w].reshape(h, w, 2 * c)], [*evens, *odds],
+                    [v for k in range(2 * c) for v in (k, k)])
+    last = rows[:, min(2 * w, width - 1)].T
+    return _horizontal(evens, odds, last)
+
+
+def reduce_planes(planes: np.ndarray) -> np.ndarray:
+    """One pyramid step of (C, H, W) uint8 planes: (C, H // 2, W // 2) uint8."""
+    rows = _rows(planes, 1)  # (C, h, W)
+    c, h, width = rows.shape
+    w = width // 2
+    pairs = rows.reshape(c * h, width)[:, :2 * w].reshape(c * h, w, 2)
+    evens, odds = (np.empty((c * h, w), np.uint16) for _ in range(2))
+    cv2.mixChannels([pairs], [evens, odds], [0, 0, 1, 1])
+    last = rows[:, :, min(2 * w, width - 1)]
+    return _horizontal(evens.reshape(c, h, w), odds.reshape(c, h, w), last)
+
+
+def build(frame: np.ndarray, levels: int) -> list[np.ndarray]:
+    """The ``levels``-level pyramid of an (H, W, C) uint8 frame: the frame itself, then
+    (C, H >> l, W >> l) uint8 planes for l >= 1."""
+    pyr = [frame]
+    if levels > 1:
+        pyr.append(reduce_frame(frame))
+    while len(pyr) < levels:
+        pyr.append(reduce_planes(pyr[-1]))
     return pyr
 
 
@@ -146,7 +164,7 @@ def pyramid(image: np.ndarray, levels: int) -> list[np.ndarray]:
     image = check_image(image)
     check_levels(levels, image.shape[:2])
     pyr = build(image, int(levels))
-    return [pyr[0]] + [cv2.merge(p) for p in pyr[1:]]
+    return [pyr[0]] + [cv2.merge(list(p)) for p in pyr[1:]]
 
 
 def _sum(*arrays: np.ndarray) -> np.ndarray:
@@ -162,42 +180,58 @@ def _shift_u8(total: np.ndarray, bits: int) -> np.ndarray:
     return out
 
 
+def _interleave_into(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
+    """Write (C, n, m) uint8 ``a`` and ``b`` as alternate columns (a first) into the (C, n, 2m)
+    uint8 view ``rows``."""
+    for k in range(a.shape[0]):
+        view = rows[k].reshape(a.shape[1], a.shape[2], 2)
+        merged = cv2.merge([a[k], b[k]], dst=view)
+        if not np.shares_memory(merged, view):  # OpenCV allocated instead of writing in place
+            view[...] = merged
+
+
 def expand(src: np.ndarray, shape: tuple[int, int], variant: str) -> np.ndarray:
-    """Upsample an (h, w) uint8 plane to ``shape`` = (2h or 2h + 1, 2w or 2w + 1) by the
-    toolbox's odd expand of the 1.0.5 build or of the later source; needs h, w >= 2."""
-    h, w = src.shape
+    """Upsample (C, h, w) uint8 planes to (C, *shape) with ``shape`` = (2h or 2h + 1,
+    2w or 2w + 1) by the toolbox's odd expand of the 1.0.5 build or of the later source;
+    needs h, w >= 2."""
+    c, h, w = src.shape
     hd, wd = shape
-    s00 = src[:-1, :-1]
-    vpair = np.add(src[:-1], src[1:], dtype=np.uint16)  # S[p, q] + S[p+1, q]
-    hpair = np.add(s00, src[:-1, 1:], dtype=np.uint16)  # S[p, q] + S[p, q+1]
-    e = _sum(vpair[:, :-1], vpair[:, 1:])
-    e += 2
-    e >>= 2  # D[2p+2, 2q+2]
+    s00 = src[:, :-1, :-1]
+    vpair = np.add(src[:, :-1], src[:, 1:], dtype=np.uint16)  # S[p, q] + S[p+1, q]
+    t = _sum(vpair[:, :, :-1], vpair[:, :, 1:])
+    t += 2
+    e8 = _shift_u8(t, 2)  # D[2p+2, 2q+2]
     if variant == EXPAND_1_0_5:
-        hz = vpair[:, :-1] + e  # D[2p+2, 2q+1]: with D[2p+2, 2q] on its left
-        hz[:, 1:] += e[:, :-1]
-        hz[:, 0] += src[1:, 0]
-        hz += 2
-        hz >>= 2
-        vt = hpair + e  # D[2p+1, 2q+2]: with D[2p, 2q+2] above it
-        vt[1:] += e[:-1]
-        vt[0] += src[0, 1:]
-        vt += 2
-        vt >>= 2
-        od = hz + vt  # D[2p+1, 2q+1]: with D[2p+1, 2q] left and D[2p, 2q+1] above
-        od[:, 1:] += vt[:, :-1]
-        od[:, 0] += src[:-1, 0]
-        od[1:] += hz[:-1]
-        od[0] += src[0, :-1]
-        od += 2
-        od8, hz8, vt8 = _shift_u8(od, 2), _shift_u8(hz, 2), _shift_u8(vt, 2)
+        t = vpair[:, :, :-1] + e8  # D[2p+2, 2q+1]: with D[2p+2, 2q] on its left
+        t[:, :, 1:] += e8[:, :, :-1]
+        t[:, :, 0] += src[:, 1:, 0]
+        t += 2
+        hz8 = _shift_u8(t, 2)
+        t = _sum(s00, src[:, :-1, 1:], e8)  # D[2p+1, 2q+2]: with D[2p, 2q+2] above it
+        t[:, 1:] += e8[:, :-1]
+        t[:, 0] += src[:, 0, 1:]
+        t += 2
+        vt8 = _shift_u8(t, 2)
+        t = _sum(hz8, vt8)  # D[2p+1, 2q+1]: with D[2p+1, 2q] left and D[2p, 2q+1] above
+        t[:, :, 1:] += vt8[:, :, :-1]
+        t[:, :, 0] += src[:, :-1, 0]
+        t[:, 1:] += hz8[:, :-1]
+        t[:, 0] += src[:, 0, :-1]
+        t += 2
+        od8 = _shift_u8(t, 2)
     else:
-        od8 = np.ascontiguousarray(s00)
-        hz8 = _shift_u8(vpair[:, :-1] + 1, 1)
-        vt8 = _shift_u8(hpair + 1, 1)
-    e8 = e.astype(np.uint8)
-    odd_rows = cv2.merge([od8, vt8]).reshape(h - 1, 2 * w - 2)
-    even_rows = cv2.merge([hz8, e8]).reshape(h - 1, 2 * w - 2)
-    interior = np.stack([odd_rows, even_rows], axis=1).reshape(2 * h - 2, 2 * w - 2)
-    return cv2.copyMakeBorder(interior, 1, hd - 2 * h + 1, 1, wd - 2 * w + 1,
-                              cv2.BORDER_REPLICATE)
+        od8 = s00
+        t = vpair[:, :, :-1] + 1
+        hz8 = _shift_u8(t, 1)
+        t = _sum(s00, src[:, :-1, 1:])
+        t += 1
+        vt8 = _shift_u8(t, 1)
+    dst = np.empty((c, hd, wd), np.uint8)
+    r, q = 2 * h - 1, 2 * w - 1  # the interior is rows 1 .. r - 1, columns 1 .. q - 1
+    _interleave_into(dst[:, 1:r:2, 1:q], od8, vt8)
+    _interleave_into(dst[:, 2:r:2, 1:q], hz8, e8)
+    dst[:, 1:r, 0] = dst[:, 1:r, 1]
+    dst[:, 1:r, q:] = dst[:, 1:r, q - 1:q]
+    dst[:, 0] = dst[:, 1]
+    dst[:, r:] = dst[:, r - 1:r]
+    return dst

@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from functools import lru_cache
 
+import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -97,7 +98,9 @@ def paste_max(out: np.ndarray, base: np.ndarray, fixations: np.ndarray) -> np.nd
         if r0 >= r1 or c0 >= c1:
             continue
         view = out[r0:r1, c0:c1]
-        np.maximum(view, base[r0 - y + ba:r1 - y + ba, c0 - x + bb:c1 - x + bb], out=view)
+        top = cv2.max(view, base[r0 - y + ba:r1 - y + ba, c0 - x + bb:c1 - x + bb], dst=view)
+        if not np.shares_memory(top, view):  # OpenCV allocated instead of writing in place
+            view[...] = top
     return out
 
 
@@ -108,7 +111,7 @@ def resolution_map(shape: tuple[int, int], fixations: ArrayLike, *,
 
     Args:
         shape: (height, width) of the frame in pixels.
-        fixations: (N, 2) 0-based (x, y) fovea centres in pixels (see :func:`check_fixations`);
+        fixations: (N, 2) 0-based (x, y) fovea centres in pixels (see :func:`~dreyeve.foveation.validate.check_fixations`);
             N = 0 gives an all-zero map.
         halfres: eccentricity (degrees) where resolution halves; 2.3 in the experiment.
         maparc: degrees spanned by the frame's columns; 230.8 in the experiment.

@@ -44,14 +44,13 @@ def check_fixations(fixations: ArrayLike, shape: tuple[int, int],
         if not np.isfinite(f).all():
             raise ValueError(f"{name} must be finite")
         f = np.where(f >= 0, np.floor(f + 0.5), np.ceil(f - 0.5))
-    f = f.astype(np.int64)
     h, w = shape
     bad = (f[:, 0] < 0) | (f[:, 0] > w) | (f[:, 1] < 0) | (f[:, 1] > h)
     if bad.any():
         raise ValueError(
             f"{name}: {int(bad.sum())} (x, y) centre(s) outside 0 <= x <= {w}, 0 <= y <= {h} "
             f"for a frame of (height, width) = {shape}, first {f[bad][0].tolist()}")
-    return f
+    return f.astype(np.int64)
 
 
 def check_image(image: ArrayLike, name: str = "image") -> np.ndarray:

@@ -26,8 +26,8 @@ the oldest frame to the named one):
   working grid (so a colour's hue is the direction in the camera's geometry, as in the original,
   which coded the flow before resizing the images), and every stream of a frame is normalised by
   the largest vector of that frame at ``full_size``. Colour = ``flow_to_colour(vectors,
-  max_radius)`` of the cached float16 vectors, computed once for the caches and again, from the
-  mirrored vectors, for mirrored samples.
+  max_radius)`` of the cached float16 vectors, computed once for the caches, beside the coding
+  of the x-negated vectors that mirrored samples use.
 * ``seg``: the 19 Cityscapes class probabilities of the segmentation source
   (:func:`dreyeve.preprocess.segmentation.segmentation_source`), no mean subtraction.
 
@@ -41,7 +41,8 @@ Augmentation, in training only: the crop offsets and, with probability ``mirror_
 ``numpy.random.default_rng((seed, epoch, index))``. The crop is taken first (offsets refer to
 the un-mirrored frame), then mirrored; RGB is mirrored after its mean is subtracted; the flow
 is mirrored as vectors (columns reversed, x negated: :func:`~dreyeve.preprocess.flow.mirror_flow`)
-and then colour-coded. Validation and test samples are neither mirrored nor randomly cropped:
+and then colour-coded (served from the cached coding of the x-negated vectors, columns
+reversed: the same values). Validation and test samples are neither mirrored nor randomly cropped:
 their cropped stream is the centre crop.
 
 Splits (:func:`split_samples`): ``train``: the training runs' frames whose whole window lies
@@ -62,6 +63,8 @@ array               dtype     content
 ==================  ========  ====================================================================
 ``rgb<S>``          uint8     RGB frames
 ``flow_colour<S>``  uint8     colour-coded flow
+``flow_colour_``    uint8     colour coding of the x-negated vectors (a mirrored sample flips its
+``mirrored<S>``               columns: :func:`~dreyeve.preprocess.flow.mirror_flow` then coding)
 ``flow_vectors<S>`` float16   flow vectors (u, v), pixels of the roof video's own resolution
 ``flow_radius``     float32   (N,) each frame's largest flow vector at ``full_size`` (the colour
                               normalisation)
@@ -278,12 +281,7 @@ def split_samples(dataset: data.Dataset | str | os.PathLike[str], split: str,
 def resize_image(image: np.ndarray, side: int) -> np.ndarray:
     """(H, W[, C]) image, any number of channels, resized to (side, side) by
     :func:`dreyeve.data.resize` (area averaging when shrinking, bilinear otherwise)."""
-    if image.ndim == 2 or image.shape[2] <= 4:
-        return data.resize(image, (side, side))
-    groups = [data.resize(np.ascontiguousarray(image[..., k:k + 4]), (side, side))
-              for k in range(0, image.shape[2], 4)]
-    groups = [g[..., None] if g.ndim == 2 else g for g in groups]
-    return np.concatenate(groups, axis=2)
+    return data.resize(image, (side, side))
 
 
 def quantise_probabilities(probabilities: np.ndarray) -> np.ndarray:
@@ -355,6 +353,7 @@ def _array_layout(modality: str, spec: ClipSpec, n_frames: int) -> dict[str, tup
             layout[f"rgb{side}"] = ((*square, 3), "uint8", side)
         elif modality == "flow":
             layout[f"flow_colour{side}"] = ((*square, 3), "uint8", side)
+            layout[f"flow_colour_mirrored{side}"] = ((*square, 3), "uint8", side)
             layout[f"flow_vectors{side}"] = ((*square, 2), "float16", side)
         elif modality == "seg":
             layout[f"seg{side}"] = ((*square, n_classes), "uint8", side)
@@ -383,6 +382,11 @@ class RunCache:
     def open(self, modality: str) -> dict[str, np.ndarray]:
         """name -> read-only memory map of a modality's arrays."""
         return {name: entry.open() for name, entry in self.entries[modality].items()}
+
+    def size_on_disk(self) -> int:
+        """Bytes of the run's cache files present (every modality and resolution)."""
+        return sum(entry.path.stat().st_size for group in self.entries.values()
+                   for entry in group.values() if entry.path.is_file())
 
 
 def _cached_modalities(spec: ClipSpec) -> tuple[str, ...]:
@@ -525,6 +529,9 @@ def _flow_streams(vectors_full: np.ndarray, spec: ClipSpec) -> dict[str, np.ndar
     for side, v in vectors.items():
         out[f"flow_vectors{side}"] = v
         out[f"flow_colour{side}"] = flow_to_colour(v.astype(np.float32), max_radius=radius)
+        # the coding of the x-negated vectors, so that a mirrored sample only flips columns
+        negated = v.astype(np.float32) * np.array([-1.0, 1.0], np.float32)
+        out[f"flow_colour_mirrored{side}"] = flow_to_colour(negated, max_radius=radius)
     return out
 
 
@@ -584,7 +591,7 @@ def build_run_cache(dataset: data.Dataset, number: int, spec: ClipSpec, *,
                     entry.open()
                     continue
                 except ValueError as exc:
-                    warnings.warn(f"{exc}; building it again", UserWarning, stacklevel=2)
+                    warnings.warn(f"{exc}; building it again", UserWarning, stacklevel=3)
             missing[name] = entry
         if not missing:
             report[modality] = "reused"
@@ -612,7 +619,16 @@ def default_segmentation(dataset: data.Dataset, spec: ClipSpec) -> ProbabilitySo
     """The spec's segmentation source on ``dataset`` (None when the spec has no seg branch)."""
     if "seg" not in spec.modalities:
         return None
-    return segmentation_source(spec.segmentation_source, dataset.root)
+    options = {"seed": spec.seed} if spec.segmentation_source == "degraded" else {}
+    return segmentation_source(spec.segmentation_source, dataset.root, **options)
+
+
+def cache_bytes_per_frame(spec: ClipSpec) -> dict[str, int]:
+    """Bytes on disk one garmin frame takes in the caches, per cached modality (the spec's
+    modalities and ``target``), from the arrays' shapes and dtypes (headers aside)."""
+    return {modality: sum(int(np.prod(shape[1:], dtype=np.int64)) * np.dtype(dtype).itemsize
+                          for shape, dtype, _ in _array_layout(modality, spec, 1).values())
+            for modality in _cached_modalities(spec)}
 
 
 def _checked_segmentation(dataset: data.Dataset, spec: ClipSpec,
@@ -645,16 +661,31 @@ def build_caches(dataset: data.Dataset | str | os.PathLike[str], spec: ClipSpec 
     spec = spec or ClipSpec()
     dataset = _as_dataset(dataset)
     segmentation = _checked_segmentation(dataset, spec, segmentation)
-    numbers = list(dataset.runs if runs is None else runs)
-    jobs = [(str(dataset.root), n, spec, segmentation, chunk_frames) for n in numbers]
+    report: dict[int, dict[str, str]] = {}
+    pending = []
+    for number in dataset.runs if runs is None else runs:
+        entries = run_cache(dataset, number, spec, segmentation=segmentation).entries
+        if all(_readable(entry) for group in entries.values() for entry in group.values()):
+            report[number] = dict.fromkeys(entries, "reused")
+        else:
+            pending.append(number)
+    jobs = [(str(dataset.root), n, spec, segmentation, chunk_frames) for n in pending]
     if (workers or os.cpu_count() or 1) == 1 or len(jobs) <= 1:
-        report = {}
-        for job in progress_bar(jobs, desc="clip caches", enabled=progress):
-            number, built = _build_job(*job)
-            report[number] = built
-        return report
-    return dict(map_jobs(_build_job, jobs, workers=workers, desc="clip caches",
-                         progress=progress))
+        results = (_build_job(*job) for job in progress_bar(jobs, desc="clip caches",
+                                                              enabled=progress))
+    else:
+        results = map_jobs(_build_job, jobs, workers=workers, desc="clip caches",
+                           progress=progress)
+    report.update(results)
+    return dict(sorted(report.items()))
+
+
+def _readable(entry: ArrayEntry) -> bool:
+    try:
+        entry.open()
+    except ValueError:
+        return False
+    return True
 
 
 # --------------------------------------------------------------------------------------------
@@ -803,18 +834,23 @@ class ClipDataset(TorchDataset):
         augment: random crops and mirroring; default: for the training split only.
         with_flow_vectors: also return the flow vectors ``flow_vectors_<stream>`` (2, T, H, W)
             float32, pixels of the roof video, mirrored with the sample.
+        runs: keep only the split's samples of these runs (default: all of the split).
         build, workers, progress: build missing caches, in ``workers`` processes.
     """
 
     def __init__(self, dataset: data.Dataset | str | os.PathLike[str], split: str,
                  spec: ClipSpec | None = None, *, segmentation: ProbabilitySource | None = None,
                  augment: bool | None = None, with_flow_vectors: bool = False,
-                 build: bool = True, workers: int | None = 1, progress: bool = False):
+                 runs: Iterable[int] | None = None, build: bool = True,
+                 workers: int | None = 1, progress: bool = False):
         self.spec = spec = spec or ClipSpec()
         dataset = _as_dataset(dataset)
         self.root = dataset.root
         self.split = split
         self.samples = split_samples(dataset, split, spec)
+        if runs is not None:
+            chosen = {int(r) for r in runs}
+            self.samples = [s for s in self.samples if s[0] in chosen]
         self.augment = (split == "train") if augment is None else bool(augment)
         self.with_flow_vectors = bool(with_flow_vectors) and "flow" in spec.modalities
         self.epoch = 0
@@ -903,17 +939,14 @@ class ClipDataset(TorchDataset):
                 elif modality == "seg":
                     values = arrays[f"seg{side}"][frames, r, c].astype(np.float32) / 255.0
                 else:
-                    vectors = arrays[f"flow_vectors{side}"][frames, r, c]
-                    if mirror:
-                        vectors = mirror_flow(vectors)
-                        colour = flow_to_colour(vectors.astype(np.float32),
-                                                max_radius=arrays["flow_radius"][frames])
-                    else:
-                        colour = arrays[f"flow_colour{side}"][frames, r, c]
+                    coded = "flow_colour_mirrored" if mirror else "flow_colour"
+                    colour = arrays[f"{coded}{side}"][frames, r, c]
                     values = colour.astype(np.float32) - self.statistics.flow_channel_means[side]
                     if self.with_flow_vectors:
-                        out[f"flow_vectors_{stream}"] = _channels_first(vectors)
-                if mirror and modality != "flow":
+                        vectors = arrays[f"flow_vectors{side}"][frames, r, c]
+                        out[f"flow_vectors_{stream}"] = _channels_first(
+                            mirror_flow(vectors) if mirror else vectors)
+                if mirror:
                     values = values[:, :, ::-1]
                 out[name] = _channels_first(values)
         targets = self.arrays(run, "target")

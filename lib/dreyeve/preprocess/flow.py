@@ -161,16 +161,18 @@ def colour_wheel() -> np.ndarray:
 
 
 _WHEEL = colour_wheel()
+_WHEEL32 = _WHEEL.astype(np.float32)
 
 
 def _hue(angle01: np.ndarray) -> np.ndarray:
     """Wheel colour (..., 3) at positions in [0, 1) around the wheel, linearly interpolated."""
     n = len(_WHEEL)
-    position = angle01 * n
-    k0 = np.floor(position).astype(np.int64) % n
-    k1 = (k0 + 1) % n
-    frac = (position - np.floor(position))[..., None]
-    return (1 - frac) * _WHEEL[k0] + frac * _WHEEL[k1]
+    position = np.asarray(angle01) * n
+    below = np.floor(position)
+    k0 = below.astype(np.int64) % n
+    frac = (position - below)[..., None].astype(_WHEEL32.dtype)
+    c0 = _WHEEL32[k0]
+    return c0 + frac * (_WHEEL32[(k0 + 1) % n] - c0)
 
 
 def flow_to_colour(flow: np.ndarray, max_radius: float | np.ndarray | None = None) -> np.ndarray:
@@ -178,21 +180,23 @@ def flow_to_colour(flow: np.ndarray, max_radius: float | np.ndarray | None = Non
 
     The magnitude is divided by ``max_radius`` (default: each frame's own largest magnitude, as
     the original inputs); zero flow is white, the largest vector of a frame fully saturated.
-    Direction (u, v) maps to the wheel position ``atan2(-v, -u) / (2 pi) + 1/2``.
+    Direction (u, v) maps to the wheel position ``atan2(-v, -u) / (2 pi) + 1/2``. Computed in
+    float32.
     """
-    f = np.asarray(flow, np.float64)
+    f = np.asarray(flow, np.float32)
     u, v = f[..., 0], f[..., 1]
     radius = np.hypot(u, v)
     if max_radius is None:
         max_radius = radius.max(axis=(-2, -1), keepdims=True)
     else:
-        max_radius = np.asarray(max_radius, np.float64)
+        max_radius = np.asarray(max_radius, np.float32)
         max_radius = max_radius.reshape(max_radius.shape + (1, 1)) if max_radius.ndim else \
             max_radius
     with np.errstate(invalid="ignore", divide="ignore"):
-        r = np.where(max_radius > 0, radius / np.maximum(max_radius, 1e-12), 0.0)
-    position = (np.arctan2(-v, -u) / np.pi + 1) / 2
-    colour = _hue(position % 1.0)
+        r = np.where(max_radius > 0, radius / np.maximum(max_radius, np.float32(1e-12)),
+                     np.float32(0))
+    position = (np.arctan2(-v, -u) * np.float32(1 / np.pi) + 1) * np.float32(0.5)
+    colour = _hue(position % np.float32(1.0))
     r = np.minimum(r, 1.0)[..., None]
     colour = 1 - r * (1 - colour)
     return np.clip(np.rint(colour * 255), 0, 255).astype(np.uint8)

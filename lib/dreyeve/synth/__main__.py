@@ -6,9 +6,24 @@ import argparse
 import shutil
 import sys
 import time
+from pathlib import Path
 
-from ..data import parse_runs
+from ..data import TRUTH_DIR, parse_runs
 from . import generate
+
+
+def drop_other_runs(root: Path, runs: list[int]) -> list[int]:
+    """Remove the run folders (and their truth) of ``root`` that are not in ``runs``."""
+    dropped = []
+    for folder in sorted(root.glob("[0-9][0-9]")) if root.is_dir() else []:
+        if folder.is_dir() and int(folder.name) not in runs:
+            shutil.rmtree(folder)
+            shutil.rmtree(root / TRUTH_DIR / folder.name, ignore_errors=True)
+            dropped.append(int(folder.name))
+    if dropped:  # the root files are rewritten from the runs left
+        (root / "subsequences.txt").unlink(missing_ok=True)
+        print(f"{root}: removed runs {dropped} (not in this profile)", flush=True)
+    return dropped
 
 
 def main(argv=None) -> int:
@@ -21,12 +36,15 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=0, help="processes; 0: one per CPU core")
     p.add_argument("--replace-stale", action="store_true",
-                   help="delete and regenerate a root made with other settings or generator")
+                   help="delete and regenerate a root made with other settings or generator, "
+                        "and remove the runs not asked for")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     settings = dict(runs=parse_runs(a.runs), frames_per_run=a.frames, scale=a.scale, seed=a.seed,
                     workers=a.workers or None, progress=not a.no_progress)
     t0 = time.time()
+    if a.replace_stale:  # a derived world holds exactly the runs asked for
+        drop_other_runs(Path(a.root), settings["runs"])
     try:
         root = generate(a.root, **settings)
     except ValueError as exc:

@@ -235,7 +235,8 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
         if f + 1 < n and (f + 1) % TRUE_FLOW_EVERY == TRUE_FLOW_OFFSET:
             field, valid = true_forward_flow(roof_cams[f], roof_cams[f + 1], depth)
             flow_frames.append(f + 1)
-            flows.append(field.astype(np.float16))
+            with np.errstate(over="ignore"):  # beyond float16: inf, read as not valid
+                flows.append(field.astype(np.float16))
             flow_valid.append(valid)
         rgb = _post_roof(img, night, rain, rng_post)
         video.write_rgb(rgb)
