@@ -99,6 +99,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import torch
 from torch.utils.data import Dataset as TorchDataset
 
@@ -958,3 +959,72 @@ class ClipDataset(TorchDataset):
         out.update(run=int(run), frame=int(frame), crop=torch.tensor([y, x]),
                    mirrored=bool(mirror))
         return out
+
+
+def target_centres(train: ClipDataset, samples: int) -> tuple[dict[str, np.ndarray], pd.DataFrame]:
+    """Where the target peaks in the resized and in the cropped stream, for ``samples`` samples
+    drawn evenly from ``train`` (a training-split :class:`ClipDataset`, random crops on).
+
+    Returns:
+        stream -> (P, 2) peak positions (x, y) px in the stream (samples whose cropped target
+        holds no fixation left out), and a table per stream: ``samples``,
+        ``median_distance_from_centre_px``, ``share_within_quarter_side``.
+    """
+    side = train.spec.stream_size
+    picked = np.unique(np.linspace(0, len(train) - 1, min(samples, len(train))).astype(int))
+    centres: dict[str, list] = {"resized": [], "cropped": []}
+    for index in picked:
+        sample = train[int(index)]
+        for stream, points in centres.items():
+            target = sample[f"target_{stream}"][0].numpy()
+            if target.max() > 0:
+                y, x = np.unravel_index(int(np.argmax(target)), target.shape)
+                points.append((x, y))
+    arrays = {k: np.array(v, float).reshape(-1, 2) for k, v in centres.items()}
+    middle = (side - 1) / 2
+    rows = {}
+    for stream, points in arrays.items():
+        distance = np.hypot(*(points - middle).T)
+        rows[stream] = {"samples": len(points),
+                        "median_distance_from_centre_px": float(np.median(distance)),
+                        "share_within_quarter_side": float(np.mean(distance <= side / 4))}
+    return arrays, pd.DataFrame(rows).T
+
+
+def cache_size_table(profiles: Mapping[str, Mapping[str, Any]], release_frames: int) -> pd.DataFrame:
+    """Cache sizes for each profile's clip settings (:meth:`ClipSpec.from_params`): KiB per
+    frame per modality, the frames of the profile's dataset (a synthetic one's runs x frames,
+    else the release's) and GiB for that dataset and for the whole release."""
+    rows = []
+    for name, settings in profiles.items():
+        spec = ClipSpec.from_params(settings)
+        per_frame = cache_bytes_per_frame(spec)
+        frames = (len(data.parse_runs(settings["synthetic_runs"]))
+                  * int(settings["synthetic_frames_per_run"])
+                  if settings.get("dataset_source") == "synthetic" else release_frames)
+        total = sum(per_frame.values())
+        rows.append({"profile": name, "sides_px": "/".join(map(str, spec.sides)),
+                     **{f"{m}_kib_per_frame": b / 1024 for m, b in per_frame.items()},
+                     "frames": frames, "dataset_gib": total * frames / 2**30,
+                     "release_gib": total * release_frames / 2**30})
+    return pd.DataFrame(rows).set_index("profile")
+
+
+def modality_examples(dataset: data.Dataset, runs: Iterable[int], *, flow_params: FlowParams,
+                      segmentation: ProbabilitySource) -> list[dict[str, Any]]:
+    """Thesis Fig. 3.15's rows: for the middle frame of each run, at the roof video's size, the
+    RGB frame, the colour-coded flow into it, the segmentation's labels and the fixation map
+    (dicts as :func:`dreyeve.preprocess.plots.modalities` takes them)."""
+    rows = []
+    for number in runs:
+        run = dataset.run(number)
+        frame = max(1, run.n_frames // 2)
+        video = run.video(GARMIN_VIDEO)
+        size = (video.height, video.width)
+        vectors = run_flow(run, size, frames=[frame], params=flow_params)[0]
+        d = run.design
+        rows.append({"title": f"run {number:02d}, frame {frame} ({d.landscape}, {d.time_of_day})",
+                     "rgb": run.garmin_frame(frame), "flow_colour": flow_to_colour(vectors),
+                     "labels": segmentation.labels(number, [frame], size)[0],
+                     "target": run.saliency_frame(frame)})
+    return rows

@@ -903,3 +903,25 @@ def segmentation_source(kind: str, dataset_root: str | os.PathLike[str] | None =
     if settings is not None and options:
         raise TypeError("give either settings= or Degradation fields, not both")
     return DegradedSource(root, settings if settings is not None else Degradation(**options))
+
+
+def quality_against_truth(dataset: data.Dataset, source: ProbabilitySource, *,
+                          step: int = 25) -> tuple[float, pd.Series, pd.DataFrame, int]:
+    """A source's labels against the synthetic world's truth on every ``step``-th frame of every
+    run, at the roof video's resolution.
+
+    Returns:
+        mIoU, per-class IoU (:func:`miou`), the confusion matrix (:func:`confusion_matrix`) and
+        the number of frames compared.
+    """
+    truth_source = segmentation_source("oracle", dataset.root)
+    predicted, true = [], []
+    for number in dataset.runs:
+        run = dataset.run(number)
+        video = run.video(data.GARMIN_VIDEO)
+        frames = list(range(0, run.n_frames, step))
+        predicted.append(source.labels(number, frames, (video.height, video.width)))
+        true.append(truth_source.labels(number, frames, (video.height, video.width)))
+    predicted, true = np.concatenate(predicted), np.concatenate(true)
+    mean_iou, per_class = miou(predicted, true)
+    return mean_iou, per_class, confusion_matrix(predicted, true), len(true)
