@@ -2,8 +2,8 @@
 
     .venv/bin/python benchmarks/bench_models.py [--threads 2] [--quick]
 
-For each preset (``paper``: the thesis's C3D; ``fast``: (2+1)D depthwise-separable, every second
-frame) at two sizes, the thesis's (width 1, 112 px streams, 448 px output) and the ``default``
+For each preset (``paper``: the thesis's C3D; ``fast``: the same encoder on every second frame;
+``separable``: (2+1)D depthwise-separable convolutions, every second frame) at two sizes, the thesis's (width 1, 112 px streams, 448 px output) and the ``default``
 profile's (width 0.125, 32 px streams, 64 px output), and for each model (one RGB branch, the
 multi-branch model, COARSE+FINE), it measures in a fresh subprocess:
 
@@ -16,7 +16,7 @@ multi-branch model, COARSE+FINE), it measures in a fresh subprocess:
 * the subprocess's peak resident memory (MiB), which the training step dominates.
 
 Inputs are random tensors of the clip loader's shapes (the loader has its own benchmark,
-``bench_clips.py``). The ratios printed last compare ``fast`` with ``paper`` measured in the same
+``bench_clips.py``). The ratios printed last compare each other preset with ``paper`` measured in the same
 run; the GPU is used when one exists. ``--quick`` skips the thesis-size training steps (about a
 minute each on 2 cores).
 """
@@ -38,7 +38,7 @@ SIZES = {
     "default": (0.125, 32, 64, 8, (1, 16)),
 }
 MODELS = ("branch", "multibranch", "coarse_fine")
-PRESETS = ("paper", "fast")
+PRESETS = ("paper", "fast", "separable")
 
 
 def measure(preset: str, model_kind: str, size: str, threads: int, train: bool) -> dict:
@@ -140,24 +140,26 @@ def main(argv=None) -> int:
                 result = subprocess.run(command, capture_output=True, text=True, check=True)
                 row = json.loads(result.stdout.strip().splitlines()[-1])
                 rows.append(row)
-                print(f"{size:>8} {model_kind:>12} {preset:>6}: {row['params']:>11,} params, "
+                print(f"{size:>8} {model_kind:>12} {preset:>9}: {row['params']:>11,} params, "
                       f"train {row.get('train_steps_per_s', float('nan')):7.2f} steps/s "
                       f"(batch {row.get('train_batch', '-')}), infer "
                       + ", ".join(f"{row[k]:7.1f} clips/s ({k.rsplit('batch', 1)[1]})"
                                   for k in row if k.startswith("infer_"))
                       + f", peak {row['peak_rss_mib']:.0f} MiB", flush=True)
-    print("\nfast / paper, same size and model (measured above):")
     by_key = {(r["size"], r["model"], r["preset"]): r for r in rows}
-    for size in SIZES:
-        for model_kind in MODELS:
-            paper, fast = by_key[(size, model_kind, "paper")], by_key[(size, model_kind, "fast")]
-            infer = [k for k in paper if k.startswith("infer_")]
-            ratios = ", ".join(f"infer x{fast[k] / paper[k]:.2f} ({k.rsplit('batch', 1)[1]})"
-                               for k in infer)
-            train = (f"train x{fast['train_steps_per_s'] / paper['train_steps_per_s']:.2f}, "
-                     if "train_steps_per_s" in paper else "")
-            print(f"{size:>8} {model_kind:>12}: params x{fast['params'] / paper['params']:.2f}, "
-                  f"{train}{ratios}, memory x{fast['peak_rss_mib'] / paper['peak_rss_mib']:.2f}")
+    for variant in PRESETS[1:]:
+        print(f"\n{variant} / paper, same size and model (measured above):")
+        for size in SIZES:
+            for model_kind in MODELS:
+                paper, other = by_key[(size, model_kind, "paper")], by_key[(size, model_kind, variant)]
+                infer = [k for k in paper if k.startswith("infer_")]
+                ratios = ", ".join(f"infer x{other[k] / paper[k]:.2f} ({k.rsplit('batch', 1)[1]})"
+                                   for k in infer)
+                train = (f"train x{other['train_steps_per_s'] / paper['train_steps_per_s']:.2f}, "
+                         if "train_steps_per_s" in paper else "")
+                print(f"{size:>8} {model_kind:>12}: params x{other['params'] / paper['params']:.2f}, "
+                      f"{train}{ratios}, "
+                      f"memory x{other['peak_rss_mib'] / paper['peak_rss_mib']:.2f}")
     return 0
 
 

@@ -60,7 +60,7 @@ crop_runs: 6                       # training runs whose samples show the crop p
 crop_samples: 300                  # training samples drawn for the target-centre histograms
 
 # 06_coarse_fine and 07_multibranch: the models (sizes chosen so that both train within 15 minutes on 2 cores)
-model_preset: paper                # architecture: paper (the thesis's C3D) or fast (separable, every 2nd frame)
+model_preset: paper                # architecture: paper (the thesis's C3D) fast (C3D on every 2nd frame) or separable
 model_width: 0.125                 # channel multiplier of every layer (paper 1.0: C3D 64..512)
 model_input_scale: 0.0078125         # RGB and flow inputs times this before the first layer (1.0: the original scale, as C3D's weights expect; 1/128 trains faster from scratch)
 train_batch_size: 8                # clips per step of COARSE, COARSE+FINE and each branch (thesis 32)

@@ -96,6 +96,14 @@ def test_ablation_rows_are_the_model_with_branches_disabled(world):
                                      spec=spec, version="untrained-test")
         np.testing.assert_allclose(tables["I+F+S"]["cc"], protocol.evaluate(
             ds, full, baseline_map=mean_map, use_cache=False, progress=False)["cc"])
+        # the rows share one forward pass per branch: each equals the model run on its subset
+        for combo in models.branch_combinations(models.BRANCHES)[:-1]:
+            subset = models.ModelPredictor(name="subset", model=model, dataset_root=ds.root,
+                                           spec=spec, version="untrained-test", branches=combo)
+            row = tables[models.combination_name(combo)]
+            np.testing.assert_allclose(row[["cc", "kld", "ig"]], protocol.evaluate(
+                ds, subset, baseline_map=mean_map, use_cache=False,
+                progress=False)[["cc", "kld", "ig"]], rtol=1e-5, atol=1e-6)
         image = models.ModelPredictor(name="I", model=model, dataset_root=ds.root, spec=spec,
                                       version="untrained-test", branches=("rgb",))
         frame = int(tables["I"]["frame"].iloc[0])

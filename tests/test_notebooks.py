@@ -303,7 +303,8 @@ def test_model_tables_hold_trained_models(ci_reports):
     assert {"branch_rgb", "branch_flow", "branch_seg", "multibranch"} <= set(curves["model"])
     assert curves["val_loss"].notna().any()  # validation at epoch ends
     efficiency = pd.read_csv(out / "tables" / "tab_model_efficiency.csv", index_col=0)
-    assert efficiency.loc["multi_branch_fast", "params"] < efficiency.loc["multi_branch", "params"]
+    assert efficiency.loc["multi_branch_fast", "preset"] == "fast"  # same layers, half the frames
+    assert efficiency.loc["multi_branch_fast", "params"] <= efficiency.loc["multi_branch", "params"]
     executed = (out / "07_multibranch.ipynb").read_text()
     assert "40578441" in executed.replace(",", "")  # the paper preset's parameter count
 

@@ -17,7 +17,7 @@ from .. import data
 from ..data import subsequence_mask
 from ..data.truth import load_run_truth
 from ..evaluation import metrics
-from ..study.progress import progress_bar
+from ..study.parallel import map_jobs
 from . import drifts, homography, pipeline
 
 
@@ -181,6 +181,22 @@ def drift_detection_table(results: list[dict[str, object]]) -> pd.DataFrame:
     return pd.DataFrame([pooled], index=pd.Index(["all runs"], name="scope"))
 
 
+def _validate_run(root: str, number: int, params: pipeline.GazeParams, map_step: int,
+                  with_transfer: bool) -> tuple[int, tuple]:
+    """The per-run parts of :func:`validate` (one task of the parallel backend)."""
+    dataset = data.open_dataset(root)
+    try:
+        reg = pipeline.registration_for(dataset.run(number), params)
+        transfer = (roof_transfer_errors(dataset, number, params=params)
+                    if with_transfer and reg.n_frames > params.window + 5 else None)
+        return number, (projection_errors(dataset, number, params),
+                        pd.DataFrame({"run": number, "failed": ~reg.etg_ok}), transfer,
+                        maps_vs_oracle(dataset, number, step=map_step, params=params),
+                        drift_agreement(dataset, number, params=params))
+    finally:
+        dataset.close()
+
+
 def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
              params: pipeline.GazeParams = pipeline.GazeParams(), map_step: int = 5,
              transfer_runs: int = 4, progress: bool = True) -> dict[str, pd.DataFrame]:
@@ -200,15 +216,18 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
     if by_landscape:  # the comparison's all-pairs registrations, in parallel, cached
         pipeline.register_dataset(dataset, by_landscape, replace(params, roof_homographies="direct"),
                               progress=progress)
+    jobs = [(str(dataset.root), number, params, map_step, number in by_landscape)
+            for number in runs]
+    checked = dict(map_jobs(_validate_run, jobs, desc="validating", progress=progress))
     errors, failed, transfer, maps, drift_results = [], [], [], [], []
-    for number in progress_bar(runs, desc="validating", enabled=progress):
-        reg = pipeline.registration_for(dataset.run(number), params)
-        errors.append(projection_errors(dataset, number, params))
-        failed.append(pd.DataFrame({"run": number, "failed": ~reg.etg_ok}))
-        if number in by_landscape and reg.n_frames > params.window + 5:
-            transfer.append(roof_transfer_errors(dataset, number, params=params))
-        maps.append(maps_vs_oracle(dataset, number, step=map_step, params=params))
-        drift_results.append(drift_agreement(dataset, number, params=params))
+    for number in runs:  # run order, whatever order the tasks finished in
+        run_errors, run_failed, run_transfer, run_maps, run_drift = checked[number]
+        errors.append(run_errors)
+        failed.append(run_failed)
+        if run_transfer is not None:
+            transfer.append(run_transfer)
+        maps.append(run_maps)
+        drift_results.append(run_drift)
     errors_t = pd.concat(errors, ignore_index=True)
     maps_t = pd.concat(maps, ignore_index=True).join(design["split"], on="run")
     by_split = maps_t.groupby("split")[["cc", "kld"]].mean().rename(

@@ -21,14 +21,17 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+import torch
 
 from .. import data, thesis
 from ..evaluation import protocol as protocol_module
-from ..preprocess.clips import ClipSpec
+from ..preprocess.clips import ClipDataset, ClipSpec
 from .experiment import predictor_for
+from .layers import normalise_maps
 from .multibranch import BRANCHES, branch_combinations, combination_name
+from .predictor import ModelPredictor
 from .store import TrainedModel, train_model
-from .training import TrainConfig
+from .training import TrainConfig, collate
 
 #: Table 3.9's rows, in its order.
 ABLATION_ROWS = tuple(combination_name(c) for c in branch_combinations(BRANCHES))
@@ -56,19 +59,78 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
     :func:`dreyeve.evaluation.protocol.evaluate` (cached).
     """
     out = {}
+    full = predictor_for(multibranch, dataset, name=full_name, batch_size=batch_size)
+    outputs = BranchOutputs(full)
     for combo in branch_combinations(tuple(multibranch.model.branches)):
         row = combination_name(combo)
         if rows is not None and row not in rows:
             continue
-        if len(combo) == len(multibranch.model.branches):
-            predictor = predictor_for(multibranch, dataset, name=full_name,
-                                      batch_size=batch_size)
-        else:
-            predictor = predictor_for(multibranch, dataset, name=f"{prefix}{row}",
-                                      branches=combo, batch_size=batch_size)
+        predictor = (full if len(combo) == len(multibranch.model.branches)
+                     else SubsetPredictor(name=f"{prefix}{row}", outputs=outputs, branches=combo))
         out[row] = protocol_module.evaluate(dataset, predictor, baseline_map=baseline_map,
                                             protocol=test_protocol, progress=progress)
     return out
+
+
+class BranchOutputs:
+    """Every branch's raw refined output (before the sum and its ReLU) on the test samples of
+    each run, computed once per run and kept, so that the ablation's rows share one forward
+    pass of each branch instead of running the model again for every subset.
+
+    ``run_outputs(number)`` -> branch -> (N, F, F) float32, with ``frames(number)`` the samples'
+    last frames in the same order.
+    """
+
+    def __init__(self, predictor: ModelPredictor):
+        self.predictor = predictor
+        self._outputs: dict[int, dict[str, np.ndarray]] = {}
+        self._frames: dict[int, dict[int, int]] = {}
+
+    def _compute(self, number: int) -> None:
+        p = self.predictor
+        clips = ClipDataset(p.dataset_root, p.split, p.spec, runs=[number], augment=False)
+        device = next(p.model.parameters()).device
+        parts: dict[str, list[np.ndarray]] = {name: [] for name in p.model.branches}
+        p.model.eval()
+        with torch.inference_mode():
+            for start in range(0, len(clips), p.batch_size):
+                batch = collate(clips, range(start, min(start + p.batch_size, len(clips))),
+                                device)
+                for name, branch in p.model.branches.items():
+                    full = branch(batch, crop=False)["full"][:, 0]
+                    parts[name].append(full.to("cpu", torch.float32).numpy())
+        self._outputs[number] = {name: np.concatenate(chunks) for name, chunks in parts.items()}
+        self._frames[number] = {int(frame): i for i, (_, frame) in enumerate(clips.samples)}
+
+    def sample(self, number: int, frame: int) -> tuple[dict[str, np.ndarray], int]:
+        """The run's outputs and the row of ``frame`` in them."""
+        if number not in self._outputs:
+            self._compute(number)
+        try:
+            return self._outputs[number], self._frames[number][int(frame)]
+        except KeyError:
+            raise KeyError(f"{self.predictor.name}: frame {frame} of run {number:02d} is not a "
+                           f"{self.predictor.split} sample (no full clip ends there)") from None
+
+
+@dataclasses.dataclass
+class SubsetPredictor:
+    """One Table 3.9 row from shared :class:`BranchOutputs`: the normalised ReLU of the summed
+    outputs of ``branches``, the same map as ``MultiBranch.predict(batch, branches=...)``."""
+
+    name: str
+    outputs: BranchOutputs
+    branches: tuple[str, ...]
+    version: str = dataclasses.field(init=False)
+
+    def __post_init__(self) -> None:
+        self.branches = tuple(self.branches)
+        self.version = f"{self.outputs.predictor.version}:{'+'.join(self.branches)}"
+
+    def predict(self, run: data.Run, frame: int) -> np.ndarray:
+        outputs, row = self.outputs.sample(run.number, frame)
+        summed = torch.from_numpy(sum(outputs[b][row] for b in self.branches))
+        return normalise_maps(torch.relu(summed)[None, None])[0, 0].numpy()
 
 
 def table_3_9(per_frame: Mapping[str, pd.DataFrame], *, n_boot: int, seed: int) -> pd.DataFrame:

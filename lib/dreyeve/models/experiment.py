@@ -24,7 +24,7 @@ from .. import data
 from ..analysis import attention
 from ..analysis.trajectory import run_trajectories
 from ..evaluation import protocol as protocol_module
-from ..preprocess.clips import ClipDataset, ClipSpec
+from ..preprocess.clips import ClipDataset, ClipSpec, build_caches, split_samples
 from .builders import parameter_count
 from .coarse_fine import COARSE_FINE_MODES
 from .multibranch import BRANCHES
@@ -88,8 +88,14 @@ def train_alg_1(dataset: data.Dataset, spec: ClipSpec, *, preset: str, width: fl
 
 def predictor_for(trained: TrainedModel, dataset: data.Dataset, *, batch_size: int = 16,
                   branches: Sequence[str] | None = None, name: str | None = None,
-                  threads: int = 0) -> ModelPredictor:
-    """A trained model as the evaluation harness's predictor (test split, batched)."""
+                  threads: int = 0, workers: int | None = None) -> ModelPredictor:
+    """A trained model as the evaluation harness's predictor (test split, batched).
+
+    The clip caches of the test runs are built first when missing, in ``workers`` processes
+    (None: one per core); otherwise the predictor would build them run by run in this process.
+    """
+    test_runs = sorted({number for number, _ in split_samples(dataset, "test", trained.spec)})
+    build_caches(dataset, trained.spec, test_runs, workers=workers)
     return ModelPredictor(name=name or trained.name, model=trained.model,
                           dataset_root=dataset.root, spec=trained.spec, version=trained.key,
                           batch_size=batch_size, branches=branches, threads=threads)

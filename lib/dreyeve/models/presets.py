@@ -2,8 +2,12 @@
 
 ``paper`` is exactly the thesis's network (shared reference, section 5): C3D widths 64, 128, 256,
 256, 512, 512, a REFINE stack of 32, 16, 8 and 1 channels, 16-frame clips, 112x112 streams and a
-448x448 refined output. ``fast`` is this project's CPU-real-time variant (beyond the thesis):
-(2+1)D depthwise-separable convolutions in place of every 3x3x3 one, on every second frame.
+448x448 refined output. ``fast`` is this project's cheaper variant (beyond the thesis): the same
+C3D encoder on every second frame of the clip (8 of 16), half its convolution work.
+``separable`` is the variant tried first, (2+1)D depthwise-separable convolutions in place of every
+3x3x3 one, also on every second frame; on the default synthetic world it trained worse than
+``fast`` at the same steps (notebook 07 and the models issue's notes give the figures), so it is
+kept only to compare.
 
 The ``ci`` and ``default`` profiles use these presets with multipliers (``width`` scales every
 channel count of the encoder and decoder; the stream sizes come from the clip loader's
@@ -66,7 +70,8 @@ class Preset:
 
 PRESETS: dict[str, Preset] = {
     "paper": Preset(name="paper", encoder="c3d"),
-    "fast": Preset(name="fast", encoder="separable", frame_stride=2),
+    "fast": Preset(name="fast", encoder="c3d", frame_stride=2),
+    "separable": Preset(name="separable", encoder="separable", frame_stride=2),
 }
 
 
