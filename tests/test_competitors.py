@@ -187,9 +187,9 @@ def test_kld_to_the_mean_is_the_harness_kld_with_the_mean_in_the_ground_truth_s_
     ds = world["dataset"]
     with private_data(world["data_dir"]):
         predictors, mean_map = protocol.baseline_predictors(ds, progress=False)
-        per_frame = {n: protocol.evaluate(ds, p, baseline_map=mean_map, progress=False)
-                     for n, p in predictors.items()}
-        table = rmdn.kld_to_reference(ds, predictors, mean_map, per_frame=per_frame)
+        per_frame = protocol.evaluate_many(ds, predictors, baseline_map=mean_map,
+                                           progress=False)
+        table = rmdn.kld_to_reference(per_frame)
     frames = len(per_frame["gaussian"])
     assert (table["frames"] == frames).all()
     assert table.at["mean_train_gt", "kld_to_mean"] == pytest.approx(

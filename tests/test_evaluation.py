@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from dreyeve import data, paths
-from dreyeve.evaluation import baselines, protocol
+from dreyeve.evaluation import baselines, metrics, protocol
 
 
 @pytest.fixture
@@ -137,6 +137,46 @@ def test_evaluation_cache_is_keyed_by_predictor_version(release, isolated_cache)
     assert len(calls) == 2 * n  # a new version is computed again
     assert len(list((isolated_cache / "evaluation").glob("*.pkl"))) == 2
     assert not list((isolated_cache / "evaluation").glob(".*tmp"))
+
+
+def test_evaluate_many_scores_each_predictor_as_evaluate_does_and_caches_each(release,
+                                                                                isolated_cache):
+    ds = data.open_dataset(release)
+    mean_map = protocol.mean_of_training_release_maps(ds, progress=False)
+    calls = {"a": 0, "b": 0}
+
+    def counting(name, offset):
+        def predict(run, t):
+            calls[name] += 1
+            return run.saliency_frame(t).astype(np.float32) + offset
+        return protocol.FunctionPredictor(name, predict, "v1")
+
+    a, b = counting("a", 0.001), counting("b", 0.01)
+    alone = {p.name: protocol.evaluate(ds, p, baseline_map=mean_map, use_cache=False,
+                                       progress=False) for p in (a, b)}
+    gauss = protocol.ConstantPredictor("gaussian", baselines.centre_gaussian(*mean_map.shape))
+    cached_first = protocol.evaluate(ds, gauss, baseline_map=mean_map, progress=False)
+    calls.update(a=0, b=0)
+    together = protocol.evaluate_many(ds, {"A": a, "gauss": gauss, "B": b},
+                                      baseline_map=mean_map, progress=False)
+    assert list(together) == ["A", "gauss", "B"]
+    pd.testing.assert_frame_equal(together["A"], alone["a"])
+    pd.testing.assert_frame_equal(together["B"], alone["b"])
+    pd.testing.assert_frame_equal(together["gauss"], cached_first)
+    frames = len(alone["a"])
+    assert calls == {"a": frames, "b": frames}
+    # the KLD with the baseline map in the ground truth's place, per frame
+    size = ds.run(38).saliency_frame(15).shape
+    first = together["A"].iloc[0]
+    prediction = protocol.resize_map(a.predict(ds.run(int(first["run"])), int(first["frame"])),
+                                     size)
+    assert first[protocol.KLD_TO_BASELINE] == pytest.approx(float(metrics.kld(
+        protocol.resize_map(mean_map, size), prediction)), rel=1e-6)
+    # each table was cached under its own predictor: served again without predicting
+    calls.update(a=0, b=0)
+    again = protocol.evaluate_many(ds, {"A": a, "B": b}, baseline_map=mean_map, progress=False)
+    assert calls == {"a": 0, "b": 0}
+    pd.testing.assert_frame_equal(again["B"], alone["b"])
 
 
 def test_per_condition_and_per_run_tables():

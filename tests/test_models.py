@@ -362,3 +362,38 @@ def test_train_model_caches_the_weights_and_serves_them_again(world, monkeypatch
         prediction = predictor.predict(run, frame)
     assert prediction.shape == (CLIP_SPEC.full_size, CLIP_SPEC.full_size)
     assert prediction.sum() == pytest.approx(1.0, abs=1e-4)
+
+
+def test_a_run_s_predictions_are_cached_by_weights_and_served_again(world, monkeypatch):
+    torch.manual_seed(0)
+    model = models.create_branch(modality="rgb", preset="paper", width=0.0625)
+    calls = []
+    original = models.ModelPredictor.predict_samples
+
+    def counting(self, clips_, indices):
+        calls.append(len(indices))
+        return original(self, clips_, indices)
+
+    monkeypatch.setattr(models.ModelPredictor, "predict_samples", counting)
+
+    def predictor(version, cache_predictions=True):
+        return models.ModelPredictor(name="tiny", model=model, dataset_root=world["root"],
+                                     spec=CLIP_SPEC, version=version, batch_size=4,
+                                     cache_predictions=cache_predictions)
+
+    with private_data(world["data_dir"]):
+        first = predictor("v1").predict_run(38)
+        assert len(calls) == 1 and first
+        again = predictor("v1").predict_run(38)
+        assert len(calls) == 1  # served from data/cache/predictions
+        assert sorted(again) == sorted(first)
+        for frame, m in first.items():
+            np.testing.assert_array_equal(again[frame], m)
+        uncached = predictor("v1", cache_predictions=False).predict_run(38)
+        assert len(calls) == 2
+        for frame, m in first.items():
+            np.testing.assert_array_equal(uncached[frame], m)
+        predictor("v2").predict_run(38)  # other weights: predicted again
+        assert len(calls) == 3
+        some = sorted(first)[:2]
+        assert sorted(predictor("v1").predict_run(38, frames=some)) == some

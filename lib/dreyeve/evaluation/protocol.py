@@ -24,7 +24,7 @@ under ``data/cache/evaluation/`` keyed by the dataset, the predictor, the protoc
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Protocol as TypingProtocol
 
@@ -169,72 +169,111 @@ def _frame_table(dataset: data.Dataset, number: int, frames: np.ndarray) -> pd.D
     })
 
 
+#: Per-frame column beside the metrics: KLD between the baseline map B (in the ground truth's
+#: place) and the prediction, ``metrics.kld(B, prediction)``; thesis Sec. 3.3.3 measures how close
+#: a model's predictions sit to the mean training map this way.
+KLD_TO_BASELINE = "kld_to_baseline"
+#: Every column of a per-frame evaluation table.
+TABLE_COLUMNS = ("run", "frame", "landscape", "time_of_day", "weather", "driver", "acting",
+                 "cc_to_run_mean", "drift", *METRIC_COLUMNS, KLD_TO_BASELINE)
+
+
 def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.ndarray,
              protocol: Protocol = Protocol(), use_cache: bool = True,
              progress: bool = True) -> pd.DataFrame:
-    """Score ``predictor`` on the protocol's frames.
+    """Score ``predictor`` on the protocol's frames (:func:`evaluate_many` of one predictor).
 
     Args:
         baseline_map: the bias map B of the information gain (the mean training map), any size.
     Returns:
         One row per evaluated frame: ``run, frame, landscape, time_of_day, weather, driver,
         acting`` (inside a ``k`` sub-sequence), ``cc_to_run_mean``, ``drift``
-        (``cc_to_run_mean`` below :data:`DRIFT_CC_THRESHOLD`) and the metrics of
-        :data:`METRIC_COLUMNS`.
+        (``cc_to_run_mean`` below :data:`DRIFT_CC_THRESHOLD`), the metrics of
+        :data:`METRIC_COLUMNS` and :data:`KLD_TO_BASELINE`.
+    """
+    return evaluate_many(dataset, {predictor.name: predictor}, baseline_map=baseline_map,
+                         protocol=protocol, use_cache=use_cache, progress=progress)[
+                             predictor.name]
+
+
+def evaluate_many(dataset: data.Dataset, predictors: Mapping[str, Predictor], *,
+                  baseline_map: np.ndarray, protocol: Protocol = Protocol(),
+                  use_cache: bool = True, progress: bool = True) -> dict[str, pd.DataFrame]:
+    """:func:`evaluate` of each of ``predictors`` (keyed by the name the result takes; each
+    table is cached under its predictor's own ``name`` and ``version``).
+
+    The predictors whose tables are not cached are scored together, in one pass over the runs:
+    each run's ground truth is read, resized and reduced (fixations, run mean) once for all of
+    them. The tables are the same as :func:`evaluate` of each alone.
     """
     runs = protocol.select_runs(dataset)
     if not runs:
         raise ValueError(f"{dataset.root}: none of the protocol's runs is present")
-    key = cache.make_key(dataset=dataset.identity(), predictor=predictor.name,
-                         version=predictor.version, protocol=asdict(protocol),
-                         baseline=cache.array_digest(np.asarray(baseline_map, np.float32)),
-                         code=(sys.modules[__name__],))
+    base_digest = cache.array_digest(np.asarray(baseline_map, np.float32))
+    keys = {name: cache.make_key(dataset=dataset.identity(), predictor=p.name,
+                                 version=p.version, protocol=asdict(protocol),
+                                 baseline=base_digest, code=(sys.modules[__name__],))
+            for name, p in predictors.items()}
 
-    def compute() -> pd.DataFrame:
-        parts = []
-        for number in progress_bar(runs, desc=f"evaluating {predictor.name}", enabled=progress):
-            parts.append(_evaluate_run(dataset, number, predictor, baseline_map, protocol))
-        return pd.concat(parts, ignore_index=True)
+    def together(names: Sequence[str]) -> dict[str, pd.DataFrame]:
+        chosen = {n: predictors[n] for n in names}
+        label = ", ".join(p.name for p in chosen.values())
+        parts: dict[str, list[pd.DataFrame]] = {n: [] for n in chosen}
+        for number in progress_bar(runs, desc=f"evaluating {label}", enabled=progress):
+            for n, table in _evaluate_run(dataset, number, chosen, baseline_map,
+                                          protocol).items():
+                parts[n].append(table)
+        return {n: pd.concat(tables, ignore_index=True) for n, tables in parts.items()}
 
     if not use_cache:
-        return compute()
-    return cache.cached_table("evaluation", key, compute, columns=(
-        "run", "frame", "landscape", "time_of_day", "weather", "driver", "acting",
-        "cc_to_run_mean", "drift", *METRIC_COLUMNS))
+        return together(list(predictors))
+    missing = [n for n in predictors
+               if not cache.entry_file("evaluation", keys[n], cache.TABLE_CODEC).exists()]
+    computed = together(missing) if missing else {}
+    # an entry that exists but does not read back intact is computed again on its own
+    return {n: cache.cached_table("evaluation", keys[n],
+                                  lambda n=n: computed.pop(n) if n in computed
+                                  else together([n])[n], columns=TABLE_COLUMNS)
+            for n in predictors}
 
 
-def _evaluate_run(dataset: data.Dataset, number: int, predictor: Predictor,
-                  baseline_map: np.ndarray, protocol: Protocol) -> pd.DataFrame:
+def _evaluate_run(dataset: data.Dataset, number: int, predictors: Mapping[str, Predictor],
+                  baseline_map: np.ndarray, protocol: Protocol) -> dict[str, pd.DataFrame]:
+    """One run's per-frame table of each predictor, the ground truth read once."""
     run = dataset.run(number)
     missing = dataset.missing_gt()
     missing = set(missing.loc[missing["run"] == number, "frame"].tolist())
     frames = protocol.frames(run.n_frames)
     kept = np.array([t for t in frames if t not in missing], dtype=np.int64)
-    table = _frame_table(dataset, number, kept)
-    gts, preds = [], []
+    gts = []
     for t, gt in run.saliency_frames(frames.start, frames.stop, frames.step):
         if t in missing:
             continue
-        size = protocol.resolution or gt.shape
-        gts.append(_resize_map(gt, size))
-        preds.append(_resize_map(predictor.predict(run, t), size))
+        gts.append(_resize_map(gt, protocol.resolution or gt.shape))
     gt_stack = np.stack(gts)
-    pred_stack = np.stack(preds)
     size = gt_stack.shape[1:]
     base = _resize_map(baseline_map, size)
     run_mean = _resize_map(run.mean_gt(), size)
     fixations = metrics.fixations_from_dense(gt_stack, method="max")
-    table["cc_to_run_mean"] = metrics.cc(gt_stack, np.broadcast_to(run_mean, gt_stack.shape))
-    table["drift"] = table["cc_to_run_mean"] < DRIFT_CC_THRESHOLD
-    table["cc"] = metrics.cc(gt_stack, pred_stack)
-    table["kld"] = metrics.kld(gt_stack, pred_stack)
-    table["ig"] = metrics.ig(gt_stack, pred_stack, base)
-    table["kld_double_eps"] = metrics.kld_double_eps(gt_stack, pred_stack)
-    table["ig_weighted"] = metrics.ig_weighted(gt_stack, pred_stack, base, normalise="weights")
-    table["nss"] = metrics.nss(fixations, pred_stack)
-    table["sim"] = metrics.sim(gt_stack, pred_stack)
+    common = _frame_table(dataset, number, kept)
+    common["cc_to_run_mean"] = metrics.cc(gt_stack, np.broadcast_to(run_mean, gt_stack.shape))
+    common["drift"] = common["cc_to_run_mean"] < DRIFT_CC_THRESHOLD
+    out = {}
+    for name, predictor in predictors.items():
+        pred_stack = np.stack([_resize_map(predictor.predict(run, int(t)), size) for t in kept])
+        table = common.copy()
+        table["cc"] = metrics.cc(gt_stack, pred_stack)
+        table["kld"] = metrics.kld(gt_stack, pred_stack)
+        table["ig"] = metrics.ig(gt_stack, pred_stack, base)
+        table["kld_double_eps"] = metrics.kld_double_eps(gt_stack, pred_stack)
+        table["ig_weighted"] = metrics.ig_weighted(gt_stack, pred_stack, base,
+                                                   normalise="weights")
+        table["nss"] = metrics.nss(fixations, pred_stack)
+        table["sim"] = metrics.sim(gt_stack, pred_stack)
+        table[KLD_TO_BASELINE] = metrics.kld(np.broadcast_to(base, pred_stack.shape), pred_stack)
+        out[name] = table
     run.close()
-    return table
+    return out
 
 
 # --------------------------------------------------------------------------------------------

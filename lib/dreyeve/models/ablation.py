@@ -56,20 +56,20 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
     model's name, as :func:`dreyeve.models.experiment.predictor_for` names it, so notebook 07's
     evaluation of the model is served from the cache): all branches, the model's own
     prediction; the others as ``<prefix><row>``; every table comes from
-    :func:`dreyeve.evaluation.protocol.evaluate` (cached).
+    :func:`dreyeve.evaluation.protocol.evaluate_many` (cached; the rows not cached scored in one
+    pass over the ground truth).
     """
-    out = {}
     full = predictor_for(multibranch, dataset, name=full_name, batch_size=batch_size)
     outputs = BranchOutputs(full)
+    predictors = {}
     for combo in branch_combinations(tuple(multibranch.model.branches)):
         row = combination_name(combo)
         if rows is not None and row not in rows:
             continue
-        predictor = (full if len(combo) == len(multibranch.model.branches)
-                     else SubsetPredictor(name=f"{prefix}{row}", outputs=outputs, branches=combo))
-        out[row] = protocol_module.evaluate(dataset, predictor, baseline_map=baseline_map,
-                                            protocol=test_protocol, progress=progress)
-    return out
+        predictors[row] = (full if len(combo) == len(multibranch.model.branches) else
+                           SubsetPredictor(name=f"{prefix}{row}", outputs=outputs, branches=combo))
+    return protocol_module.evaluate_many(dataset, predictors, baseline_map=baseline_map,
+                                         protocol=test_protocol, progress=progress)
 
 
 class BranchOutputs:

@@ -4,6 +4,7 @@ for the protocol's test frames, computed run by run in batches under ``torch.inf
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -13,6 +14,7 @@ from torch import nn
 
 from .. import data
 from ..preprocess.clips import ClipDataset, ClipSpec
+from ..study import cache
 from .training import collate, collate_samples, pick_device
 
 
@@ -29,6 +31,8 @@ class ModelPredictor:
         version: identifies the weights (their cache key): it keys the evaluation cache.
         branches: for a multi-branch model, the subset of branches summed (Table 3.9).
         threads: torch intra-op threads while predicting (0: every core).
+        cache_predictions: keep each run's predicted maps on disk (:meth:`predict_run`); at the
+            thesis's 448 px that is 0.8 MB per test frame.
     """
 
     name: str
@@ -40,6 +44,7 @@ class ModelPredictor:
     branches: Sequence[str] | None = None
     threads: int = 0
     split: str = "test"
+    cache_predictions: bool = True
     _run: int | None = field(default=None, init=False, repr=False)
     _maps: dict[int, np.ndarray] = field(default_factory=dict, init=False, repr=False)
 
@@ -60,13 +65,32 @@ class ModelPredictor:
 
     def predict_run(self, number: int, frames: Iterable[int] | None = None
                     ) -> dict[int, np.ndarray]:
-        """frame -> (F, F) float32 map for the run's samples (all, or those in ``frames``)."""
+        """frame -> (F, F) float32 map for the run's samples (all, or those in ``frames``).
+
+        All of a run's samples are predicted once and cached under ``data/cache/predictions/``
+        (with :attr:`cache_predictions`), keyed by the weights (:attr:`version`), the clip
+        caches the inputs come from (their keys cover the input files, the segmentation source
+        and the code), the samples, the batch size and this module's code: the notebooks that
+        evaluate a model, average its maps per speed range and histogram them share one
+        forward pass.
+        """
         clips = ClipDataset(self.dataset_root, self.split, self.spec, runs=[number],
                             augment=False)
         wanted = None if frames is None else {int(f) for f in frames}
         indices = [i for i, (_, f) in enumerate(clips.samples) if wanted is None or f in wanted]
-        return dict(zip((clips.samples[i][1] for i in indices),
-                        self.predict_samples(clips, indices), strict=True))
+        sample_frames = [int(clips.samples[i][1]) for i in indices]
+        if wanted is not None or not self.cache_predictions or not indices:
+            return dict(zip(sample_frames, self.predict_samples(clips, indices), strict=True))
+        inputs = sorted(entry.path.name for group in clips.caches[number].entries.values()
+                        for entry in group.values())
+        key = cache.make_key(code=(sys.modules[__name__],), version=self.version, run=number,
+                             split=self.split, spec=self.spec.as_dict(), inputs=inputs,
+                             frames=sample_frames, batch_size=self.batch_size)
+        side = self.spec.full_size
+        maps = cache.cached_array(
+            "predictions", key, lambda: np.stack(self.predict_samples(clips, indices)),
+            shape=(len(indices), side, side), dtype=np.float32, finite=True)
+        return dict(zip(sample_frames, maps, strict=True))
 
     def predict_frames(self, number: int, frames: Sequence[int]) -> dict[int, np.ndarray]:
         """frame -> (F, F) map for any frames of a run whose 16-frame clip lies inside it

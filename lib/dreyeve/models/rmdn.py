@@ -40,10 +40,8 @@ from torch import nn
 from torch.utils.data import Dataset as TorchDataset
 
 from .. import data
-from ..evaluation import metrics
 from ..evaluation import protocol as protocol_module
 from ..preprocess.clips import ClipDataset, ClipSpec
-from ..study.progress import progress_bar
 from .layers import C3DEncoder, preset_frames, scaled_input
 from .losses import kld_loss
 from .mlnet import train_cached
@@ -291,39 +289,31 @@ def rmdn_predictor(trained: TrainedModel, dataset: data.Dataset, *, batch_size: 
                              stride=int(trained.settings["stride"]))
 
 
-def kld_to_reference(dataset: data.Dataset, predictors: Mapping[str, Any],
-                     reference: np.ndarray, *, per_frame: Mapping[str, pd.DataFrame],
-                     protocol: protocol_module.Protocol = protocol_module.Protocol(),
-                     progress: bool = False) -> pd.DataFrame:
-    """Thesis Sec. 3.3.3's check: the mean KLD between each predictor's maps and ``reference``
-    (the mean training map in the ground truth's place: ``metrics.kld(reference, prediction)``,
-    the harness's KLD), on the protocol's frames, beside its KLD to the ground truth.
+def kld_to_reference(per_frame: Mapping[str, pd.DataFrame],
+                     names: Sequence[str] | None = None) -> pd.DataFrame:
+    """Thesis Sec. 3.3.3's check: the mean KLD between each model's maps and the mean training
+    map in the ground truth's place (the harness's KLD, ``metrics.kld(reference, prediction)``),
+    on the protocol's frames, beside its KLD to the ground truth.
+
+    Both come from the harness's per-frame tables (:func:`dreyeve.evaluation.protocol.evaluate`
+    computes :data:`~dreyeve.evaluation.protocol.KLD_TO_BASELINE` against its baseline map, the
+    mean training map, in the same pass as the metrics).
 
     Args:
-        per_frame: the harness's per-frame tables of the same predictors (their ``kld``).
+        per_frame: per-frame tables by model name; ``names``: the models (default: all).
     Returns:
-        One row per predictor: ``kld_to_mean``, ``kld_to_ground_truth``, ``frames``,
+        One row per model: ``kld_to_mean``, ``kld_to_ground_truth``, ``frames``,
         ``closer_to_mean`` (the first below the second).
     """
     rows = {}
-    for name, predictor in predictors.items():
+    for name in (per_frame if names is None else names):
         table = per_frame[name]
-        values = []
-        for number in progress_bar(sorted(table["run"].unique()), desc=f"KLD to the mean "
-                                   f"({name})", enabled=progress):
-            run = dataset.run(int(number))
-            frames = table.loc[table["run"] == number, "frame"].to_numpy()
-            size = protocol.resolution or reference.shape
-            ref = protocol_module.resize_map(reference, size)
-            preds = np.stack([protocol_module.resize_map(predictor.predict(run, int(f)), size)
-                              for f in frames])
-            values.append(metrics.kld(np.broadcast_to(ref, preds.shape), preds))
-            run.close()
-        kld = np.concatenate(values) if values else np.array([])
+        kld = table[protocol_module.KLD_TO_BASELINE].to_numpy(np.float64)
         to_gt = protocol_module.test_set_mean(table, "kld")
-        mean = float(np.nanmean(kld)) if kld.size else math.nan
+        finite = np.isfinite(kld)
+        mean = float(kld[finite].mean()) if finite.any() else math.nan
         rows[name] = {"kld_to_mean": mean, "kld_to_ground_truth": to_gt,
-                      "frames": int(np.isfinite(kld).sum()), "closer_to_mean": bool(mean < to_gt)}
+                      "frames": int(finite.sum()), "closer_to_mean": bool(mean < to_gt)}
     out = pd.DataFrame.from_dict(rows, orient="index")
     out.index.name = "model"
     return out

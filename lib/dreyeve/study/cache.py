@@ -74,8 +74,18 @@ def _module_name(path: Path, package_dir: Path) -> str:
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
-def _imported_modules(path: Path, package_dir: Path) -> set[str]:
-    """Names of the ``dreyeve`` modules a source file imports (anywhere in the file)."""
+def _imported_modules(path: Path, package_dir: Path) -> frozenset[str]:
+    """Names of the ``dreyeve`` modules a source file imports (anywhere in the file).
+
+    Parsed once per version of the file (its modification time and size), since every cache key
+    walks these imports and parsing dominated the cost of a key.
+    """
+    stat = path.stat()
+    return _parsed_imports(path, package_dir, stat.st_mtime_ns, stat.st_size)
+
+
+@lru_cache(maxsize=1024)
+def _parsed_imports(path: Path, package_dir: Path, mtime_ns: int, size: int) -> frozenset[str]:
     name = _module_name(path, package_dir)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
@@ -95,7 +105,7 @@ def _imported_modules(path: Path, package_dir: Path) -> set[str]:
             # ``from pkg import sub`` may name a submodule rather than an attribute
             found.update(f"{base}.{a.name}" for a in node.names
                          if _module_file(f"{base}.{a.name}", package_dir) is not None)
-    return found
+    return frozenset(found)
 
 
 def dependency_files(modules: Iterable[ModuleType | str],
