@@ -86,10 +86,9 @@ class ModelPredictor:
         key = cache.make_key(code=(sys.modules[__name__],), version=self.version, run=number,
                              split=self.split, spec=self.spec.as_dict(), inputs=inputs,
                              frames=sample_frames, batch_size=self.batch_size)
-        side = self.spec.full_size
         maps = cache.cached_array(
             "predictions", key, lambda: np.stack(self.predict_samples(clips, indices)),
-            shape=(len(indices), side, side), dtype=np.float32, finite=True)
+            shape=(len(indices), None, None), dtype=np.float32, finite=True)
         return dict(zip(sample_frames, maps, strict=True))
 
     def predict_frames(self, number: int, frames: Sequence[int]) -> dict[int, np.ndarray]:
