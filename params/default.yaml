@@ -72,7 +72,7 @@ early_stopping_patience: 2         # epochs without a better validation loss bef
 finetune_batch_size: 4             # clips per step of the multi-branch fine-tuning (thesis 4)
 finetune_learning_rate: 0.0001     # Adam during the fine-tuning (thesis 1e-5: a tenth of the branches' rate)
 finetune_steps_per_epoch: 20       # steps per fine-tuning epoch
-finetune_epochs: 4                 # fine-tuning epochs at most
+finetune_epochs: 16                # fine-tuning epochs at most; early stopping ends it (paper preset 220 steps, fast 180); a cap of 4 stopped the fast preset at CC 0.592, 16 let it reach 0.623
 train_processes: 1                 # training processes (torchrun, DistributedDataParallel); 1: in the notebook
 eval_batch_size: 32                # clips per forward pass when predicting the test frames
 keras_weights: ""                  # an original Keras 1 .h5 (C3D Sports-1M or DR(eye)VE) for the encoders; paper preset at width 1 only
