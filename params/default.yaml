@@ -98,6 +98,7 @@ kept_pairs_step: 5                 # every n-th frame of each clip in the paired
 mlnet_width: 0.125                 # channel multiplier of the MLNet-like network (1.0: VGG's 64..512)
 rmdn_width: 0.125                  # channel multiplier of the RMDN-like encoder and LSTM (1.0: C3D, 256 units)
 rmdn_steps: 4                      # clips per RMDN sequence (the LSTM's time steps)
+rmdn_batch_size: 2                 # sequences per RMDN step: 2 x rmdn_steps 4 = 8 clips, as many as a branch's step (train_batch_size)
 rmdn_stride: 5                     # frames between the ends of consecutive clips of a sequence
 ablation_segmentation: oracle      # segmentation the S branch is retrained on for the second ablation ("": skip)
 semantic_frame_step: 2             # 09: every n-th evaluated test frame enters Fig. 3.23

@@ -94,6 +94,7 @@ kept_pairs_step: 25                # every n-th frame of each clip in the paired
 mlnet_width: 1.0                   # channel multiplier of the MLNet-like network (1.0: VGG's 64..512)
 rmdn_width: 1.0                    # channel multiplier of the RMDN-like encoder and LSTM (1.0: C3D, 256 units)
 rmdn_steps: 8                      # clips per RMDN sequence (the LSTM's time steps; a choice of this project)
+rmdn_batch_size: 4                 # sequences per RMDN step: 4 x rmdn_steps 8 = 32 clips, as many as a branch's step (train_batch_size)
 rmdn_stride: 8                     # frames between the ends of consecutive clips of a sequence
 ablation_segmentation: ""          # the real release has no oracle segmentation: the second ablation is skipped
 semantic_frame_step: 5             # 09: every n-th evaluated test frame enters Fig. 3.23

@@ -24,6 +24,15 @@ OUTPUT_BIAS_INIT = 0.1
 C3D_LAYER_NAMES = ("conv1", "conv2", "conv3a", "conv3b", "conv4a", "conv4b")
 
 
+def channels_last(x: torch.Tensor) -> torch.Tensor:
+    """``x`` (B, C, T, H, W) or (B, C, H, W) with the channels as the innermost dimension
+    (the same tensor, another memory layout). oneDNN's CPU convolutions run about 1.3-1.7x
+    faster on it at this project's widths, forward and backward (the 19-channel segmentation
+    input most; ``benchmarks/bench_training.py``)."""
+    layout = torch.channels_last_3d if x.dim() == 5 else torch.channels_last
+    return x.contiguous(memory_format=layout)
+
+
 def separable_conv3d(in_channels: int, out_channels: int) -> nn.Sequential:
     """(2+1)D depthwise-separable stand-in for a 3x3x3 convolution: a 1x3x3 spatial convolution
     to ``out_channels``, ReLU, then a depthwise 3x1x1 temporal one (same padding)."""
@@ -72,6 +81,8 @@ class C3DEncoder(nn.Module):
         if clip.shape[2] != self.frames:
             raise ValueError(f"the encoder takes {self.frames}-frame clips, got shape "
                              f"{tuple(clip.shape)}")
+        if self.kind == "c3d":
+            clip = channels_last(clip)
         x = F.relu(self.conv1(clip))
         x = self.pool1(x)
         x = self.pool2(F.relu(self.conv2(x)))
@@ -103,7 +114,7 @@ class Refine(nn.Module):
         self.out = output_conv(previous)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        y = self.out(self.body(x))
+        y = self.out(self.body(channels_last(x)))
         if self.residual:
             return F.leaky_relu(x[:, :1] + y, LEAKY_SLOPE)
         return F.relu(y)

@@ -208,10 +208,21 @@ def rmdn_spec(spec: ClipSpec) -> ClipSpec:
 
 def train_rmdn(dataset: data.Dataset, spec: ClipSpec, *, preset: str, width: float,
                config: TrainConfig, steps: int, stride: int, input_scale: float = 1.0,
-               components: int = RMDN_COMPONENTS, workers: int | None = 1,
-               progress: bool = True) -> TrainedModel:
+               components: int = RMDN_COMPONENTS, sequences_per_step: int | None = None,
+               workers: int | None = 1, progress: bool = True) -> TrainedModel:
     """The RMDN-like network trained on sequences of the training runs (cached); the returned
-    model's settings hold ``steps`` and ``stride`` for :func:`rmdn_predictor`."""
+    model's settings hold ``steps`` and ``stride`` for :func:`rmdn_predictor`.
+
+    Args:
+        config: the training settings; its ``batch_size`` counts sequences (of ``steps`` clips
+            each) unless ``sequences_per_step`` replaces it.
+        sequences_per_step: sequences per optimiser step. ``config.batch_size // steps`` gives
+            the network as many clips per step as a branch trained with ``config`` sees.
+    """
+    if sequences_per_step is not None:
+        if sequences_per_step < 1:
+            raise ValueError(f"sequences_per_step must be at least 1, got {sequences_per_step}")
+        config = dataclasses.replace(config, batch_size=int(sequences_per_step))
     spec = rmdn_spec(spec)
     settings = {"builder": "rmdn", "preset": preset, "width": width,
                 "full_size": spec.full_size, "components": components, "steps": steps,
