@@ -96,6 +96,12 @@ def test_ablation_rows_are_the_model_with_branches_disabled(world):
                                      spec=spec, version="untrained-test")
         np.testing.assert_allclose(tables["I+F+S"]["cc"], protocol.evaluate(
             ds, full, baseline_map=mean_map, use_cache=False, progress=False)["cc"])
+        # I+F+S summed from the shared branch outputs: the model's own prediction
+        summed = ablation.evaluate_ablation(ds, trained, baseline_map=mean_map, batch_size=8,
+                                            rows=("I+F+S",), prefix="summed:",
+                                            full_from_branches=True)
+        np.testing.assert_allclose(summed["I+F+S"][["cc", "kld", "ig"]],
+                                   tables["I+F+S"][["cc", "kld", "ig"]], rtol=1e-5, atol=1e-6)
         # the rows share one forward pass per branch: each equals the model run on its subset
         for combo in models.branch_combinations(models.BRANCHES)[:-1]:
             subset = models.ModelPredictor(name="subset", model=model, dataset_root=ds.root,

@@ -255,3 +255,20 @@ def test_stand_in_maps_are_cached_and_the_spatiotemporal_one_combines_them(world
         combined = bottom_up.BottomUpPredictor(kind="spatiotemporal").maps(run, frames)
         np.testing.assert_allclose(combined[20], bottom_up.combine(sr[1], mc[1]))
         assert list((world["data_dir"] / "cache" / "bottom_up").glob("*"))  # stored
+
+
+def test_cue_maps_are_built_per_run_once_and_then_read_from_the_cache(world):
+    ds = world["dataset"]
+    few = protocol.Protocol(runs=(38,), first_frame=15, step=40)
+    flow = bottom_up.FlowParams(dis_preset="fast")  # settings no other test caches
+    with private_data(world["data_dir"]):
+        assert bottom_up.build_cue_maps(ds, flow, protocol=few, workers=1) == [38]
+        assert bottom_up.build_cue_maps(ds, flow, protocol=few, workers=1) == []  # cached
+        run = ds.run(38)
+        frames = list(few.frames(run.n_frames))
+        served = bottom_up.cue_maps(run, frames, "motion_contrast", flow)
+        size = bottom_up.working_size(run.garmin_frame(0).shape[:2], bottom_up.WORK_WIDTH)
+        direct = [bottom_up.motion_contrast(v) for v in bottom_up.run_flow(run, size,
+                                                                            frames=frames,
+                                                                            params=flow)]
+        np.testing.assert_array_equal(served, np.stack(direct))

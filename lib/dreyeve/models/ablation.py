@@ -47,7 +47,7 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
                       baseline_map: np.ndarray,
                       test_protocol: protocol_module.Protocol = protocol_module.Protocol(),
                       batch_size: int = 16, full_name: str | None = None, prefix: str = "",
-                      rows: Sequence[str] | None = None,
+                      rows: Sequence[str] | None = None, full_from_branches: bool = False,
                       progress: bool = False) -> dict[str, pd.DataFrame]:
     """Per-frame tables of the Table 3.9 rows ``rows`` (default: every one, ``I`` ...
     ``I+F+S``) of ``multibranch``.
@@ -58,6 +58,10 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
     prediction; the others as ``<prefix><row>``; every table comes from
     :func:`dreyeve.evaluation.protocol.evaluate_many` (cached; the rows not cached scored in one
     pass over the ground truth).
+
+    ``full_from_branches``: the full combination too is summed from the branches' shared
+    outputs (as ``<prefix>I+F+S``), for a model whose own evaluation is not cached: the same
+    maps as the model's prediction to float32 rounding, without a second forward pass.
     """
     full = predictor_for(multibranch, dataset, name=full_name, batch_size=batch_size)
     outputs = BranchOutputs(full)
@@ -66,7 +70,8 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
         row = combination_name(combo)
         if rows is not None and row not in rows:
             continue
-        predictors[row] = (full if len(combo) == len(multibranch.model.branches) else
+        whole = len(combo) == len(multibranch.model.branches)
+        predictors[row] = (full if whole and not full_from_branches else
                            SubsetPredictor(name=f"{prefix}{row}", outputs=outputs, branches=combo))
     return protocol_module.evaluate_many(dataset, predictors, baseline_map=baseline_map,
                                          protocol=test_protocol, progress=progress)

@@ -671,17 +671,24 @@ def _rates(counts: np.ndarray, exposure: np.ndarray) -> np.ndarray:
     return np.where(exposure >= MIN_SAMPLES, cell, by_episode[:, None])
 
 
-def _fixated_distance(objects: pd.DataFrame | None, cls: int, x: float, y: float) -> int | None:
+def _object_arrays(objects: pd.DataFrame) -> tuple[np.ndarray, ...]:
+    """One frame's listed objects as arrays: class, box centre x and y (px), distance range."""
+    return (objects["cls"].to_numpy(), (objects["x0"].to_numpy() + objects["x1"].to_numpy()) / 2,
+            (objects["y0"].to_numpy() + objects["y1"].to_numpy()) / 2, objects["dist"].to_numpy())
+
+
+def _fixated_distance(objects: tuple[np.ndarray, ...] | None, cls: int, x: float, y: float
+                      ) -> int | None:
     """Distance range of the object of class ``cls`` a gaze sample at (x, y) falls on: the
-    listed object of that class whose box centre is nearest (None when none is in view)."""
+    listed object of that class whose box centre is nearest (None when none is in view).
+    ``objects``: the frame's :func:`_object_arrays`."""
     if objects is None:
         return None
-    same = objects[objects["cls"] == cls]
-    if same.empty:
+    classes, cx, cy, dist = objects
+    same = classes == cls
+    if not same.any():
         return None
-    cx = (same["x0"].to_numpy() + same["x1"].to_numpy()) / 2
-    cy = (same["y0"].to_numpy() + same["y1"].to_numpy()) / 2
-    return int(same["dist"].to_numpy()[np.argmin((cx - x) ** 2 + (cy - y) ** 2)])
+    return int(dist[same][np.argmin((cx[same] - x) ** 2 + (cy[same] - y) ** 2)])
 
 
 def fit_world_density(dataset: data.Dataset, runs: Iterable[int] | None = None) -> WorldDensity:
@@ -731,7 +738,8 @@ def fit_world_density(dataset: data.Dataset, runs: Iterable[int] | None = None) 
         dist = _distance_bins(objects["distance_m"].to_numpy())
         sel = (ob >= 0) & (cls < n_classes)
         np.add.at(visible, (oe[sel], ob[sel], cls[sel], dist[sel]), 1)
-        by_frame = {int(fr): part for fr, part in objects.assign(dist=dist).groupby("frame")}
+        by_frame = {int(fr): _object_arrays(part)
+                    for fr, part in objects.assign(dist=dist).groupby("frame")}
         gaze = truth.true_gaze(root, number)
         gaze = gaze[np.isfinite(gaze["x"]) & np.isfinite(gaze["y"])]
         frame_of = gaze["frame_gar"].to_numpy()

@@ -31,6 +31,7 @@ from .. import data
 from ..evaluation.protocol import Protocol
 from ..preprocess.flow import FlowParams, run_flow
 from ..study import cache
+from ..study.parallel import map_jobs
 
 #: Hou & Zhang's working width (px) and the blur of the saliency map (px at that width).
 SR_WIDTH = 64
@@ -193,17 +194,28 @@ class BottomUpPredictor:
         return self._maps[int(frame)]
 
 
+#: The cues every stand-in is made of, each cached per run (:func:`cue_maps`).
+CUES = ("spectral_residual", "motion_contrast")
+
+
+def _cue_key(run: data.Run, frames: Sequence[int], kind: str, flow: FlowParams) -> str:
+    """Cache key of :func:`cue_maps`: the roof video (name, size, modification time), the
+    frames, the flow settings (motion contrast only) and this module's code."""
+    video_path = run.file(data.GARMIN_VIDEO)
+    stat = video_path.stat()
+    return cache.make_key(code=(sys.modules[__name__],), kind=kind,
+                          frames=[int(f) for f in frames],
+                          video=f"{run.path.name}/{video_path.name}:{stat.st_size}:"
+                                f"{stat.st_mtime_ns}",
+                          flow=flow.as_dict() if kind == "motion_contrast" else None)
+
+
 def cue_maps(run: data.Run, frames: Sequence[int], kind: str, flow: FlowParams) -> np.ndarray:
     """(N, h, w) float32 maps of one cue (``spectral_residual`` or ``motion_contrast``) for
     ``frames`` of ``run``, cached under ``data/cache/bottom_up/`` keyed by the roof video (name,
     size, modification time), the frames, the flow settings and this module's code."""
-    video_path = run.file(data.GARMIN_VIDEO)
-    stat = video_path.stat()
     frames = [int(f) for f in frames]
-    key = cache.make_key(code=(sys.modules[__name__],), kind=kind, frames=frames,
-                         video=f"{run.path.name}/{video_path.name}:{stat.st_size}:"
-                               f"{stat.st_mtime_ns}",
-                         flow=flow.as_dict() if kind == "motion_contrast" else None)
+    key = _cue_key(run, frames, kind, flow)
 
     def compute() -> np.ndarray:
         if kind == "spectral_residual":
@@ -213,9 +225,45 @@ def cue_maps(run: data.Run, frames: Sequence[int], kind: str, flow: FlowParams) 
         flows = run_flow(run, size, frames=frames, params=flow)
         return np.stack([motion_contrast(v) for v in flows])
 
-    if kind not in ("spectral_residual", "motion_contrast"):
+    if kind not in CUES:
         raise ValueError(f"unknown cue {kind!r}")
     return cache.cached_array("bottom_up", key, compute, finite=True, dtype=np.float32)
+
+
+def _cue_job(root: str, number: int, frames: list[int], flow: FlowParams) -> int:
+    """Both cues of one run (a task of :func:`build_cue_maps`; idempotent, the cache writes
+    each entry atomically)."""
+    dataset = data.open_dataset(root)
+    try:
+        run = dataset.run(number)
+        for kind in CUES:
+            cue_maps(run, frames, kind, flow)
+        run.close()
+    finally:
+        dataset.close()
+    return number
+
+
+def build_cue_maps(dataset: data.Dataset, flow: FlowParams, *, protocol: Protocol = Protocol(),
+                   workers: int | None = None, progress: bool = False) -> list[int]:
+    """Compute the cue maps missing from the cache for the frames ``protocol`` evaluates, one
+    task per run on the parallel backend (:func:`dreyeve.study.parallel.map_jobs`; ``workers``
+    None: one per core), so that the stand-ins' evaluation reads them. Most of the cost is the
+    flow of each run (OpenCV's DIS barely uses a second thread), hence one process per run.
+
+    Returns:
+        The runs whose maps were computed (the others were cached).
+    """
+    jobs = []
+    for number in protocol.select_runs(dataset):
+        run = dataset.run(number)
+        frames = list(protocol.frames(run.n_frames))
+        if not all(cache.entry_file("bottom_up", _cue_key(run, frames, kind, flow),
+                                    cache.NPY_CODEC).exists() for kind in CUES):
+            jobs.append((str(dataset.root), number, frames, flow))
+    done = list(map_jobs(_cue_job, jobs, workers=workers, desc="bottom-up cue maps",
+                         progress=progress))
+    return sorted(done)
 
 
 def stand_in_predictors(flow: FlowParams) -> dict[str, BottomUpPredictor]:
@@ -223,5 +271,5 @@ def stand_in_predictors(flow: FlowParams) -> dict[str, BottomUpPredictor]:
     return {kind: BottomUpPredictor(kind=kind, flow=flow) for kind in STAND_INS}
 
 
-__all__ = ["STAND_INS", "BottomUpPredictor", "combine", "cue_maps", "motion_contrast", "planar_flow_residual",
+__all__ = ["CUES", "STAND_INS", "BottomUpPredictor", "build_cue_maps", "combine", "cue_maps", "motion_contrast", "planar_flow_residual",
            "spatiotemporal", "spectral_residual", "stand_in_predictors", "working_size"]
