@@ -797,11 +797,14 @@ def _gaussian(size: tuple[int, int], scale: float, mean: np.ndarray, cov: np.nda
     h, w = size
     ys = (np.arange(h) + 0.5) / scale - 0.5
     xs = (np.arange(w) + 0.5) / scale - 0.5
-    inv = np.linalg.inv(cov)
     dx = xs[None, :] - mean[0]
     dy = ys[:, None] - mean[1]
+    norm = 2 * math.pi * math.sqrt(max(np.linalg.det(cov), 1e-12))
+    if cov[0, 1] == 0 and cov[1, 0] == 0:  # axis-aligned (every object): a product of 1-D terms
+        return (np.exp(-0.5 * dy ** 2 / cov[1, 1]) / norm) * np.exp(-0.5 * dx ** 2 / cov[0, 0])
+    inv = np.linalg.inv(cov)
     q = inv[0, 0] * dx ** 2 + 2 * inv[0, 1] * dx * dy + inv[1, 1] * dy ** 2
-    return np.exp(-0.5 * q) / (2 * math.pi * math.sqrt(max(np.linalg.det(cov), 1e-12)))
+    return np.exp(-0.5 * q) / norm
 
 
 def world_density_map(density: WorldDensity, *, reference: np.ndarray, speed_kmh: float,
