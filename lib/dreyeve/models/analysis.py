@@ -34,8 +34,10 @@ does not (yet) write its own expected map.
 from __future__ import annotations
 
 import math
+import os
 import sys
 from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -510,14 +512,23 @@ def action_svm(features: np.ndarray, clips: pd.DataFrame, *, C: float = 1.0, fol
                          math.nan, notes)
     k = min(folds, n_groups)
     predicted = np.empty(len(labels), dtype=object)
-    for train, test in GroupKFold(n_splits=k).split(features, labels, groups):
+    splits = list(GroupKFold(n_splits=k).split(features, labels, groups))
+
+    def fold(split: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        train, test = split
         if len(set(labels[train])) < 2:
-            predicted[test] = labels[train][0]
-            notes.append("a fold's training clips held one action only")
-            continue
+            return np.full(len(test), labels[train][0], dtype=object)
         svm = make_pipeline(StandardScaler(), LinearSVC(C=C, max_iter=20000, random_state=seed))
         svm.fit(features[train], labels[train])
-        predicted[test] = svm.predict(features[test])
+        return svm.predict(features[test])
+
+    # liblinear releases the GIL: the folds fit side by side in threads (each fold's SVM is
+    # the same whatever runs beside it)
+    with ThreadPoolExecutor(max(1, min(k, os.cpu_count() or 1))) as pool:
+        for (train, test), fold_predictions in zip(splits, pool.map(fold, splits), strict=True):
+            if len(set(labels[train])) < 2:
+                notes.append("a fold's training clips held one action only")
+            predicted[test] = fold_predictions
     counts = pd.crosstab(pd.Series(labels, name="true"), pd.Series(predicted, name="predicted"))
     counts = counts.reindex(index=present, columns=present, fill_value=0)
     confusion = counts.div(counts.sum(axis=1).replace(0, np.nan), axis=0)
