@@ -179,6 +179,40 @@ def test_evaluate_many_scores_each_predictor_as_evaluate_does_and_caches_each(re
     pd.testing.assert_frame_equal(again["B"], alone["b"])
 
 
+def test_a_subset_of_metrics_is_computed_alone_and_a_complete_table_serves_it(release,
+                                                                             isolated_cache):
+    ds = data.open_dataset(release)
+    mean_map = protocol.mean_of_training_release_maps(ds, progress=False)
+    calls = {"n": 0}
+
+    def predict(run, t):
+        calls["n"] += 1
+        return run.saliency_frame(t).astype(np.float32) + 0.002
+
+    shifted = protocol.FunctionPredictor("shifted", predict, "v1")
+    complete = protocol.evaluate(ds, shifted, baseline_map=mean_map, use_cache=False,
+                                 progress=False)
+    subset = protocol.evaluate(ds, shifted, baseline_map=mean_map, metrics=("kld", "cc"),
+                               progress=False)
+    assert list(subset.columns) == list(complete.columns)
+    pd.testing.assert_frame_equal(subset[["cc", "kld"]], complete[["cc", "kld"]])
+    others = [c for c in protocol.SCORE_COLUMNS if c not in ("cc", "kld")]
+    assert subset[others].isna().all().all()
+    # the subset's table is cached under its own key: the complete one is computed anew
+    calls["n"] = 0
+    stored = protocol.evaluate(ds, shifted, baseline_map=mean_map, progress=False)
+    assert calls["n"] == len(complete)
+    pd.testing.assert_frame_equal(stored, complete)
+    # ... and from then on serves any subset without predicting
+    calls["n"] = 0
+    served = protocol.evaluate(ds, shifted, baseline_map=mean_map, metrics=("ig",),
+                               progress=False)
+    assert calls["n"] == 0
+    pd.testing.assert_frame_equal(served, complete)
+    with pytest.raises(ValueError, match="unknown metric"):
+        protocol.evaluate(ds, shifted, baseline_map=mean_map, metrics=("auc",), progress=False)
+
+
 def test_per_condition_and_per_run_tables():
     table = pd.DataFrame({"run": [1, 1, 2], "landscape": ["Highway", "Highway", "Downtown"],
                           "time_of_day": ["Night"] * 3, "weather": ["Rainy", "Rainy", "Sunny"],

@@ -178,13 +178,19 @@ TABLE_COLUMNS = ("run", "frame", "landscape", "time_of_day", "weather", "driver"
                  "cc_to_run_mean", "drift", *METRIC_COLUMNS, KLD_TO_BASELINE)
 
 
+#: Every score column :func:`evaluate` can compute (its ``metrics`` argument picks among them).
+SCORE_COLUMNS = (*METRIC_COLUMNS, KLD_TO_BASELINE)
+
+
 def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.ndarray,
-             protocol: Protocol = Protocol(), use_cache: bool = True,
-             progress: bool = True) -> pd.DataFrame:
+             protocol: Protocol = Protocol(), metrics: Sequence[str] | None = None,
+             use_cache: bool = True, progress: bool = True) -> pd.DataFrame:
     """Score ``predictor`` on the protocol's frames (:func:`evaluate_many` of one predictor).
 
     Args:
         baseline_map: the bias map B of the information gain (the mean training map), any size.
+        metrics: the score columns to compute (of :data:`SCORE_COLUMNS`; default: all); the
+            others are NaN.
     Returns:
         One row per evaluated frame: ``run, frame, landscape, time_of_day, weather, driver,
         acting`` (inside a ``k`` sub-sequence), ``cc_to_run_mean``, ``drift``
@@ -192,28 +198,54 @@ def evaluate(dataset: data.Dataset, predictor: Predictor, *, baseline_map: np.nd
         :data:`METRIC_COLUMNS` and :data:`KLD_TO_BASELINE`.
     """
     return evaluate_many(dataset, {predictor.name: predictor}, baseline_map=baseline_map,
-                         protocol=protocol, use_cache=use_cache, progress=progress)[
-                             predictor.name]
+                         protocol=protocol, metrics=metrics, use_cache=use_cache,
+                         progress=progress)[predictor.name]
+
+
+def _chosen_scores(metrics: Sequence[str] | None) -> tuple[str, ...]:
+    """The score columns of ``metrics`` in :data:`SCORE_COLUMNS`' order (None: all)."""
+    if metrics is None:
+        return SCORE_COLUMNS
+    unknown = sorted(set(metrics) - set(SCORE_COLUMNS))
+    if unknown:
+        raise ValueError(f"unknown metric(s) {', '.join(unknown)}; known: "
+                         f"{', '.join(SCORE_COLUMNS)}")
+    return tuple(c for c in SCORE_COLUMNS if c in set(metrics))
 
 
 def evaluate_many(dataset: data.Dataset, predictors: Mapping[str, Predictor], *,
                   baseline_map: np.ndarray, protocol: Protocol = Protocol(),
-                  use_cache: bool = True, progress: bool = True) -> dict[str, pd.DataFrame]:
+                  metrics: Sequence[str] | None = None, use_cache: bool = True,
+                  progress: bool = True) -> dict[str, pd.DataFrame]:
     """:func:`evaluate` of each of ``predictors`` (keyed by the name the result takes; each
-    table is cached under its predictor's own ``name`` and ``version``).
+    table is cached under its predictor's own ``name`` and ``version``, and the metrics
+    computed).
 
     The predictors whose tables are not cached are scored together, in one pass over the runs:
     each run's ground truth is read, resized and reduced (fixations, run mean) once for all of
-    them. The tables are the same as :func:`evaluate` of each alone.
+    them. The tables are the same as :func:`evaluate` of each alone. With ``metrics`` (a subset
+    of :data:`SCORE_COLUMNS`) only those are computed (the others NaN), unless a table with
+    every metric is cached already: that one is served.
     """
     runs = protocol.select_runs(dataset)
     if not runs:
         raise ValueError(f"{dataset.root}: none of the protocol's runs is present")
+    scores = _chosen_scores(metrics)
     base_digest = cache.array_digest(np.asarray(baseline_map, np.float32))
-    keys = {name: cache.make_key(dataset=dataset.identity(), predictor=p.name,
-                                 version=p.version, protocol=asdict(protocol),
-                                 baseline=base_digest, code=(sys.modules[__name__],))
-            for name, p in predictors.items()}
+
+    def key(p: Predictor, chosen: tuple[str, ...]) -> str:
+        return cache.make_key(dataset=dataset.identity(), predictor=p.name, version=p.version,
+                              protocol=asdict(protocol), baseline=base_digest,
+                              metrics=None if chosen == SCORE_COLUMNS else list(chosen),
+                              code=(sys.modules[__name__],))
+
+    def stored(k: str) -> bool:
+        return cache.entry_file("evaluation", k, cache.TABLE_CODEC).exists()
+
+    keys = {}
+    for name, p in predictors.items():
+        complete = key(p, SCORE_COLUMNS)
+        keys[name] = complete if scores == SCORE_COLUMNS or stored(complete) else key(p, scores)
 
     def together(names: Sequence[str]) -> dict[str, pd.DataFrame]:
         chosen = {n: predictors[n] for n in names}
@@ -221,14 +253,13 @@ def evaluate_many(dataset: data.Dataset, predictors: Mapping[str, Predictor], *,
         parts: dict[str, list[pd.DataFrame]] = {n: [] for n in chosen}
         for number in progress_bar(runs, desc=f"evaluating {label}", enabled=progress):
             for n, table in _evaluate_run(dataset, number, chosen, baseline_map,
-                                          protocol).items():
+                                          protocol, scores).items():
                 parts[n].append(table)
         return {n: pd.concat(tables, ignore_index=True) for n, tables in parts.items()}
 
     if not use_cache:
         return together(list(predictors))
-    missing = [n for n in predictors
-               if not cache.entry_file("evaluation", keys[n], cache.TABLE_CODEC).exists()]
+    missing = [n for n in predictors if not stored(keys[n])]
     computed = together(missing) if missing else {}
     # an entry that exists but does not read back intact is computed again on its own
     return {n: cache.cached_table("evaluation", keys[n],
@@ -238,8 +269,10 @@ def evaluate_many(dataset: data.Dataset, predictors: Mapping[str, Predictor], *,
 
 
 def _evaluate_run(dataset: data.Dataset, number: int, predictors: Mapping[str, Predictor],
-                  baseline_map: np.ndarray, protocol: Protocol) -> dict[str, pd.DataFrame]:
-    """One run's per-frame table of each predictor, the ground truth read once."""
+                  baseline_map: np.ndarray, protocol: Protocol,
+                  scores: Sequence[str] = SCORE_COLUMNS) -> dict[str, pd.DataFrame]:
+    """One run's per-frame table of each predictor, the ground truth read once; the score
+    columns not in ``scores`` are NaN."""
     run = dataset.run(number)
     missing = dataset.missing_gt()
     missing = set(missing.loc[missing["run"] == number, "frame"].tolist())
@@ -254,23 +287,27 @@ def _evaluate_run(dataset: data.Dataset, number: int, predictors: Mapping[str, P
     size = gt_stack.shape[1:]
     base = _resize_map(baseline_map, size)
     run_mean = _resize_map(run.mean_gt(), size)
-    fixations = metrics.fixations_from_dense(gt_stack, method="max")
+    fixations = (metrics.fixations_from_dense(gt_stack, method="max") if "nss" in scores
+                 else None)
     common = _frame_table(dataset, number, kept)
     common["cc_to_run_mean"] = metrics.cc(gt_stack, np.broadcast_to(run_mean, gt_stack.shape))
     common["drift"] = common["cc_to_run_mean"] < DRIFT_CC_THRESHOLD
+    score = {
+        "cc": lambda p: metrics.cc(gt_stack, p),
+        "kld": lambda p: metrics.kld(gt_stack, p),
+        "ig": lambda p: metrics.ig(gt_stack, p, base),
+        "kld_double_eps": lambda p: metrics.kld_double_eps(gt_stack, p),
+        "ig_weighted": lambda p: metrics.ig_weighted(gt_stack, p, base, normalise="weights"),
+        "nss": lambda p: metrics.nss(fixations, p),
+        "sim": lambda p: metrics.sim(gt_stack, p),
+        KLD_TO_BASELINE: lambda p: metrics.kld(np.broadcast_to(base, p.shape), p),
+    }
     out = {}
     for name, predictor in predictors.items():
         pred_stack = np.stack([_resize_map(predictor.predict(run, int(t)), size) for t in kept])
         table = common.copy()
-        table["cc"] = metrics.cc(gt_stack, pred_stack)
-        table["kld"] = metrics.kld(gt_stack, pred_stack)
-        table["ig"] = metrics.ig(gt_stack, pred_stack, base)
-        table["kld_double_eps"] = metrics.kld_double_eps(gt_stack, pred_stack)
-        table["ig_weighted"] = metrics.ig_weighted(gt_stack, pred_stack, base,
-                                                   normalise="weights")
-        table["nss"] = metrics.nss(fixations, pred_stack)
-        table["sim"] = metrics.sim(gt_stack, pred_stack)
-        table[KLD_TO_BASELINE] = metrics.kld(np.broadcast_to(base, pred_stack.shape), pred_stack)
+        for column in SCORE_COLUMNS:
+            table[column] = score[column](pred_stack) if column in scores else np.nan
         out[name] = table
     run.close()
     return out

@@ -38,6 +38,9 @@ ABLATION_ROWS = tuple(combination_name(c) for c in branch_combinations(BRANCHES)
 #: The rows a segmentation variant needs for :func:`segmentation_comparison`'s gains (the others
 #: are skipped there to save their evaluations).
 VARIANT_ROWS = ("I", "S", "I+F", "I+F+S")
+#: The scores the ablation's rows are evaluated with (Table 3.9's; the harness's other columns
+#: are left NaN for them, which saves about 60% of their evaluation).
+ABLATION_METRICS = ("cc", "kld", "ig")
 #: The columns compared when a branch's contribution is measured (higher is better for CC and
 #: IG, lower for KLD).
 CONTRIBUTION_COLUMNS = ("cc", "kld", "ig", "cc_acting", "kld_acting", "ig_acting")
@@ -48,6 +51,7 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
                       test_protocol: protocol_module.Protocol = protocol_module.Protocol(),
                       batch_size: int = 16, full_name: str | None = None, prefix: str = "",
                       rows: Sequence[str] | None = None, full_from_branches: bool = False,
+                      metrics: Sequence[str] | None = ABLATION_METRICS,
                       progress: bool = False) -> dict[str, pd.DataFrame]:
     """Per-frame tables of the Table 3.9 rows ``rows`` (default: every one, ``I`` ...
     ``I+F+S``) of ``multibranch``.
@@ -62,6 +66,8 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
     ``full_from_branches``: the full combination too is summed from the branches' shared
     outputs (as ``<prefix>I+F+S``), for a model whose own evaluation is not cached: the same
     maps as the model's prediction to float32 rounding, without a second forward pass.
+    ``metrics``: the score columns computed (:func:`dreyeve.evaluation.protocol.evaluate_many`;
+    None: all of them); a table cached with every column is served as it is.
     """
     full = predictor_for(multibranch, dataset, name=full_name, batch_size=batch_size)
     outputs = BranchOutputs(full)
@@ -74,7 +80,8 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
         predictors[row] = (full if whole and not full_from_branches else
                            SubsetPredictor(name=f"{prefix}{row}", outputs=outputs, branches=combo))
     return protocol_module.evaluate_many(dataset, predictors, baseline_map=baseline_map,
-                                         protocol=test_protocol, progress=progress)
+                                         protocol=test_protocol, metrics=metrics,
+                                         progress=progress)
 
 
 class BranchOutputs:
