@@ -101,6 +101,7 @@ semantic_frame_step: 5             # 09: every n-th evaluated test frame enters 
 svm_frame_step: 15                 # 09: candidate clips of Fig. 3.24, every n-th frame of each test run
 svm_max_clips_per_action: 1250     # 09: clips per action after balancing (thesis: 5000 clips in all)
 svm_folds: 5                       # 09: folds of the run-grouped cross-validation of the SVM
+expected_map_draws: 32             # 09: unused on the real data (the ceiling needs the synthetic world's truth)
 
 # 02_fixation_maps: registration speed and the full-release projection (issue 14)
 registration_features: 0         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)

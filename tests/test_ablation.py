@@ -270,14 +270,14 @@ def test_path_points_project_the_road_ahead_by_hand():
 
 def test_gap_to_ceiling_by_hand():
     t = pd.DataFrame({"cc": [0.5, 0.8, 0.6, 0.4], "kld": [2.0, 1.0, 1.5, 2.5]},
-                     index=["mean_train_gt", "world_density", "model", "worse"])
+                     index=["mean_train_gt", "expected_map", "model", "worse"])
     gap = analysis.gap_to_ceiling(t)
     assert gap.at["model", "cc_gap_share"] == pytest.approx(1 / 3)
     assert gap.at["model", "kld_gap_share"] == pytest.approx(0.5)
-    assert gap.at["world_density", "kld_gap_share"] == pytest.approx(1.0)
+    assert gap.at["expected_map", "kld_gap_share"] == pytest.approx(1.0)
     assert gap.at["worse", "cc_gap_share"] < 0
-    flipped = analysis.gap_to_ceiling(t.rename(index={"worse": "world_density",
-                                                      "world_density": "worse"}))
+    flipped = analysis.gap_to_ceiling(t.rename(index={"worse": "expected_map",
+                                                      "expected_map": "worse"}))
     assert flipped["cc_gap_share"].isna().all()  # the "ceiling" is below the baseline
 
 

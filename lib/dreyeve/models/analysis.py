@@ -22,23 +22,29 @@ truth checks only a synthetic world allows.
   test runs, class-balanced, scored by cross-validation grouped by run (no run in both the
   training and the scoring folds); accuracy and the row-normalised confusion matrix.
 * Truth checks: per driver, the share of the predicted / ground-truth map's mass and of the
-  true gaze samples on each class group (:func:`driver_preferences`); the world-density
-  ceiling (:class:`WorldDensityPredictor`) and each model's share of the gap it closes between
-  the mean baseline and that ceiling (:func:`gap_to_ceiling`).
+  true gaze samples on each class group (:func:`driver_preferences`); the ceiling
+  (:class:`ExpectedMapPredictor`) and each model's share of the gap it closes between the mean
+  baseline and that ceiling (:func:`gap_to_ceiling`).
 
-The world-density ceiling is an ESTIMATE of the driver model's expected map, fitted from what
-the synthetic world's ``_truth/`` folder holds (see :func:`fit_world_density`); the generator
-does not (yet) write its own expected map.
+The ceiling is the world's own attention density: for each evaluated frame, the expected Eq. 3.1
+map of the synthetic driver model, the mean of the oracle maps of many other draws of the same
+driver's gaze in the same world (written by :func:`dreyeve.synth.write_expected_maps` into
+``_truth/expected_maps/``; the file format is :func:`load_expected_maps`'s). The world-density
+estimate (:class:`WorldDensityPredictor`, :func:`fit_world_density`) is a cruder, hand-built
+model of the same density fitted on the training runs' truth; it is a row of the gap table, not
+its ceiling.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import sys
 from collections.abc import Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -70,7 +76,8 @@ TABLE_3_8_ROWS: dict[str, tuple[str, str]] = {
     "rmdn": ("re-implementation: RMDN-like (idea of the paper, small)", "rmdn"),
     "palazzi_2017": ("this project's Sec. 3.2 model (notebook 06)", "palazzi_2017"),
     "multi_branch": ("this project's multi-branch model (notebook 07)", "multi_branch"),
-    "world_density": ("ceiling: world-density estimate from the synthetic truth", ""),
+    "world_density": ("truth check: world-density estimate fitted on the synthetic truth", ""),
+    "expected_map": ("ceiling: the synthetic driver model's expected map", ""),
 }
 
 
@@ -540,7 +547,7 @@ def action_svm(features: np.ndarray, clips: pd.DataFrame, *, C: float = 1.0, fol
 
 
 # --------------------------------------------------------------------------------------------
-# the world-density ceiling
+# the ceiling (the driver model's expected map) and the world-density estimate
 
 
 #: The scene targets of the synthetic driver model (``target_cls`` < 0 in ``gaze.npz``): the road
@@ -860,7 +867,9 @@ def world_density_map(density: WorldDensity, *, reference: np.ndarray, speed_kmh
 
 @dataclass
 class WorldDensityPredictor:
-    """The ceiling predictor: :func:`world_density_map` of every frame from the run's truth
+    """The world-density estimate as a predictor (a hand-built, fitted stand-in for the driver
+    model's density; the ceiling proper is :class:`ExpectedMapPredictor`):
+    :func:`world_density_map` of every frame from the run's truth
     (camera path, vanishing point, speed, visible objects; the scene references of the frames of
     the ground truth's window, ``meta.json``'s ``window``, at :func:`window_shifts`), with the
     estimate fitted on the training runs.
@@ -896,8 +905,123 @@ class WorldDensityPredictor:
                                  scale=self.scale)
 
 
+#: Folder of the expected maps under the synthetic world's ``_truth/``: ``<run:02d>.npz`` each.
+EXPECTED_MAPS_DIR = "expected_maps"
+#: The truth files of a run whose bytes the expected maps were drawn from (world, cameras, gaze).
+EXPECTED_MAPS_SOURCES = ("meta.json", "frames.npz", "gaze.npz")
+
+
+def expected_maps_path(root, run: int) -> Path:
+    """``ROOT/_truth/expected_maps/<run:02d>.npz``."""
+    return Path(root) / data.TRUTH_DIR / EXPECTED_MAPS_DIR / f"{int(run):02d}.npz"
+
+
+def truth_source_digest(root, run: int) -> str:
+    """Hash of the bytes of the run's truth files the expected maps depend on
+    (:data:`EXPECTED_MAPS_SOURCES`): a regenerated world makes older expected maps stale."""
+    digest = hashlib.sha256()
+    for name in EXPECTED_MAPS_SOURCES:
+        digest.update(name.encode())
+        digest.update((truth.truth_dir(root, run) / name).read_bytes())
+    return digest.hexdigest()[:20]
+
+
+@dataclass(frozen=True)
+class ExpectedMaps:
+    """The expected maps of one run, as :func:`dreyeve.synth.write_expected_maps` wrote them.
+
+    ``frames`` (F,) 0-based garmin frames; ``maps`` (F, h, w) float32, each the mean over the
+    draws of the frame's oracle map normalised to sum 1, then rescaled to maximum 1 (all zero
+    where no draw had a gaze point: ``counts`` 0); ``counts`` (F,) draws that contributed;
+    ``split_half_cc`` (F,) CC between the means of the odd and of the even draws (how settled
+    the Monte Carlo mean is); ``convergence`` (2, 2, F): rows the odd draws' mean and the full
+    mean, columns CC and KLD, against the release's own draw (draw 0) at the maps' size (NaN where
+    a draw had no gaze point); ``draws`` the draws made; ``map_scale`` the maps' size over the
+    roof video's; ``source_digest`` :func:`truth_source_digest` when they were drawn; ``path``
+    the file.
+    """
+
+    frames: np.ndarray
+    maps: np.ndarray
+    counts: np.ndarray
+    split_half_cc: np.ndarray
+    convergence: np.ndarray
+    draws: int
+    map_scale: float
+    source_digest: str
+    path: Path
+
+    def is_fresh(self, root) -> bool:
+        return self.source_digest == truth_source_digest(root, int(self.path.stem))
+
+    def map_of(self, frame: int) -> np.ndarray:
+        """(h, w) float32 expected map of ``frame`` (uniform where no draw had a gaze point)."""
+        hit = np.searchsorted(self.frames, int(frame))
+        if hit >= len(self.frames) or self.frames[hit] != int(frame):
+            raise KeyError(f"{self.path}: frame {frame} has no expected map (frames "
+                           f"{self.frames[0]}..{self.frames[-1]} every "
+                           f"{int(np.diff(self.frames[:2])[0]) if len(self.frames) > 1 else 1}); "
+                           "write them for the protocol's frames")
+        if self.counts[hit] == 0:
+            return np.full(self.maps.shape[1:], 1.0, np.float32)
+        return self.maps[hit]
+
+
+def load_expected_maps(root, run: int) -> ExpectedMaps:
+    """Read ``ROOT/_truth/expected_maps/<run:02d>.npz`` (:func:`expected_maps_path`).
+
+    Raises: FileNotFoundError naming the file when it is absent; ValueError naming it when it
+    lacks a field."""
+    path = expected_maps_path(root, run)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no expected maps; dreyeve.synth.write_expected_maps "
+                                "draws them (synthetic world only)")
+    with np.load(path, allow_pickle=False) as z:
+        fields = ("frames", "maps", "counts", "split_half_cc", "convergence", "draws",
+                  "map_scale", "source_digest")
+        absent = [f for f in fields if f not in z.files]
+        if absent:
+            raise ValueError(f"{path}: not an expected-maps file (missing {absent})")
+        return ExpectedMaps(z["frames"].astype(np.int64), z["maps"].astype(np.float32),
+                            z["counts"].astype(np.int64), z["split_half_cc"].astype(np.float64),
+                            z["convergence"].astype(np.float64), int(z["draws"]), float(z["map_scale"]), str(z["source_digest"]), path)
+
+
+@dataclass
+class ExpectedMapPredictor:
+    """The ceiling: each frame's expected map under the synthetic driver model
+    (:class:`ExpectedMaps`), read from ``_truth/expected_maps/``. A
+    :class:`dreyeve.evaluation.protocol.Predictor`; synthetic world only.
+
+    Raises (at construction): FileNotFoundError when a run's file is missing; ValueError when it
+    was drawn from another world (the run's truth files changed since)."""
+
+    root: str
+    runs: tuple[int, ...]
+    name: str = "expected_map"
+    version: str = field(init=False)
+    _maps: dict = field(default_factory=dict, init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        files = {}
+        for run in self.runs:
+            maps = load_expected_maps(self.root, run)
+            if not maps.is_fresh(self.root):
+                raise ValueError(f"{maps.path}: drawn from another version of run {run}'s truth "
+                                 "(the world was regenerated); draw them again")
+            files[int(run)] = hashlib.sha256(maps.path.read_bytes()).hexdigest()[:20]
+        self.version = cache.make_key(code=(sys.modules[__name__],), files=files)
+
+    def predict(self, run: data.Run, frame: int) -> np.ndarray:
+        if run.number not in self._maps:
+            if run.number not in self.runs:
+                raise KeyError(f"run {run.number}: not among the expected maps' runs {self.runs}")
+            self._maps = {run.number: load_expected_maps(self.root, run.number)}
+        return self._maps[run.number].map_of(frame)
+
+
 def gap_to_ceiling(table: pd.DataFrame, *, baseline: str = "mean_train_gt",
-                   ceiling: str = "world_density", columns: Sequence[str] = ("cc", "kld")
+                   ceiling: str = "expected_map", columns: Sequence[str] = ("cc", "kld")
                    ) -> pd.DataFrame:
     """Each model's share of the gap between ``baseline`` and ``ceiling`` it closes:
     ``(model - baseline) / (ceiling - baseline)`` for CC, the same with the signs of "lower is
@@ -985,12 +1109,13 @@ def analysis_statements(*, conditions: pd.DataFrame, model: str, baseline: str,
 
 
 def truth_statements(taus: pd.DataFrame, drivers: pd.DataFrame,
-                     gap: pd.DataFrame | None = None, *, model: str = "multi_branch"
-                     ) -> pd.DataFrame:
+                     gap: pd.DataFrame | None = None, *, model: str = "multi_branch",
+                     ceiling: str = "expected_map") -> pd.DataFrame:
     """The synthetic world's truth checks as statements (no thesis counterpart): the predicted
     classes rank like those under the true gaze (tau > 0, p < 0.05); the model ranks the drivers
-    by their vehicle preference like the truth (tau > 0 across drivers); the model closes part of
-    the gap to the world-density ceiling (CC and KLD gap share above 0)."""
+    by their vehicle preference like the truth (tau > 0 across drivers); the ceiling (the
+    driver model's expected map) beats every other row of ``gap`` in CC and KLD; the model
+    closes part of the gap to it (CC and KLD gap share above 0)."""
     rows = []
     key = "prediction vs true_gaze"
     if key in taus.index:
@@ -1004,23 +1129,33 @@ def truth_statements(taus: pd.DataFrame, drivers: pd.DataFrame,
                      f"tau {r['tau_prediction_vs_truth']:.2f} across {int(r['drivers'])} drivers "
                      f"(ground truth maps: {r['tau_ground_truth_vs_truth']:.2f})",
                      bool(r["tau_prediction_vs_truth"] > 0)))
+    if gap is not None and ceiling in gap.index:
+        others = gap.drop(index=[ceiling])
+        best_cc, best_kld = others["cc"].idxmax(), others["kld"].idxmin()
+        top = gap.loc[ceiling]
+        rows.append(("the driver model's expected map beats every predictor (truth check: it is "
+                     "a ceiling)", "-",
+                     f"CC {top['cc']:.3f} vs best {best_cc} {others.at[best_cc, 'cc']:.3f}; KLD "
+                     f"{top['kld']:.3f} vs best {best_kld} {others.at[best_kld, 'kld']:.3f}",
+                     bool(top["cc"] > others["cc"].max() and top["kld"] < others["kld"].min())))
     if gap is not None and model in gap.index:
         def share(v: float) -> str:
-            return f"{v:.0%}" if np.isfinite(v) else "undefined (the ceiling estimate does not " \
-                "beat the mean baseline)"
+            return f"{v:.0%}" if np.isfinite(v) else "undefined (the ceiling does not beat the " \
+                "mean baseline)"
 
         cc, kl = gap.at[model, "cc_gap_share"], gap.at[model, "kld_gap_share"]
         rows.append(("the multi-branch model closes part of the gap between the mean baseline "
-                     "and the world-density ceiling (truth check)", "-",
+                     "and the ceiling (truth check)", "-",
                      f"CC {share(cc)}, KLD {share(kl)} of the gap",
                      bool(np.isfinite(cc) and np.isfinite(kl) and cc > 0 and kl > 0)))
     return pd.DataFrame(rows, columns=["claim", "thesis", "ours", "holds"])
 
 
 __all__ = ["ACTIONS", "CLASS_GROUPS", "TABLE_3_8_ROWS", "ActionSVM", "SemanticPass",
-           "WorldDensity", "WorldDensityPredictor", "action_svm", "analysis_statements",
+           "EXPECTED_MAPS_DIR", "ExpectedMapPredictor", "ExpectedMaps", "WorldDensity",
+           "WorldDensityPredictor", "action_svm", "analysis_statements",
            "balanced_clips", "clip_action", "clip_actions", "clip_features", "competitor_statements",
-           "driver_preferences", "fit_world_density", "gap_to_ceiling", "kendall",
-           "kld_by_condition", "mean_shares", "path_points", "scene_reference", "window_shifts",
+           "driver_preferences", "expected_maps_path", "fit_world_density", "gap_to_ceiling", "kendall",
+           "kld_by_condition", "load_expected_maps", "mean_shares", "path_points", "scene_reference", "window_shifts",
            "semantic_histograms", "semantic_pass",
-           "table_3_8", "truth_statements", "world_density_map"]
+           "table_3_8", "truth_source_digest", "truth_statements", "world_density_map"]

@@ -243,8 +243,9 @@ def action_confusion(confusion: pd.DataFrame, *, accuracy: float, chance: float,
 
 
 def gap_to_ceiling(gap: pd.DataFrame):
-    """Each model's share of the gap between the mean baseline and the world-density ceiling it
-    closes, for CC and KLD (1: the ceiling, 0: the baseline)."""
+    """Each model's share of the gap between the mean baseline and the ceiling (the synthetic
+    driver model's expected map) it closes, for CC and KLD (1: the ceiling, 0: the baseline);
+    ``gap`` as :func:`dreyeve.models.analysis.gap_to_ceiling`."""
     import matplotlib.pyplot as plt
 
     names = list(gap.index)
@@ -256,7 +257,7 @@ def gap_to_ceiling(gap: pd.DataFrame):
     ax.axvline(1, color="0.3", lw=0.8, ls="--")
     ax.set_yticks(y, names, fontsize=7)
     ax.invert_yaxis()
-    ax.set_xlabel("share of the gap closed (0: mean baseline, 1: world-density ceiling)",
+    ax.set_xlabel("share of the gap closed (0: mean baseline, 1: expected-map ceiling)",
                   fontsize=8)
     ax.tick_params(labelsize=7)
     ax.legend(fontsize=7)

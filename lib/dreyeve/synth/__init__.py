@@ -11,7 +11,8 @@ inclusive garmin frames) and ``missing_gt.txt`` (``run<TAB>frame``, 0-based). Si
 
 Modules: ``design`` (the 74-run table), ``motion`` (ego motion, road), ``world`` (boxes,
 agents, ground raster), ``driver`` (attention model), ``rig`` (cameras, interior), ``render``
-(rasteriser), ``writer`` (files, resume, parallel), ``check`` (a plain read-back of the files),
+(rasteriser), ``writer`` (files, resume, parallel), ``expected`` (each frame's expected oracle
+map under the driver model, by Monte Carlo over gaze draws: the ceiling of notebook 09), ``check`` (a plain read-back of the files),
 ``plots`` (notebook figures). The truth folder is read by :mod:`dreyeve.data.truth`; the
 trajectory rule (still / straight / curving) is the analysis's,
 :func:`dreyeve.analysis.trajectory.trajectory_labels`. The generator imports the core; the core
@@ -53,6 +54,9 @@ Truth (``ROOT/_truth/``, not part of the real layout; only validation may read i
   ``frames`` (K,), ``flow`` (K, H, W, 2) float16 px from frame f - 1 to f on f - 1's grid,
   ``valid`` (K, H, W) where it is exact (ground plane and sky; box faces carry one depth each
   and agents move, so they are left out).
+* ``expected_maps/NN.npz`` (written on demand by :func:`write_expected_maps`, not by
+  ``generate``): per evaluated frame the mean of the oracle maps of ``draws`` other draws of the
+  driver's gaze, see :mod:`dreyeve.synth.expected`.
 * ``NN/objects.npz``: per drawn object box (classes pole and above, except vegetation/terrain):
   ``frame``, ``oid``, ``cls``, ``box`` (x0, y0, x1, y1 roof px), ``distance_m``.
 
@@ -64,13 +68,16 @@ from ..data.truth import load_frames, load_labels, load_meta, load_objects, true
 from .check import check_dataset
 from .design import DESIGN, RunDesign, design_of, design_text
 from .driver import DriverParams, driver_params, simulate_gaze
+from .expected import expected_maps_of_run, write_expected_maps
 from .motion import THESIS_TABLE_3_5, simulate_motion
 from .world import build_world
 from .writer import SYNTH_VERSION, fixation_map, generate, is_complete, sigma_px, simulate_truth
 
 __all__ = [
     "DESIGN", "DriverParams", "RunDesign", "SYNTH_VERSION", "THESIS_TABLE_3_5",
-    "build_world", "check_dataset", "design_of", "design_text", "driver_params", "fixation_map",
+    "build_world", "check_dataset", "design_of", "design_text", "driver_params",
+    "expected_maps_of_run", "fixation_map",
     "generate", "is_complete", "load_frames", "load_labels", "load_meta", "load_objects",
     "sigma_px", "simulate_gaze", "simulate_motion", "simulate_truth", "true_gaze",
+    "write_expected_maps",
 ]

@@ -189,16 +189,40 @@ def _candidates(world: World, t: float, cam, max_dist=90.0):
     return ctr[idx], boxes["cls"][idx], boxes["oid"][idx], [roles[i] for i in idx], uv[idx], boxes, idx
 
 
-def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int]) -> Gaze:
-    """The driver's true gaze and head pose over a run, with the episode record."""
+def gaze_stream(draw: int) -> str:
+    """Name of the random stream of the gaze's draw ``draw``: 0 is the one the release's files
+    hold; 1, 2, ... are other draws of the same driver in the same world (the expected maps)."""
+    if draw < 0:
+        raise ValueError(f"draw must be 0 or more, got {draw}")
+    return "gaze" if draw == 0 else f"gaze#{int(draw)}"
+
+
+def gaze_times(n_frames: int) -> np.ndarray:
+    """(S,) s, the 60 Hz sample times of a run of ``n_frames`` garmin frames."""
+    return np.arange(2 * n_etg_frames(n_frames)) / GAZE_HZ
+
+
+def eye_track(motion: Motion) -> np.ndarray:
+    """(S, 3) world position (m) of the driver's eyes at each gaze sample time
+    (:func:`gaze_times`); the same in every draw of the gaze, so draws may share it."""
+    return np.array([rig.eye_position(motion, float(x)) for x in gaze_times(motion.n_frames)])
+
+
+def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int], draw: int = 0,
+                  eyes: np.ndarray | None = None) -> Gaze:
+    """The driver's true gaze and head pose over a run, with the episode record.
+
+    ``draw`` picks the random stream of the gaze alone (:func:`gaze_stream`): the driver's
+    parameters and the annotated episodes (their own streams) are the same in every draw.
+    ``eyes``: :func:`eye_track` of the run, when the caller has it already."""
     motion = world.motion
     des = design_of(motion.run)
     params = driver_params(des.driver, seed)
-    rng = rng_for(seed, motion.run, "gaze")
+    rng = rng_for(seed, motion.run, gaze_stream(draw))
     n = motion.n_frames
-    n_etg = n_etg_frames(n)
-    S = 2 * n_etg
-    t = np.arange(S) / GAZE_HZ
+    t = gaze_times(n)
+    S = t.size
+    eyes = eye_track(motion) if eyes is None else eyes
     frame_gar = np.minimum((np.arange(S) * GARMIN_FPS / GAZE_HZ).astype(np.int64), n - 1)
     frame_etg = np.arange(S) // 2
     ep_frames = schedule_episodes(motion, params, seed)
@@ -223,10 +247,10 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int]) -> Gaze:
         return _offset(P, ts, yaw_off, pitch_off)
 
     def _offset(P, ts, yaw_off, pitch_off):
-        eyes = np.array([rig.eye_position(motion, float(x)) for x in ts])
+        eye = eyes[np.rint(ts * GAZE_HZ).astype(np.int64)]  # ts are sample times t[ks]
         _, _, c_, _ = motion.at(ts)
         right = np.stack([np.cos(c_), -np.sin(c_), np.zeros_like(c_)], -1)
-        dist = np.linalg.norm(P - eyes, axis=1, keepdims=True)
+        dist = np.linalg.norm(P - eye, axis=1, keepdims=True)
         return P + dist * (np.tan(np.deg2rad(yaw_off)) * right + np.tan(np.deg2rad(pitch_off)) * np.array([0, 0, 1.0]))
 
     k = 0
@@ -316,7 +340,7 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int]) -> Gaze:
             cls_id = -3
             P = anchor(ts, rng.normal(0, 9.0), rng.uniform(-7, -2), extra_ahead=-rng.uniform(5, 40))
         # Fixational micro-movements.
-        P = P + rng.normal(0, 0.02, P.shape) * np.linalg.norm(P - rig.eye_position(motion, float(ts[0])), axis=1, keepdims=True) * 0.15
+        P = P + rng.normal(0, 0.02, P.shape) * np.linalg.norm(P - eyes[ks[0]], axis=1, keepdims=True) * 0.15
         # Saccade from the previous fixation: the first 2-3 samples interpolate.
         n_sac = int(rng.integers(2, 4)) if last_dir_point is not None else 0
         n_sac = min(n_sac, len(ks) - 1)
@@ -330,7 +354,7 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int]) -> Gaze:
         last_dir_point = P[-1]
         k = ks[-1] + 1
 
-    head = _head_pose(motion, t, point, params, rng)
+    head = _head_pose(motion, t, point, params, rng, eyes)
     meas, lost = _measurement_errors(episode, rng, S)
     return Gaze(t, frame_gar, frame_etg, point, event, tcls, toid, episode, head, meas, lost, episode_ranges(ep_frames))
 
@@ -364,10 +388,11 @@ def _object_track(world: World, oid: int, ts: np.ndarray, rng) -> np.ndarray:
     raise KeyError(oid)
 
 
-def _head_pose(motion: Motion, t: np.ndarray, point: np.ndarray, params: DriverParams, rng) -> np.ndarray:
-    """Head yaw, pitch, roll (rad, relative to the car) following the gaze partly, with vibration."""
+def _head_pose(motion: Motion, t: np.ndarray, point: np.ndarray, params: DriverParams, rng,
+               eyes: np.ndarray) -> np.ndarray:
+    """Head yaw, pitch, roll (rad, relative to the car) following the gaze partly, with vibration;
+    ``eyes`` (S, 3) the eye positions at ``t``."""
     S = t.size
-    eyes = np.array([rig.eye_position(motion, float(x)) for x in t])
     _, _, c, _ = motion.at(t)
     fwd = np.stack([np.sin(c), np.cos(c), np.zeros_like(c)], -1)
     right = np.stack([np.cos(c), -np.sin(c), np.zeros_like(c)], -1)

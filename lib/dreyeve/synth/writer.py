@@ -107,6 +107,27 @@ def fixation_map(points: np.ndarray, size: tuple[int, int], sigma: float) -> np.
     return m if m.max() > 0 else None
 
 
+def samples_by_frame(gaze, n_frames: int) -> list[np.ndarray]:
+    """Indices of the gaze samples with a world point (no blink) of each garmin frame."""
+    valid = np.isfinite(gaze.point).all(1)
+    order = np.argsort(gaze.frame_gar, kind="stable")
+    order = order[valid[order]]
+    bounds = np.searchsorted(gaze.frame_gar[order], np.arange(n_frames + 1))
+    return [order[bounds[f]:bounds[f + 1]] for f in range(n_frames)]
+
+
+def window_points(gaze, by_frame: list[np.ndarray], cam, frame: int, half: int) -> np.ndarray:
+    """(k, 2) roof px in ``cam`` (the roof camera of ``frame``) of the true gaze samples of
+    frames ``frame - half .. frame + half`` (clipped at the run's ends): the points of the oracle
+    map of ``frame`` (the Eq. 3.1 window). ``by_frame`` from :func:`samples_by_frame`."""
+    n = len(by_frame)
+    idx = np.concatenate(by_frame[max(0, frame - half):min(n, frame + half + 1)])
+    if not idx.size:
+        return np.zeros((0, 2))
+    uv, _ = cam.project(gaze.point[idx])
+    return uv[np.isfinite(uv).all(1)]
+
+
 def _fit_homography(src: np.ndarray, dst: np.ndarray) -> tuple[np.ndarray, float]:
     """Least-squares homography src -> dst (both (n, 2)) and its RMS transfer error (px)."""
     ok = np.isfinite(src).all(1) & np.isfinite(dst).all(1)
@@ -307,17 +328,11 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     sig = sigma_px(scale)
     half = MAP_WINDOW_FRAMES // 2
     video = _Video(out_dir / "video_saliency.avi", GARMIN_FPS, roof_size)
-    valid = np.isfinite(gaze.point).all(1)
-    by_frame = [np.where(valid & (gaze.frame_gar == f))[0] for f in range(n)]
+    by_frame = samples_by_frame(gaze, n)
     missing = []
     gt_acc = np.zeros(roof_size, np.float64)
     for f in range(n):
-        idx = np.concatenate(by_frame[max(0, f - half):min(n, f + half + 1)])
-        uv = np.zeros((0, 2))
-        if idx.size:
-            uv, _ = roof_cams[f].project(gaze.point[idx])
-            uv = uv[np.isfinite(uv).all(1)]
-        m = fixation_map(uv, roof_size, sig)
+        m = fixation_map(window_points(gaze, by_frame, roof_cams[f], f, half), roof_size, sig)
         if m is None:
             missing.append(f)
             g8 = np.zeros(roof_size, np.uint8)
