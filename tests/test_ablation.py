@@ -1,8 +1,7 @@
 """The ablation of Table 3.9 (dreyeve.models.ablation) and the model analyses of notebook 09
 (dreyeve.models.analysis): the ablation rows are the model with branches disabled, gains and
 statements follow their rules on hand-made tables, the action rule and the SVM on features with
-a known answer, the semantic bars, the per-driver check, the world-density map and the gap to
-the ceiling by hand."""
+a known answer, the semantic bars, the per-driver check and the gap to the ceiling by hand."""
 
 from __future__ import annotations
 
@@ -210,64 +209,6 @@ def test_driver_preferences_recover_a_known_ranking():
 # the ceiling
 
 
-def _density(rate_scene: float, rate_car: float) -> analysis.WorldDensity:
-    bins, n = len(attention.SPEED_EDGES_KMH) - 1, len(data.CITYSCAPES_CLASSES)
-    n_ep, n_dist, k = len(analysis.EPISODES), len(analysis.DISTANCE_EDGES_M) - 1, 3
-    scene_rate = np.zeros((n_ep, bins, k))
-    scene_rate[:, :, 0] = rate_scene  # the road anchor only
-    object_rate = np.zeros((n_ep, bins, n, n_dist))
-    object_rate[:, :, 13, 1] = rate_car  # cars 20-40 m away
-    return analysis.WorldDensity(look_ahead_m=np.full(bins, np.nan), scene_rate=scene_rate,
-                                 scene_mean=np.tile([10.0, -5.0], (bins, k, 1)),
-                                 scene_cov=np.tile(np.diag([30.0, 12.0]), (bins, k, 1, 1)),
-                                 object_rate=object_rate, sigma_px=4.0, roof_size=(120, 200))
-
-
-def test_world_density_map_by_hand():
-    none = pd.DataFrame(columns=["cls", "x0", "y0", "x1", "y1", "distance_m"])
-    m = analysis.world_density_map(_density(1.0, 0.0), reference=np.array([100.0, 60.0]),
-                                   speed_kmh=40.0, objects=none, scale=1.0)
-    assert m.shape == (120, 200) and m.sum() == pytest.approx(1.0, abs=1e-5)
-    mu, cov = attention.map_moments(m)
-    np.testing.assert_allclose(mu, [110.0, 55.0], atol=0.05)
-    np.testing.assert_allclose(np.diag(cov), [30.0 + 16, 12.0 + 16], rtol=0.02)
-    two = analysis.world_density_map(_density(1.0, 0.0), reference=np.array([[90.0, 60.0],
-                                                                             [110.0, 60.0]]),
-                                     speed_kmh=40.0, objects=none, scale=1.0)
-    np.testing.assert_allclose(attention.map_moments(two)[0], [110.0, 55.0], atol=0.05)
-    car = pd.DataFrame([{"cls": 13, "x0": 20.0, "y0": 20.0, "x1": 30.0, "y1": 28.0,
-                         "distance_m": 25.0}])
-    m = analysis.world_density_map(_density(0.01, 100.0), reference=np.array([100.0, 60.0]),
-                                   speed_kmh=40.0, objects=car, scale=0.5)
-    assert m.shape == (60, 100)
-    x, y = attention.peak_xy(m, blur_px=0)
-    assert abs(x - 12.5) <= 1 and abs(y - 12) <= 1  # the car's centre at half size
-    far = car.assign(distance_m=70.0)  # no rate at that distance: the anchor's Gaussian only
-    m = analysis.world_density_map(_density(0.01, 100.0), reference=np.array([100.0, 60.0]),
-                                   speed_kmh=40.0, objects=far, scale=1.0)
-    np.testing.assert_allclose(attention.map_moments(m)[0], [110.0, 55.0], atol=0.05)
-
-
-def test_path_points_project_the_road_ahead_by_hand():
-    n, f, cx, cy, height = 30, 100.0, 99.5, 59.5, 1.65
-    s_m = np.arange(n, dtype=np.float64)  # 1 m a frame along world +y
-    frames = {"s_m": s_m, "vp": np.tile([cx, cy], (n, 1)),
-              "roof_C": np.stack([np.zeros(n), s_m, np.full(n, height)], axis=1),
-              "roof_R": np.tile([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]], (n, 1, 1)),
-              "roof_K": np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]])}
-    ahead = analysis.path_points(frames, 10.0)
-    np.testing.assert_allclose(ahead[0], [cx, cy + f * height / 10.0])
-    assert np.isnan(ahead[-5:]).all()  # the run ends before the point
-    shifted = analysis.path_points(frames, 10.0, shift=2)  # from frame t + 2, seen from t
-    np.testing.assert_allclose(shifted[0], [cx, cy + f * height / 12.0])
-    np.testing.assert_allclose(analysis.path_points(frames, math.nan), frames["vp"])
-    refs = analysis.scene_reference(frames, np.array([10.0] * 5), np.zeros(n, int),
-                                    analysis.window_shifts(25, 3))
-    assert refs.shape == (n, 3, 2) and analysis.window_shifts(25, 3) == (-12, 0, 12)
-    np.testing.assert_allclose(refs[0, 0], [cx, cy])  # frame -12 does not exist: the vp
-    np.testing.assert_allclose(refs[0, 1], ahead[0])
-
-
 def test_gap_to_ceiling_by_hand():
     t = pd.DataFrame({"cc": [0.5, 0.8, 0.6, 0.4], "kld": [2.0, 1.0, 1.5, 2.5]},
                      index=["mean_train_gt", "expected_map", "model", "worse"])
@@ -281,17 +222,17 @@ def test_gap_to_ceiling_by_hand():
     assert flipped["cc_gap_share"].isna().all()  # the "ceiling" is below the baseline
 
 
-def test_the_world_density_is_fitted_on_training_truth_and_predicts_test_frames(world):
-    ds = world["dataset"]
-    density = analysis.fit_world_density(ds)  # run 2, the training run
-    assert density.scene_rate.shape[:2] == (len(analysis.EPISODES),
-                                            len(attention.SPEED_EDGES_KMH) - 1)
-    assert (density.scene_rate >= 0).all() and density.scene_rate[..., 0].max() > 0
-    predictor = analysis.WorldDensityPredictor(density, str(ds.root))
-    run = ds.run(38)
-    m = predictor.predict(run, 20)
-    h, w = run.saliency_frame(20).shape
-    assert m.shape == (round(h * predictor.scale), round(w * predictor.scale))
-    assert m.sum() == pytest.approx(1.0, abs=1e-5) and np.isfinite(m).all()
-    with pytest.raises(data.DatasetMissingError):
-        analysis.fit_world_density(ds, runs=[])
+def test_truth_statements_check_that_the_ceiling_is_one():
+    taus = pd.DataFrame({"kendall_tau": [0.6], "p_value": [0.01]},
+                        index=["prediction vs true_gaze"])
+    drivers = pd.DataFrame({"tau_prediction_vs_truth": [0.5], "drivers": [8],
+                            "tau_ground_truth_vs_truth": [0.4]}, index=["vehicles"])
+    t = pd.DataFrame({"cc": [0.5, 0.8, 0.6], "kld": [2.0, 1.0, 1.5]},
+                     index=["mean_train_gt", "expected_map", "multi_branch"])
+    rows = analysis.truth_statements(taus, drivers, analysis.gap_to_ceiling(t))
+    assert rows["holds"].tolist() == [True, True, True, True]
+    assert "CC 33%, KLD 50%" in rows["ours"].iloc[-1]
+    above = t.copy()
+    above.loc["multi_branch", "cc"] = 0.9  # a model above the "ceiling": it is not one
+    rows = analysis.truth_statements(taus, drivers, analysis.gap_to_ceiling(above))
+    assert rows["holds"].tolist()[2] is False

@@ -29,10 +29,7 @@ truth checks only a synthetic world allows.
 The ceiling is the world's own attention density: for each evaluated frame, the expected Eq. 3.1
 map of the synthetic driver model, the mean of the oracle maps of many other draws of the same
 driver's gaze in the same world (written by :func:`dreyeve.synth.write_expected_maps` into
-``_truth/expected_maps/``; the file format is :func:`load_expected_maps`'s). The world-density
-estimate (:class:`WorldDensityPredictor`, :func:`fit_world_density`) is a cruder, hand-built
-model of the same density fitted on the training runs' truth; it is a row of the gap table, not
-its ceiling.
+``_truth/expected_maps/``; the file format is :func:`load_expected_maps`'s).
 """
 
 from __future__ import annotations
@@ -41,7 +38,7 @@ import hashlib
 import math
 import os
 import sys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -76,7 +73,6 @@ TABLE_3_8_ROWS: dict[str, tuple[str, str]] = {
     "rmdn": ("re-implementation: RMDN-like (idea of the paper, small)", "rmdn"),
     "palazzi_2017": ("this project's Sec. 3.2 model (notebook 06)", "palazzi_2017"),
     "multi_branch": ("this project's multi-branch model (notebook 07)", "multi_branch"),
-    "world_density": ("truth check: world-density estimate fitted on the synthetic truth", ""),
     "expected_map": ("ceiling: the synthetic driver model's expected map", ""),
 }
 
@@ -547,362 +543,7 @@ def action_svm(features: np.ndarray, clips: pd.DataFrame, *, C: float = 1.0, fol
 
 
 # --------------------------------------------------------------------------------------------
-# the ceiling (the driver model's expected map) and the world-density estimate
-
-
-#: The scene targets of the synthetic driver model (``target_cls`` < 0 in ``gaze.npz``): the road
-#: anchor ahead, scenery, off-centre road points; each is one Gaussian of the estimate.
-SCENE_TARGETS = (-1, -2, -3)
-#: Distance ranges (m) of the objects' rates: near objects draw the gaze more often.
-DISTANCE_EDGES_M = (0.0, 20.0, 40.0, 80.0, math.inf)
-#: The episode types of a frame (``frames.npz``'s ``episode``): none, then the annotated kinds.
-EPISODES = ("", *data.SUBSEQUENCE_TYPES)
-#: Fewer samples (or visible objects) than this in a speed range: its estimate is the pooled one.
-MIN_SAMPLES = 20
-#: Look-ahead distances (m) along the car's own future path tried as the scene's reference point
-#: (the one whose projection lies nearest the road-anchor samples is kept per speed range);
-#: NaN: the frame's vanishing point.
-LOOK_AHEAD_M = (math.nan, 10.0, 20.0, 30.0, 45.0, 60.0, 80.0, 100.0)
-
-
-@dataclass(frozen=True)
-class WorldDensity:
-    """The fitted parts of the world-density estimate (see :func:`fit_world_density`).
-
-    Per speed range b (:data:`dreyeve.analysis.attention.SPEED_EDGES_KMH`): the scene's reference
-    point, ``look_ahead_m[b]`` metres ahead on the car's own path (NaN: the vanishing point;
-    :func:`scene_reference`), and per scene target k (:data:`SCENE_TARGETS`) the offset of its
-    samples from that reference, ``scene_mean[b, k]`` (x, y px; robust location) and
-    ``scene_cov[b, k]`` (px^2). Per episode type e (:data:`EPISODES`) and speed range:
-    ``scene_rate[e, b, k]`` gaze samples per frame on each scene target and
-    ``object_rate[e, b, c, d]`` samples per frame on each visible object of class c at distance
-    range d (:data:`DISTANCE_EDGES_M`). Pixels of the roof video (``roof_size`` (height,
-    width)); ``sigma_px`` the ground truth's Gaussian.
-    """
-
-    look_ahead_m: np.ndarray
-    scene_rate: np.ndarray
-    scene_mean: np.ndarray
-    scene_cov: np.ndarray
-    object_rate: np.ndarray
-    sigma_px: float
-    roof_size: tuple[int, int]
-    speed_edges: tuple[float, ...] = attention.SPEED_EDGES_KMH
-    distance_edges: tuple[float, ...] = DISTANCE_EDGES_M
-
-    def digest(self) -> str:
-        return cache.array_digest(np.concatenate([
-            np.nan_to_num(self.look_ahead_m, nan=-1.0), self.scene_rate.ravel(), self.scene_mean.ravel(), self.scene_cov.ravel(),
-            self.object_rate.ravel(), [self.sigma_px]]).astype(np.float64))
-
-
-def _distance_bins(distance_m: np.ndarray, edges: Sequence[float] = DISTANCE_EDGES_M
-                   ) -> np.ndarray:
-    idx = np.searchsorted(np.asarray(edges), np.asarray(distance_m, np.float64), "right") - 1
-    return np.clip(idx, 0, len(edges) - 2)
-
-
-def path_points(frames: Mapping[str, np.ndarray], ahead_m: float, shift: int = 0
-                ) -> np.ndarray:
-    """(N, 2) roof px, for each frame t, of the point ``ahead_m`` metres ahead on the car's own
-    path (its camera centre's later ground position, by arc length ``s_m``) measured from frame
-    ``t + shift`` and projected into frame t's roof camera; NaN where the path or the frame
-    ``t + shift`` leaves the run or the point is not in front of the camera. NaN ``ahead_m``:
-    the vanishing point of frame t."""
-    vp = np.asarray(frames["vp"], np.float64)
-    if not np.isfinite(ahead_m):
-        return vp.copy()
-    s_m = np.asarray(frames["s_m"], np.float64)
-    s_m = np.maximum.accumulate(s_m) + 1e-9 * np.arange(len(s_m))
-    n = len(s_m)
-    source = np.arange(n) + int(shift)
-    inside = (source >= 0) & (source < n)
-    centre = np.asarray(frames["roof_C"], np.float64)
-    target = s_m[np.clip(source, 0, n - 1)] + ahead_m
-    ground = np.stack([np.interp(target, s_m, centre[:, 0]), np.interp(target, s_m, centre[:, 1]),
-                       np.zeros(n)], axis=1)
-    cam = np.einsum("nij,nj->ni", np.asarray(frames["roof_R"], np.float64), ground - centre)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        uv = cam @ np.asarray(frames["roof_K"], np.float64).T
-        out = uv[:, :2] / uv[:, 2:3]
-    out[(target > s_m[-1]) | (cam[:, 2] <= 1.0) | ~inside] = np.nan
-    return out
-
-
-def scene_reference(frames: Mapping[str, np.ndarray], look_ahead_m: np.ndarray,
-                    bins: np.ndarray, shifts: Sequence[int] = (0,)) -> np.ndarray:
-    """(N, S, 2) roof px: for each frame and each of ``shifts`` (frames) the scene reference of
-    frame t + shift (its speed range's look-ahead point, ``bins``: -1 counts as the first
-    range) as seen from frame t; the vanishing point of frame t where a path point is not
-    available."""
-    vp = np.asarray(frames["vp"], np.float64)
-    out = np.repeat(vp[:, None], len(shifts), axis=1)
-    for j, shift in enumerate(shifts):
-        for b, ahead in enumerate(look_ahead_m):
-            sel = np.maximum(bins, 0) == b
-            if sel.any() and np.isfinite(ahead):
-                points = path_points(frames, float(ahead), int(shift))[sel]
-                ok = np.isfinite(points).all(axis=1)
-                out[np.flatnonzero(sel)[ok], j] = points[ok]
-    return out
-
-
-def window_shifts(window: int, count: int = 5) -> tuple[int, ...]:
-    """``count`` frame shifts evenly spread over a ground-truth window of ``window`` frames
-    centred on the frame (thesis Eq. 3.1's temporal window)."""
-    half = max(int(window) // 2, 0)
-    return tuple(int(v) for v in np.unique(np.linspace(-half, half, count).round()))
-
-
-#: Most samples a robust location and covariance is fitted on (drawn evenly, deterministic).
-ROBUST_SAMPLES = 4000
-
-
-def _robust_moments(offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Location and covariance of (N, 2) offsets by the minimum covariance determinant
-    (``sklearn.covariance.MinCovDet``, its reweighted estimate), robust to the samples whose
-    vanishing point is far off (standstill, sharp curves); on at most :data:`ROBUST_SAMPLES`
-    samples, evenly spaced."""
-    from sklearn.covariance import MinCovDet
-
-    if len(offsets) > ROBUST_SAMPLES:
-        offsets = offsets[np.linspace(0, len(offsets) - 1, ROBUST_SAMPLES).astype(int)]
-    fit = MinCovDet(random_state=0).fit(offsets)
-    return fit.location_, fit.covariance_ + 1e-6 * np.eye(2)
-
-
-def _episode_index(episodes: np.ndarray) -> np.ndarray:
-    """(N,) index into :data:`EPISODES` of each frame's episode type (unknown types: none)."""
-    lookup = {e: i for i, e in enumerate(EPISODES)}
-    return np.array([lookup.get(str(e), 0) for e in episodes], np.int64)
-
-
-def _rates(counts: np.ndarray, exposure: np.ndarray) -> np.ndarray:
-    """counts / exposure per (episode, speed range, ...) cell; a cell exposed fewer than
-    :data:`MIN_SAMPLES` times takes its episode's rate pooled over the speed ranges, and where
-    that is exposed as little too, the rate pooled over every episode and range."""
-    exposure = np.broadcast_to(exposure, counts.shape)
-    overall = counts.sum(axis=(0, 1)) / np.maximum(exposure.sum(axis=(0, 1)), 1)
-    by_episode = counts.sum(axis=1) / np.maximum(exposure.sum(axis=1), 1)
-    by_episode = np.where(exposure.sum(axis=1) >= MIN_SAMPLES, by_episode, overall[None])
-    cell = counts / np.maximum(exposure, 1)
-    return np.where(exposure >= MIN_SAMPLES, cell, by_episode[:, None])
-
-
-def _object_arrays(objects: pd.DataFrame) -> tuple[np.ndarray, ...]:
-    """One frame's listed objects as arrays: class, box centre x and y (px), distance range."""
-    return (objects["cls"].to_numpy(), (objects["x0"].to_numpy() + objects["x1"].to_numpy()) / 2,
-            (objects["y0"].to_numpy() + objects["y1"].to_numpy()) / 2, objects["dist"].to_numpy())
-
-
-def _fixated_distance(objects: tuple[np.ndarray, ...] | None, cls: int, x: float, y: float
-                      ) -> int | None:
-    """Distance range of the object of class ``cls`` a gaze sample at (x, y) falls on: the
-    listed object of that class whose box centre is nearest (None when none is in view).
-    ``objects``: the frame's :func:`_object_arrays`."""
-    if objects is None:
-        return None
-    classes, cx, cy, dist = objects
-    same = classes == cls
-    if not same.any():
-        return None
-    return int(dist[same][np.argmin((cx[same] - x) ** 2 + (cy[same] - y) ** 2)])
-
-
-def fit_world_density(dataset: data.Dataset, runs: Iterable[int] | None = None) -> WorldDensity:
-    """Fit the world-density estimate on the truth of ``runs`` (default: the training runs).
-
-    Every true gaze sample (blinks left out) is counted in its frame's speed range: on an object
-    (``target_cls`` >= 0: its class, and the distance range of the listed object of that class
-    whose box centre is nearest to the sample, at that frame) or on a
-    scene target (:data:`SCENE_TARGETS`: its offset from the frame's scene reference). Per range
-    the reference's look-ahead (:data:`LOOK_AHEAD_M`) whose path point lies nearest (median
-    distance) the road-anchor samples; per range and scene target: samples per frame, the offsets' robust location and covariance
-    (:func:`_robust_moments`); per range, class and
-    distance: samples per visible object and frame (objects of ``objects.npz``), the rates per
-    episode type of the frame too (:func:`_rates` pools cells seen fewer than
-    :data:`MIN_SAMPLES` times); offsets from fewer samples take the values pooled over the speed
-    ranges.
-    """
-    root = dataset.root
-    runs = list(runs if runs is not None else
-                [n for n in dataset.runs if dataset.run(n).design.split == "train"])
-    if not truth.truth_available(root) or not runs:
-        raise data.DatasetMissingError(f"{root}: the world density needs the synthetic world's "
-                                       f"_truth folder and training runs")
-    edges = attention.SPEED_EDGES_KMH
-    n_bins, n_classes, n_dist = len(edges) - 1, len(CITYSCAPES_CLASSES), len(DISTANCE_EDGES_M) - 1
-    n_scene = len(SCENE_TARGETS)
-    n_ep = len(EPISODES)
-    frames_per_cell = np.zeros((n_ep, n_bins))
-    scene_count = np.zeros((n_ep, n_bins, n_scene))
-    visible = np.zeros((n_ep, n_bins, n_classes, n_dist))
-    on_object = np.zeros((n_ep, n_bins, n_classes, n_dist))
-    offsets: list[list[list[np.ndarray]]] = [[[] for _ in SCENE_TARGETS] for _ in range(n_bins)]
-    anchor_error: list[list[np.ndarray]] = [[] for _ in range(n_bins)]
-    scene_samples = []
-    sigma, roof = None, None
-    for number in runs:
-        meta = truth.load_meta(root, number)
-        sigma, roof = float(meta["sigma_px"]), tuple(meta["roof_size"])
-        f = truth.load_frames(root, number)
-        bins = attention.speed_bins(f["speed_kmh"], edges)
-        episode = _episode_index(f["episode"])
-        np.add.at(frames_per_cell, (episode[bins >= 0], bins[bins >= 0]), 1)
-        objects = truth.load_objects(root, number)
-        ob = bins[objects["frame"].to_numpy()]
-        oe = episode[objects["frame"].to_numpy()]
-        cls = objects["cls"].to_numpy().astype(np.int64)
-        dist = _distance_bins(objects["distance_m"].to_numpy())
-        sel = (ob >= 0) & (cls < n_classes)
-        np.add.at(visible, (oe[sel], ob[sel], cls[sel], dist[sel]), 1)
-        by_frame = {int(fr): _object_arrays(part)
-                    for fr, part in objects.assign(dist=dist).groupby("frame")}
-        gaze = truth.true_gaze(root, number)
-        gaze = gaze[np.isfinite(gaze["x"]) & np.isfinite(gaze["y"])]
-        frame_of = gaze["frame_gar"].to_numpy()
-        gb = bins[frame_of]
-        ge = episode[frame_of]
-        target = gaze["target_cls"].to_numpy().astype(np.int64)
-        xs, ys = gaze["x"].to_numpy(), gaze["y"].to_numpy()
-        for i in np.flatnonzero((gb >= 0) & (target >= 0) & (target < n_classes)):
-            d = _fixated_distance(by_frame.get(int(frame_of[i])), int(target[i]), xs[i], ys[i])
-            if d is not None:  # an object of the fixated class is listed in view
-                on_object[ge[i], gb[i], target[i], d] += 1
-        for k, code in enumerate(SCENE_TARGETS):
-            hit = (gb >= 0) & (target == code)
-            np.add.at(scene_count, (ge[hit], gb[hit], k), 1)
-        xy = gaze[["x", "y"]].to_numpy(np.float64)
-        scene = (gb >= 0) & (target < 0)
-        scene_samples.append((f, bins, frame_of[scene], gb[scene], target[scene], xy[scene]))
-        anchor = target[scene] == SCENE_TARGETS[0]
-        candidates = np.stack([path_points(f, a) for a in LOOK_AHEAD_M])  # (A, N, 2)
-        refs = candidates[:, frame_of[scene][anchor]]
-        refs = np.where(np.isfinite(refs), refs, f["vp"][frame_of[scene][anchor]][None])
-        error = np.hypot(*(xy[scene][anchor][None] - refs).transpose(2, 0, 1))  # (A, S)
-        for b in range(n_bins):
-            anchor_error[b].append(error[:, gb[scene][anchor] == b])
-    look_ahead = np.full(n_bins, math.nan)
-    for b in range(n_bins):
-        e = np.concatenate(anchor_error[b], axis=1)
-        if e.shape[1] >= MIN_SAMPLES:
-            look_ahead[b] = LOOK_AHEAD_M[int(np.argmin(np.median(e, axis=1)))]
-    for f, bins, frames_s, gb_s, target_s, xy_s in scene_samples:
-        offset = xy_s - scene_reference(f, look_ahead, bins)[frames_s, 0]
-        for k, code in enumerate(SCENE_TARGETS):
-            for b in range(n_bins):
-                offsets[b][k].append(offset[(target_s == code) & (gb_s == b)])
-    scene_rate = _rates(scene_count, frames_per_cell[..., None])
-    scene_mean = np.zeros((n_bins, n_scene, 2))
-    scene_cov = np.tile(np.eye(2) * float(sigma or 1.0) ** 2, (n_bins, n_scene, 1, 1))
-    for k in range(n_scene):
-        pooled = np.concatenate([np.concatenate(offsets[b][k]) for b in range(n_bins)])
-        p_mean, p_cov = (_robust_moments(pooled) if len(pooled) >= MIN_SAMPLES
-                         else (np.zeros(2), scene_cov[0, k]))
-        for b in range(n_bins):
-            o = np.concatenate(offsets[b][k])
-            scene_mean[b, k], scene_cov[b, k] = (_robust_moments(o) if len(o) >= MIN_SAMPLES
-                                                 else (p_mean, p_cov))
-    object_rate = _rates(on_object, visible)
-    return WorldDensity(look_ahead, scene_rate, scene_mean, scene_cov, object_rate,
-                        float(sigma), (int(roof[0]), int(roof[1])))
-
-
-def _gaussian(size: tuple[int, int], scale: float, mean: np.ndarray, cov: np.ndarray
-              ) -> np.ndarray:
-    """Density (integral 1 over the plane) of N(mean, cov) at the pixel centres of a grid
-    ``scale`` times the roof size (mean, cov in roof px)."""
-    h, w = size
-    ys = (np.arange(h) + 0.5) / scale - 0.5
-    xs = (np.arange(w) + 0.5) / scale - 0.5
-    dx = xs[None, :] - mean[0]
-    dy = ys[:, None] - mean[1]
-    norm = 2 * math.pi * math.sqrt(max(np.linalg.det(cov), 1e-12))
-    if cov[0, 1] == 0 and cov[1, 0] == 0:  # axis-aligned (every object): a product of 1-D terms
-        return (np.exp(-0.5 * dy ** 2 / cov[1, 1]) / norm) * np.exp(-0.5 * dx ** 2 / cov[0, 0])
-    inv = np.linalg.inv(cov)
-    q = inv[0, 0] * dx ** 2 + 2 * inv[0, 1] * dx * dy + inv[1, 1] * dy ** 2
-    return np.exp(-0.5 * q) / norm
-
-
-def world_density_map(density: WorldDensity, *, reference: np.ndarray, speed_kmh: float,
-                      objects: pd.DataFrame, episode: str = "", scale: float = 0.5
-                      ) -> np.ndarray:
-    """The estimated expected map of one frame at ``scale`` times the roof size: per scene
-    target a Gaussian at the frame's scene reference ``reference`` (x, y px, or (S, 2) points:
-    the references of the frames of the ground truth's window seen from this one,
-    :func:`scene_reference`, one Gaussian each, sharing the weight) plus its offset (covariance
-    plus the ground truth's sigma^2) weighted by its rate, plus one Gaussian per visible object
-    (``objects``: ``cls, x0, y0, x1, y1, distance_m`` roof px and m; centred on its box,
-    standard deviations a quarter of its sides combined with sigma) weighted by the rate of its
-    class and distance; sum 1 (uniform where every weight is zero)."""
-    size = (max(1, round(density.roof_size[0] * scale)),
-            max(1, round(density.roof_size[1] * scale)))
-    b = max(int(attention.speed_bins(np.array([speed_kmh]), density.speed_edges)[0]), 0)
-    e = int(_episode_index(np.array([episode]))[0])
-    s2 = density.sigma_px ** 2
-    total = np.zeros(size)
-    points = np.asarray(reference, np.float64).reshape(-1, 2)
-    for k in range(density.scene_rate.shape[2]):
-        if density.scene_rate[e, b, k] > 0:
-            for point in points:
-                total += density.scene_rate[e, b, k] / len(points) * _gaussian(
-                    size, scale, point + density.scene_mean[b, k],
-                    density.scene_cov[b, k] + s2 * np.eye(2))
-    if len(objects):
-        dist = _distance_bins(objects["distance_m"].to_numpy(), density.distance_edges)
-        for row, d in zip(objects.itertuples(index=False), dist, strict=True):
-            c = int(row.cls)
-            rate = density.object_rate[e, b, c, d] if c < density.object_rate.shape[2] else 0.0
-            if rate <= 0:
-                continue
-            centre = np.array([(row.x0 + row.x1) / 2, (row.y0 + row.y1) / 2])
-            cov = np.diag([((row.x1 - row.x0) / 4) ** 2 + s2, ((row.y1 - row.y0) / 4) ** 2 + s2])
-            total += rate * _gaussian(size, scale, centre, cov)
-    total = np.clip(total, 0, None)
-    if not total.sum() > 0:
-        return np.full(size, 1.0 / (size[0] * size[1]), np.float32)
-    return (total / total.sum()).astype(np.float32)
-
-
-@dataclass
-class WorldDensityPredictor:
-    """The world-density estimate as a predictor (a hand-built, fitted stand-in for the driver
-    model's density; the ceiling proper is :class:`ExpectedMapPredictor`):
-    :func:`world_density_map` of every frame from the run's truth
-    (camera path, vanishing point, speed, visible objects; the scene references of the frames of
-    the ground truth's window, ``meta.json``'s ``window``, at :func:`window_shifts`), with the
-    estimate fitted on the training runs.
-    A :class:`dreyeve.evaluation.protocol.Predictor`; synthetic world only."""
-
-    density: WorldDensity
-    root: str
-    name: str = "world_density"
-    scale: float = 0.5
-    version: str = field(init=False)
-    _run: int | None = field(default=None, init=False, repr=False)
-    _state: dict = field(default_factory=dict, init=False, repr=False)
-
-    def __post_init__(self) -> None:
-        self.version = cache.make_key(code=(sys.modules[__name__],), density=self.density.digest(),
-                                      scale=self.scale)
-
-    def predict(self, run: data.Run, frame: int) -> np.ndarray:
-        if run.number != self._run:
-            f = truth.load_frames(self.root, run.number)
-            bins = attention.speed_bins(f["speed_kmh"], self.density.speed_edges)
-            shifts = window_shifts(int(truth.load_meta(self.root, run.number)["window"]))
-            self._state = {"reference": scene_reference(f, self.density.look_ahead_m, bins,
-                                                        shifts), "episode": f["episode"],
-                           "speed": f["speed_kmh"],
-                           "objects": truth.load_objects(self.root, run.number)}
-            self._run = run.number
-        s = self._state
-        objects = s["objects"][s["objects"]["frame"] == int(frame)]
-        return world_density_map(self.density, reference=s["reference"][int(frame)],
-                                 episode=str(s["episode"][int(frame)]),
-                                 speed_kmh=float(s["speed"][int(frame)]), objects=objects,
-                                 scale=self.scale)
+# the ceiling: the driver model's expected map
 
 
 #: Folder of the expected maps under the synthetic world's ``_truth/``: ``<run:02d>.npz`` each.
@@ -1151,11 +792,10 @@ def truth_statements(taus: pd.DataFrame, drivers: pd.DataFrame,
     return pd.DataFrame(rows, columns=["claim", "thesis", "ours", "holds"])
 
 
-__all__ = ["ACTIONS", "CLASS_GROUPS", "TABLE_3_8_ROWS", "ActionSVM", "SemanticPass",
-           "EXPECTED_MAPS_DIR", "ExpectedMapPredictor", "ExpectedMaps", "WorldDensity",
-           "WorldDensityPredictor", "action_svm", "analysis_statements",
-           "balanced_clips", "clip_action", "clip_actions", "clip_features", "competitor_statements",
-           "driver_preferences", "expected_maps_path", "fit_world_density", "gap_to_ceiling", "kendall",
-           "kld_by_condition", "load_expected_maps", "mean_shares", "path_points", "scene_reference", "window_shifts",
-           "semantic_histograms", "semantic_pass",
-           "table_3_8", "truth_source_digest", "truth_statements", "world_density_map"]
+__all__ = ["ACTIONS", "CLASS_GROUPS", "EXPECTED_MAPS_DIR", "TABLE_3_8_ROWS", "ActionSVM",
+           "ExpectedMapPredictor", "ExpectedMaps", "SemanticPass", "action_svm",
+           "analysis_statements", "balanced_clips", "clip_action", "clip_actions", "clip_features",
+           "competitor_statements", "driver_preferences", "expected_maps_path", "gap_to_ceiling",
+           "kendall", "kld_by_condition", "load_expected_maps", "mean_shares",
+           "semantic_histograms", "semantic_pass", "table_3_8", "truth_source_digest",
+           "truth_statements"]
