@@ -54,11 +54,11 @@ Truth (``ROOT/_truth/``, not part of the real layout; only validation may read i
   ``frames`` (K,), ``flow`` (K, H, W, 2) float16 px from frame f - 1 to f on f - 1's grid,
   ``valid`` (K, H, W) where it is exact (ground plane and sky; box faces carry one depth each
   and agents move, so they are left out).
+* ``NN/objects.npz``: per drawn object box (classes pole and above, except vegetation/terrain):
+  ``frame``, ``oid``, ``cls``, ``box`` (x0, y0, x1, y1 roof px), ``distance_m``.
 * ``expected_maps/NN.npz`` (written on demand by :func:`write_expected_maps`, not by
   ``generate``): per evaluated frame the mean of the oracle maps of ``draws`` other draws of the
   driver's gaze, see :mod:`dreyeve.synth.expected`.
-* ``NN/objects.npz``: per drawn object box (classes pole and above, except vegetation/terrain):
-  ``frame``, ``oid``, ``cls``, ``box`` (x0, y0, x1, y1 roof px), ``distance_m``.
 
 Determinism: every random draw comes from ``SeedSequence((seed, run, stage))``; a run's content
 does not depend on the other runs generated. Two generations with one seed are byte-identical.
