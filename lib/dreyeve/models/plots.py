@@ -251,8 +251,18 @@ def gap_to_ceiling(gap: pd.DataFrame):
     names = list(gap.index)
     y = np.arange(len(names))
     fig, ax = plt.subplots(figsize=(6, 0.3 * len(names) + 1.2))
-    ax.barh(y - 0.2, gap["cc_gap_share"], 0.4, label="CC")
-    ax.barh(y + 0.2, gap["kld_gap_share"], 0.4, label="KLD")
+    # Bars far below the baseline are cut at -1 (their value written beside), so that the range
+    # between the baseline and the ceiling stays readable.
+    low = -1.0
+    for offset, column, label in ((-0.2, "cc_gap_share", "CC"), (0.2, "kld_gap_share", "KLD")):
+        values = gap[column].to_numpy(np.float64)
+        ax.barh(y + offset, np.maximum(values, low), 0.4, label=label)
+        for row in np.flatnonzero(values < low):
+            ax.text(low + 0.02, y[row] + offset, f"{values[row]:.1f}", va="center", fontsize=6,
+                    color="white")
+    shares = gap[["cc_gap_share", "kld_gap_share"]].to_numpy(np.float64)
+    finite = shares[np.isfinite(shares)]
+    ax.set_xlim(low - 0.05, max(1.05, float(finite.max()) + 0.05 if finite.size else 1.05))
     ax.axvline(0, color="0.3", lw=0.8)
     ax.axvline(1, color="0.3", lw=0.8, ls="--")
     ax.set_yticks(y, names, fontsize=7)
