@@ -2,7 +2,8 @@
 second, the current code against the code it replaced, measured in the same run (on demand).
 
     .venv/bin/python benchmarks/bench_fixation_maps.py [--frames 16] [--repeats 3]
-        [--dataset-root DIR] [--runs 4] [--reg-frames 60] [--skip-registration]
+        [--dataset-root DIR] [--runs 4] [--reg-frames 60] [--max-height 190]
+        [--skip-registration]
 
 Maps (every variant gets the same points: 60 per map, about a 25-frame window of 2.4 samples
 per frame):
@@ -29,6 +30,9 @@ profile's settings: CLAHE on, binary roof homographies): frames per second of
   (:func:`dreyeve.fixmaps.homography.match_many`), one OpenCV thread per process;
 * the new one with SIFT capped at ``--features`` keypoints per frame (the ``default`` and ``ci``
   profiles' ``registration_features``);
+* that one with frames shrunk to at most ``--max-height`` rows before SIFT (the profiles'
+  ``registration_max_height``: the 270-row roof frame to 190 rows, the 180-row glasses frame
+  as it is);
 
 each with one worker (this process) and with two (``dreyeve.study.parallel.map_jobs`` on a
 local Dask cluster started before the clock runs). The previous and the new configuration must
@@ -285,13 +289,16 @@ def same_registration(a: registration.RunRegistration, b: registration.RunRegist
         "H_back"))
 
 
-def bench_registration(root: Path, n_runs: int, frames: int, features: int) -> None:
+def bench_registration(root: Path, n_runs: int, frames: int, features: int,
+                       max_height: int) -> None:
     dataset = data.open_dataset(root)
     runs = list(dataset.runs)[:n_runs]
     params = pipeline.GazeParams(registration=homography.RegistrationParams(equalise=True))
     capped = replace(params, registration=replace(params.registration, sift_features=features))
+    shrunk = replace(capped, registration=replace(capped.registration, max_height=max_height))
     # the previous configuration last: its worker allocator setting cannot be undone
     configs = [("new", "new", params), (f"new, {features} features", "new", capped),
+               (f"new, {features} f., {max_height} rows", "new", shrunk),
                ("previous", "previous", params)]
     total = sum(min(frames, dataset.run(r).n_frames) for r in runs)
     print(f"\nregistration: runs {runs} of {root}, first {frames} garmin frames each ({total} "
@@ -307,7 +314,7 @@ def bench_registration(root: Path, n_runs: int, frames: int, features: int) -> N
                                           progress=False))
             rate[label, workers] = total / (time.perf_counter() - start)
             outputs.setdefault(label, sorted(regs, key=lambda reg: reg.run))
-            print(f"  {label:<20} {workers} worker{'s' if workers > 1 else ' '}: "
+            print(f"  {label:<26} {workers} worker{'s' if workers > 1 else ' '}: "
                   f"{rate[label, workers]:7.2f} frames/s", flush=True)
     for label, _, _ in configs[:-1]:
         print(f"  {label} / previous: {rate[label, 1] / rate['previous', 1]:.2f}x with 1 "
@@ -331,6 +338,8 @@ def main() -> None:
     parser.add_argument("--reg-frames", type=int, default=60, help="garmin frames per run")
     parser.add_argument("--features", type=int, default=500,
                         help="SIFT keypoints kept per frame in the capped configuration")
+    parser.add_argument("--max-height", type=int, default=190,
+                        help="SIFT frame height (rows) of the shrunk configuration")
     parser.add_argument("--skip-registration", action="store_true")
     args = parser.parse_args()
     bench_maps(args.frames, args.repeats)
@@ -342,7 +351,7 @@ def main() -> None:
     if root is None:
         raise SystemExit("no dataset for the registration benchmark: pass --dataset-root or "
                          "make data PROFILE=ci")
-    bench_registration(root, args.runs, args.reg_frames, args.features)
+    bench_registration(root, args.runs, args.reg_frames, args.features, args.max_height)
 
 
 if __name__ == "__main__":

@@ -109,4 +109,5 @@ expected_map_draws: 6              # 09: other gaze draws averaged into each fra
 
 # 02_fixation_maps: registration speed and the full-release projection (issue 14)
 registration_features: 500         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)
+registration_max_height: 190       # as default (same 480x270 / 240x180 videos)
 projection_frames: 2              # garmin frames timed per stage at the release resolution (release_projection table)

@@ -109,4 +109,5 @@ expected_map_draws: 32             # 09: other gaze draws averaged into each fra
 
 # 02_fixation_maps: registration speed and the full-release projection (issue 14)
 registration_features: 500         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)
+registration_max_height: 190       # SIFT on frames at most this many rows: the 270-row roof near the 180-row glasses (the original: 540, both cameras at one height); see 02
 projection_frames: 6              # garmin frames timed per stage at the release resolution (release_projection table)

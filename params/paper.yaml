@@ -105,4 +105,5 @@ expected_map_draws: 32             # 09: unused on the real data (the ceiling ne
 
 # 02_fixation_maps: registration speed and the full-release projection (issue 14)
 registration_features: 0         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)
+registration_max_height: 540       # SIFT on frames at most this many rows (the original: half of 1080p)
 projection_frames: 6              # garmin frames timed per stage at the release resolution (release_projection table)

@@ -191,6 +191,20 @@ def test_scatter_max_maps_equal_the_straightforward_definition(size):
     assert nonzero.min() >= data.MAP_CUTOFF and fast[:6].max(axis=(1, 2)) == pytest.approx(1.0)
 
 
+def test_a_map_whose_gaussians_vanish_in_float32_stays_empty():
+    """Points so far outside the image that their Gaussian peaks inside it below float32's
+    smallest value (a wild homography does that): an empty map, as the definition gives, and
+    no overflow in the wider second pass."""
+    size = (270, 480)
+    sigma = render.sigma_at(size)
+    far = sigma[1] * np.sqrt(2 * 320 * np.log(10))  # exp(-far^2 / 2 sigma^2) = 1e-320 (float64)
+    points = [np.array([[-far, 100.0]]), np.array([[-far, 100.0], [240.0, 135.0]])]
+    maps = render.render_maps(points, size, sigma=sigma)
+    reference = render.render_maps_reference(points, size, sigma=sigma)
+    np.testing.assert_allclose(maps, reference, atol=1e-6)
+    assert not maps[0].any() and not reference[0].any() and maps[1].max() == 1.0
+
+
 def test_maps_do_not_depend_on_threads_groups_or_normalisation_path(monkeypatch):
     """One thread or several, small or large groups: the same maps bit for bit; unnormalised
     maps are the max of the float32 products of the 1-D Gaussians, evaluated directly."""
@@ -577,7 +591,10 @@ def test_release_projection_arithmetic():
 def test_stage_costs_measured_at_the_release_resolution(world_ds):
     from dreyeve.study import projection
 
-    costs = projection.measure_stage_costs(world_ds, 2, frames=1)
+    # a profile's SIFT height suits its own small videos: the release's frames get the original's
+    small_videos = pipeline.GazeParams(registration=homography.RegistrationParams(max_height=190))
+    costs = projection.measure_stage_costs(world_ds, 2, frames=1, gaze_params=small_videos)
+    assert costs.loc["registration", "note"].startswith("SIFT at most 540 rows")
     assert list(costs.index) == list(projection.STAGES)
     measured = costs.loc[["registration", "fixation maps", "optical flow", "clip caches"]]
     assert (measured["seconds_per_frame"] > 0).all() and (measured["frames_timed"] == 1).all()

@@ -75,8 +75,11 @@ def render_maps(points: list[np.ndarray], size: tuple[int, int], *,
     if normalise:
         # A map whose points all lie outside the image peaks below 1: its relative cut reaches
         # further out than the patches did, so render it again with a wide enough reach.
+        # A peak below float32's smallest positive value is 0 in the map (and its reach could
+        # overflow): that map stays empty.
         peaks = np.array([_peak(p, size, sigma) for p in points])
-        for i in np.flatnonzero((peaks > 0) & (peaks < 0.99)):
+        vanishing = float(np.finfo(np.float32).smallest_subnormal)
+        for i in np.flatnonzero((peaks >= vanishing) & (peaks < 0.99)):
             wide = math.sqrt(2 * math.log(1 / (cutoff * peaks[i]))) + 0.05
             maps[i] = 0
             _render_group([points[i]], maps[i:i + 1], boxes[i:i + 1], sigma, wide)

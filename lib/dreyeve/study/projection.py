@@ -9,7 +9,8 @@ own code, on one thread (OpenCV, torch and the BLAS limited to one thread, as in
 :mod:`dreyeve.study.parallel`):
 
 * ``registration``: :func:`dreyeve.fixmaps.registration.register_frames` with the pipeline's
-  settings (SIFT at most 540 rows, the glasses frame and the earlier roof frames of the
+  settings, SIFT at the original's height whatever the profile's (at most 540 rows: a profile's
+  ``max_height`` suits its own videos, not 1080p ones), the glasses frame and the earlier roof frames of the
   roof-homography mode matched against each roof frame, RANSAC); frames before the largest
   offset (which have fewer pairs) are left out of the cost;
 * ``fixation maps``: the run's own projected gaze windows rendered by Eq. 3.1 at 1080x1920 and
@@ -46,6 +47,7 @@ import os
 import time
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
+from dataclasses import replace
 
 import cv2
 import numpy as np
@@ -116,12 +118,15 @@ def measure_stage_costs(dataset: data.Dataset, run: int | None = None, *, frames
         One row per stage (index ``stage``): ``seconds_per_frame`` (NaN: not measured),
         ``frames_timed``, ``product``, ``bytes_per_frame`` and ``note``.
     """
-    from ..fixmaps import pipeline, registration
+    from ..fixmaps import homography, pipeline, registration
     from ..preprocess import clips, flow
 
     if frames < 1:
         raise ValueError(f"frames must be at least 1, got {frames}")
     gaze_params = gaze_params or pipeline.GazeParams()
+    # the release's frames get the original's SIFT height, not one chosen for a smaller video
+    release_registration = replace(gaze_params.registration,
+                                   max_height=homography.RegistrationParams().max_height)
     flow_params = flow_params or flow.FlowParams()
     clip_spec = clip_spec or clips.ClipSpec()
     number = int(run) if run is not None else int(dataset.runs[0])
@@ -140,7 +145,7 @@ def measure_stage_costs(dataset: data.Dataset, run: int | None = None, *, frames
         # registration, steady state (frames past the largest offset)
         clock: list[float] = []
         arrays = registration.register_frames(_timed(zip(roofs, glasses, strict=True), clock),
-                                              count, gaze_params.registration, offsets)
+                                              count, release_registration, offsets)
         per_frame = np.diff(clock)  # [i]: the work on frame i (until the next request)
         steady = per_frame[lead:] if count > lead else per_frame
         reg = registration.RunRegistration(
@@ -151,8 +156,8 @@ def measure_stage_costs(dataset: data.Dataset, run: int | None = None, *, frames
         rows["registration"] = dict(
             seconds_per_frame=float(np.median(steady)), frames_timed=int(steady.size),
             product="run registrations (.npz)", bytes_per_frame=buf.tell() / count,
-            note=f"SIFT at most {gaze_params.registration.max_height} rows, "
-                 f"{gaze_params.registration.sift_features or 'all'} keypoints, "
+            note=f"SIFT at most {release_registration.max_height} rows, "
+                 f"{release_registration.sift_features or 'all'} keypoints, "
                  f"{gaze_params.roof_homographies} roof pairs {offsets}; {source}")
 
         # fixation maps of the run's own gaze windows, at the release's size
