@@ -602,3 +602,21 @@ def test_stage_costs_measured_at_the_release_resolution(world_ds):
     assert costs.loc["fixation maps", "bytes_per_frame"] == 2 * 1080 * 1920
     assert 100 < costs.loc["registration", "bytes_per_frame"] < 5000  # compressed homographies
     assert "480x270 frames resized to 1920x1080" in costs.attrs["source"]
+
+
+def test_attention_analysis_reads_the_pipeline_maps_of_the_settings_it_is_given(world_ds):
+    """Notebook 04's ``map_source="pipeline"`` with notebook 02's settings analyses 02's maps."""
+    from dreyeve.analysis import attention
+
+    settings = pipeline.profile_gaze_params(True, 500, 190)
+    assert settings.registration == homography.RegistrationParams(
+        equalise=True, sift_features=500, max_height=190)
+    size = (27, 48)
+    att = attention.collect(world_ds, size=size, frame_step=5, map_source="pipeline", runs=[2],
+                            gaze_params=settings)
+    frames = att.frames["frame"].to_numpy()
+    maps = pipeline.fixation_maps(world_ds.run(2), frames, size, settings)
+    expected = np.mean([attention.normalise_sum(m.astype(np.float64)) for m in maps], axis=0)
+    np.testing.assert_allclose(att.run_maps[2], expected, rtol=1e-6, atol=1e-12)
+    default_maps = pipeline.fixation_maps(world_ds.run(2), frames, size)
+    assert not np.array_equal(maps, default_maps)  # the settings matter, so the test can fail

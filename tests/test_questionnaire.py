@@ -88,8 +88,13 @@ def test_browser_session_from_consent_to_completion_code(stimulus_folder, tmp_pa
             button = "#jspsych-video-button-response-btngroup button"
             for trial in range(5):
                 page.wait_for_selector("video")
-                # the button stays disabled until the clip has played to its end
-                assert page.locator(button).is_disabled()
+                # the button stays disabled until the clip has played to its end (both read in
+                # one evaluation: on a loaded machine a short clip may already have ended)
+                disabled, ended = page.evaluate(
+                    f"[document.querySelector('{button}') === null || "
+                    f"document.querySelector('{button}').disabled, "
+                    f"document.querySelector('video').ended]")
+                assert disabled or ended
                 page.wait_for_function(
                     f"document.querySelector('{button}') && "
                     f"!document.querySelector('{button}').disabled", timeout=20_000)

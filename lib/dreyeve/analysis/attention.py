@@ -236,7 +236,7 @@ class AttentionData:
 
 
 def _run_maps(run: data.Run, frames: np.ndarray, size: tuple[int, int], map_source: str,
-              step: int):
+              step: int, gaze_params=None):
     if frames.size == 0:
         return
     if map_source == "release":
@@ -247,7 +247,9 @@ def _run_maps(run: data.Run, frames: np.ndarray, size: tuple[int, int], map_sour
     elif map_source == "pipeline":
         from ..fixmaps import pipeline  # torch, only when the pipeline's maps are asked for
 
-        yield from zip(frames.tolist(), pipeline.fixation_maps(run, frames, size), strict=True)
+        params = gaze_params if gaze_params is not None else pipeline.GazeParams()
+        yield from zip(frames.tolist(), pipeline.fixation_maps(run, frames, size, params),
+                       strict=True)
     else:
         raise ValueError(f"unknown map source {map_source!r} (release or pipeline)")
 
@@ -256,12 +258,14 @@ def collect(dataset: data.Dataset, *, size: tuple[int, int], frame_step: int,
             map_source: str = "release", runs: Iterable[int] | None = None,
             segmentation: SegmentationSource | None = None,
             speed_edges: Sequence[float] = SPEED_EDGES_KMH,
-            thresholds: Sequence[float] = THRESHOLDS, progress: bool = False) -> AttentionData:
+            thresholds: Sequence[float] = THRESHOLDS, progress: bool = False,
+            gaze_params=None) -> AttentionData:
     """Read every ``frame_step``-th frame's fixation map (and labels) of ``runs`` once.
 
     Frames listed in ``missing_gt.txt`` and all-zero maps are left out. ``size``: analysis
     (height, width) px; ``map_source``: ``"release"`` (``video_saliency.avi``) or
-    ``"pipeline"`` (:func:`dreyeve.fixmaps.pipeline.fixation_maps`).
+    ``"pipeline"`` (:func:`dreyeve.fixmaps.pipeline.fixation_maps` with ``gaze_params``, a
+    :class:`dreyeve.fixmaps.pipeline.GazeParams`; default: the pipeline's defaults).
     """
     size = (int(size[0]), int(size[1]))
     runs = list(dataset.runs if runs is None else runs)
@@ -280,7 +284,7 @@ def collect(dataset: data.Dataset, *, size: tuple[int, int], frame_step: int,
         bad = set(missing.loc[missing["run"] == n, "frame"].tolist())
         frames = np.array([f for f in range(0, n_frames, frame_step) if f not in bad])
         acc, k = np.zeros(size), 0
-        for f, m in _run_maps(run, frames, size, map_source, frame_step):
+        for f, m in _run_maps(run, frames, size, map_source, frame_step, gaze_params):
             p = normalise_sum(m)
             if not p.any():
                 skipped += 1

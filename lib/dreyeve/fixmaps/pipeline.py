@@ -69,6 +69,16 @@ class GazeParams:
         return self.window // 2
 
 
+def profile_gaze_params(registration_equalise: bool, registration_features: int,
+                        registration_max_height: int) -> GazeParams:
+    """The pipeline's settings from a profile's registration keys (the notebook parameters of the
+    same names; the other settings are the pipeline's defaults). Notebooks 02 and 04 both build
+    theirs here, so that 04's pipeline maps are the ones 02 cached."""
+    return GazeParams(registration=homography.RegistrationParams(
+        equalise=registration_equalise, sift_features=registration_features,
+        max_height=registration_max_height))
+
+
 def window_homographies(H_next: np.ndarray, half_window: int) -> np.ndarray:
     """``H_{t+i -> t}`` for every frame t and offset i in [-half_window, half_window].
 
