@@ -41,14 +41,15 @@ $(ENV_STAMP): environment.lock pyproject.toml
 	sha256sum environment.lock > $(ENV_STAMP)
 
 ## reproduce: run every notebook on PROFILE (default: default) into reports/PROFILE/ (NOTEBOOK=... for one)
-reproduce: env
+# front-end: notebook 10's simulated participants answer the questionnaire server, which serves it.
+reproduce: env front-end
 	$(PY) -m dreyeve.study.runner --profile $(PROFILE) $(if $(NOTEBOOK),--notebook $(NOTEBOOK))
 
 ## data: make PROFILE's dataset if it is missing (the synthetic world, for ci and default)
 data: env
 	$(PY) -m dreyeve.study.runner --profile $(PROFILE) --data-only
 
-## test: build the environment (and the questionnaire's front end), then run the tests (they execute every notebook on the ci profile)
+## test: build the environment, the questionnaire's front end and Debian's chromium, then run the tests (they execute every notebook on the ci profile)
 test: env web-env
 	$(PY) -m pytest
 
@@ -58,7 +59,7 @@ lint: env
 
 ## lab: open the notebooks in JupyterLab
 lab: env
-	$(VENV)/bin/jupyter lab notebooks
+	$(VENV)/bin/jupyter lab notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
 
 ## benchmark: run every benchmark in benchmarks/ (on demand; prints figures and ratios)
 benchmark: env
@@ -92,18 +93,24 @@ clean-data:
 distclean: clean clean-data
 	rm -rf $(VENV)
 
-.PHONY: questionnaire web-env
+.PHONY: questionnaire web-env front-end browser
 
 ## questionnaire: serve the perceptual questionnaire with PROFILE's stimuli (made when missing); HOST=, PORT= (8000)
-questionnaire: env web-env
+questionnaire: env front-end
 	$(PY) -m dreyeve.study.runner --profile $(PROFILE) --data-only
 	$(PY) apps/questionnaire/server.py --profile $(PROFILE) --host $(or $(HOST),127.0.0.1) --port $(or $(PORT),8000)
 
-## web-env: the questionnaire's front end (npm ci from its lock) and Debian's chromium for its browser test
-web-env:
+## web-env: the questionnaire's front end and Debian's chromium for its browser test
+web-env: front-end browser
+
+## front-end: the questionnaire's front end (npm ci from apps/questionnaire/package-lock.json; reused while the lock is unchanged)
+front-end:
 	@cd apps/questionnaire && if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then \
 	  command -v npm >/dev/null || { echo "npm is missing: install Node.js (Debian: apt-get install npm)"; exit 1; }; \
 	  echo ">> npm ci in apps/questionnaire"; npm ci --no-audit --no-fund; fi
+
+## browser: Debian's chromium, for the questionnaire's browser test (apt-get, as root)
+browser:
 	@if command -v chromium >/dev/null; then :; \
 	elif [ "$$(id -u)" = 0 ]; then echo ">> installing Debian's chromium"; apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; \
-	else echo "Debian's chromium is missing (the questionnaire's browser test needs it): run 'sudo apt-get install chromium' or 'make web-env' as root"; fi
+	else echo "Debian's chromium is missing (the questionnaire's browser test needs it): run 'sudo apt-get install chromium' or 'make browser' as root"; fi
