@@ -17,7 +17,7 @@ SOURCE_PACKAGES := pysaliency
 PROFILE ?= default
 NOTEBOOK ?=
 
-.PHONY: help env reproduce data test lint lab benchmark lock clean clean-data distclean
+.PHONY: help env reproduce data test lint lab benchmark performance lock clean clean-data distclean
 
 ## help: list the targets (the default)
 help:
@@ -61,9 +61,13 @@ lint: env
 lab: env
 	$(VENV)/bin/jupyter lab notebooks $(if $(filter 0,$(shell id -u)),--allow-root)
 
-## benchmark: run every benchmark in benchmarks/ (on demand; prints figures and ratios)
+## benchmark: run every benchmark in benchmarks/ (BENCH=bench_metrics for one); outputs kept in reports/benchmarks/
 benchmark: env
-	for script in benchmarks/bench_*.py; do echo ">> $$script"; $(PY) $$script || exit 1; done
+	for script in benchmarks/$(or $(BENCH),bench_*).py; do echo ">> $$script"; $(PY) -m dreyeve.study.performance --record $$script || exit 1; done
+
+## performance: regenerate docs/performance.md from the runs' manifests and the benchmarks' recorded outputs
+performance: env
+	$(PY) -m dreyeve.study.performance
 
 ## lock: re-resolve requirements.in into environment.lock (in a scratch venv)
 lock:
