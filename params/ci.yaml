@@ -1,113 +1,67 @@
-# Profile `ci`: seconds to minutes, executed by `make test`.
-# Flat keys shared by all notebooks: each notebook receives those its parameters cell declares.
-# Per-notebook overrides may go in params/ci/<notebook>.yaml.
+# Profile `ci`: every notebook in seconds to minutes, executed by `make test`.
+#
+# A delta on params/base.yaml: this file holds only what differs from base.yaml (the default
+# profile's values), each line saying why; every other key is base.yaml's.
+# Merged shallowly: base.yaml, then this file, then params/ci/<notebook>.yaml if present.
+# The dataset keys (dataset_source, dataset_root, synthetic_*, skip_notebooks) are each profile's
+# own and set here only; any other key set here must be in base.yaml.
 
-# Dataset: where it lives and how the runner makes it when missing (see dreyeve.study.profiles).
+# runner: the dataset, and how the runner makes it when missing (dreyeve.study.profiles)
 dataset_source: synthetic          # the synthetic DR(eye)VE world (dreyeve.synth), generated when missing
-dataset_root: data/synthetic/ci    # relative to the repository root
-seed: 0                            # one seed for everything random
+dataset_root: data/synthetic/ci    # the world's folder, relative to the repository root
 synthetic_runs: [2, 7, 8, 39, 48, 52]  # train and test, all landscapes, night and rain; test runs with acting frames
-synthetic_frames_per_run: 80       # roof frames per run (25 fps)
-synthetic_scale: 0.25              # 480x270 roof camera, 240x180 glasses
-synthetic_workers: 0               # 0: one process per CPU core
-dask_scheduler: ""                 # address of an existing dask cluster (tcp://host:8786) for the per-run stages; empty: a local cluster, one process per core
+synthetic_frames_per_run: 80       # roof frames per run (25 fps): 3.2 s, enough for 16-frame clips
+synthetic_scale: 0.25              # as default: the same 480x270 / 240x180 videos, so 02's SIFT settings carry over
+synthetic_workers: 0               # generator processes; 0: one per CPU core
 
 # 00_dataset_overview
-sample_runs: 2
-sample_frame_fraction: 0.5
-progress: false
-
-# 03_metrics_and_baselines
-n_bootstrap: 200
-gaussian_sigma_frac: 0.25
-mean_map_step: 5
+sample_runs: 2                     # a small world: two runs fill the grid
 
 # 02_fixation_maps
-workers: 0
-registration_equalise: true   # CLAHE before SIFT: rescues the synthetic night runs (see 02)
-map_step: 5
-transfer_runs: 2
-ablation_runs: 1
+transfer_runs: 2                   # fewer registrations: the comparison's cost grows with every pair
+ablation_runs: 1                   # one night run shows the CLAHE effect
+projection_frames: 2               # timing only: two frames give the order of magnitude
 
-# 04_attention_analysis
-map_source: release                # release: video_saliency.avi; pipeline: maps of 02
-analysis_height: 135
-analysis_width: 240
-frame_step: 5
-segmentation_source: synthetic
-segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data)
-example_run: 2
-strip_step: 30
-strip_rows: 5
-trend_tau_cut: 0.5
-trajectory_tolerance_pp: 10.0
-vp_cut_frac: 0.1
-
-# 01_synthetic_world
-synthetic_example_run: 2
+# 03_metrics_and_baselines
+n_bootstrap: 200                   # intervals for a smoke run need not be tight
 
 # 05_model_inputs
-flow_method: dis                   # OpenCV estimator of the flow inputs: dis or farneback
-dis_preset: medium                 # DIS preset: ultrafast, fast or medium
-compare_flow_methods: true         # measure every estimator against the true motion field (synthetic only)
-segmentation_kind: degraded       # segmentation inputs: oracle or degraded (synthetic world), files or model
-segmentation_step: 25              # every n-th frame of each run enters the segmentation quality
-example_clips: 3                   # clips shown in Fig. 3.15
-clip_full_size: 32                 # side (px) of the last frame and the refined target (paper 448)
-clip_precrop_size: 32              # side (px) of the frames the cropped stream is cut from (paper 256)
-clip_stream_size: 16               # side (px) of the resized and cropped streams (paper 112)
-crop_runs: 3                       # training runs whose samples show the crop policy's effect
-crop_samples: 100                  # training samples drawn for the target-centre histograms
+clip_full_size: 32                 # half default's sides: clips cached and trained on in seconds
+clip_precrop_size: 32              # half default's
+clip_stream_size: 16               # half default's
+crop_runs: 3                       # half the runs of default for the crop histograms
+crop_samples: 100                  # a third of default's samples
 
-# 06_coarse_fine and 07_multibranch: the models (seconds of training per model)
-model_preset: paper                # architecture: paper (the thesis's C3D) fast (C3D on every 2nd frame) or separable
-model_width: 0.0625                # channel multiplier of every layer (paper 1.0: C3D 64..512)
-model_input_scale: 0.0078125         # RGB and flow inputs times this before the first layer (1.0: the original scale, as C3D's weights expect; 1/128 trains faster from scratch)
-train_batch_size: 4                # clips per step of COARSE, COARSE+FINE and each branch (thesis 32)
-train_learning_rate: 0.001         # Adam (thesis 1e-4, from C3D's weights; from scratch on the ci world 120 steps reach CC 0.24 at 1e-3, 0.00 at 1e-4)
-train_steps_per_epoch: 4           # steps per epoch (thesis code 512)
-train_epochs: 2                    # epochs at most (thesis: until convergence, code 20)
-train_val_samples: 8               # validation clips per epoch, evenly spaced (0: all)
-early_stopping_patience: 2         # epochs without a better validation loss before training stops
-finetune_batch_size: 2             # clips per step of the multi-branch fine-tuning (thesis 4)
-finetune_learning_rate: 0.0001     # Adam during the fine-tuning (thesis 1e-5: a tenth of the branches' rate)
-finetune_steps_per_epoch: 4        # steps per fine-tuning epoch
-finetune_epochs: 1                 # fine-tuning epochs at most
-train_processes: 1                 # training processes (torchrun, DistributedDataParallel); 1: in the notebook
-eval_batch_size: 16                # clips per forward pass when predicting the test frames
-keras_weights: ""                  # an original Keras 1 .h5 (C3D Sports-1M or DR(eye)VE) for the encoders; paper preset at width 1 only
-example_frames: 2                  # test frames of Figs. 3.13 and 3.20
-fast_width: 0.0625                 # 07: channel multiplier of the fast preset's multi-branch model
-realtime_clips_per_s: 25.0         # 07: the CPU-real-time target of the fast preset (clips/s on 2 cores)
+# 06_coarse_fine
+model_width: 0.0625                # half default's channels: seconds of training per model
+train_batch_size: 4                # half default's: fits the small world's few clips
+train_steps_per_epoch: 4           # a few steps prove training runs, not that it converges
+train_epochs: 2                    # two epochs: validation and the best-epoch choice run twice
+train_val_samples: 8               # a small validation set, evenly spaced
+eval_batch_size: 16                # smaller batches for the smaller clips
+example_frames: 2                  # two test frames show the figures' layout
+
+# 07_multibranch
+finetune_batch_size: 2             # half default's, as train_batch_size
+finetune_steps_per_epoch: 4        # a few steps prove the fine-tuning runs
+finetune_epochs: 1                 # one epoch
+fast_width: 0.0625                 # as model_width
+
+# 08_competitors_and_ablation
+mlnet_width: 0.0625                # as model_width
+rmdn_width: 0.0625                 # as model_width
+rmdn_steps: 2                      # 2 x rmdn_batch_size 2 = 4 clips per step, as train_batch_size
+
+# 09_model_analysis
+semantic_frame_step: 1             # every evaluated frame: the small world has few
+svm_frame_step: 5                  # fewer candidate clips: the SVM is only exercised
+svm_max_clips_per_action: 20       # a few clips per action
+svm_folds: 3                       # the six-run world has few test runs to fold
+expected_map_draws: 6              # a rough ceiling is enough for a smoke run
 
 # 10_perceptual_experiment
-stimulus_clips: 12                 # clips in the stimulus pool (paper 400)
-stimulus_clip_frames: 24           # frames per clip at 25 fps (paper 1000: 40 s); ci runs hold acting-free windows of 24
-stimulus_height: 270               # frames foveated and encoded at (paper 540x960)
-stimulus_width: 480
-stimulus_codec: vp8                # WebM codec: vp8 or vp9 (VP9 encodes ~5x slower here)
-stimulus_map_step: 1               # a map every n frames, held in between (1: every frame, as the experiment)
-stimulus_prediction: multi_branch  # source of the prediction clips: multi_branch (notebook 07's model) or a stand-in: mean_train_gt, gaussian
-answers_export: ""                 # CSV export of real participants' answers; empty: simulated participants
-simulated_participants: 50         # simulated participants answering the server (thesis 50 people)
-simulation_concurrency: 8          # simulated participants answering at once
-speed_frames: 4                    # 540x960 frames of the foveation speed measurement
-kept_pairs_step: 4                 # every n-th frame of each clip in the paired kept-resolution comparison
-
-# 08_competitors_and_ablation and 09_model_analysis (the competitors train with the train_* keys above)
-mlnet_width: 0.0625                # channel multiplier of the MLNet-like network (1.0: VGG's 64..512)
-rmdn_width: 0.0625                 # channel multiplier of the RMDN-like encoder and LSTM (1.0: C3D, 256 units)
-rmdn_steps: 2                      # clips per RMDN sequence (the LSTM's time steps)
-rmdn_batch_size: 2                 # sequences per RMDN step: 2 x rmdn_steps 2 = 4 clips, as many as a branch's step (train_batch_size)
-rmdn_stride: 5                     # frames between the ends of consecutive clips of a sequence
-ablation_segmentation: oracle      # segmentation the S branch is retrained on for the second ablation ("": skip)
-semantic_frame_step: 1             # 09: every n-th evaluated test frame enters Fig. 3.23
-svm_frame_step: 5                  # 09: candidate clips of Fig. 3.24, every n-th frame of each test run
-svm_max_clips_per_action: 20       # 09: clips per action after balancing (thesis 5000 clips in all)
-svm_folds: 3                       # 09: folds of the run-grouped cross-validation of the SVM
-expected_map_draws: 6              # 09: other gaze draws averaged into each frame's expected map (the ceiling; synthetic world only)
-
-# 02_fixation_maps: registration speed and the full-release projection (issue 14)
-registration_features: 500         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)
-registration_max_height: 190       # as default (same 480x270 / 240x180 videos)
-projection_frames: 2              # garmin frames timed per stage at the release resolution (release_projection table)
+stimulus_clips: 12                 # a small pool, encoded in seconds
+stimulus_clip_frames: 24           # the ci runs hold acting-free windows of 24 frames (not 75)
+simulated_participants: 50         # the thesis's 50 people: enough answers for the tables
+speed_frames: 4                    # timing only
+kept_pairs_step: 4                 # the short clips need a denser sampling for enough pairs

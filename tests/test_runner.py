@@ -50,6 +50,7 @@ def project(tmp_path):
                   body="# CODE_MARKER\nprint('answer is', answer * 2)\nassert profile == 'mini'")
     make_notebook(nbs / "01_second.ipynb", params='scale: float = 1.0  # a scale',
                   body="print('scale', scale)")
+    (params / "base.yaml").write_text("answer: 1  # a number\nscale: 1.0  # a scale\n")
     (params / "mini.yaml").write_text("dataset_source: external\nanswer: 21\nscale: 0.5\n")
     return {"notebooks_dir": nbs, "params_dir": params, "reports_root": reports}
 
@@ -159,9 +160,21 @@ def test_override_the_notebook_does_not_declare_is_rejected(project):
     assert manifest["notebooks"]["01_second"]["parameters"] == {"scale": 2.5}
 
 
-def test_profile_key_no_notebook_declares_is_rejected(project):
-    (project["params_dir"] / "mini.yaml").write_text("answer: 1\nanwser: 2\n")
-    with pytest.raises(runner.RunnerError, match="anwser"):
+def test_profile_key_no_notebook_declares_is_rejected_naming_file_and_line(project):
+    base = project["params_dir"] / "base.yaml"
+    base.write_text("answer: 1\nscale: 1.0\nanwser: 2\n")
+    (project["params_dir"] / "mini.yaml").write_text("answer: 1\nanwser: 3\n")
+    with pytest.raises(runner.RunnerError) as info:
+        run(project)
+    assert str(info.value).endswith(f"{base}, line 3 and {project['params_dir'] / 'mini.yaml'}"
+                                    f", line 2: anwser")
+    assert not (project["reports_root"] / "mini").exists()  # rejected before running anything
+
+
+def test_a_delta_key_base_does_not_list_is_rejected_naming_file_and_line(project):
+    delta = project["params_dir"] / "mini.yaml"
+    delta.write_text("dataset_source: external\nanswer: 2\n# typo below\nanwser: 3\n")
+    with pytest.raises(ValueError, match=rf"^{re.escape(str(delta))}, line 4: parameter 'anwser'"):
         run(project)
 
 

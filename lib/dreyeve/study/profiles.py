@@ -1,9 +1,23 @@
-"""Parameter profiles (``params/<profile>.yaml``) and the datasets they name.
+"""Parameter profiles (``params/``) and the datasets they name.
 
-A profile is one flat YAML mapping shared by all notebooks: each notebook receives the keys its
-``parameters`` cell declares. Optional per-notebook overrides live in
-``params/<profile>/<notebook>.yaml`` (for example ``params/ci/00_dataset_overview.yaml``) and may
-only set keys that notebook declares.
+A profile is three flat YAML layers, merged shallowly in this order (a later layer wins), the way
+papermill merges its ``-f`` files:
+
+1. ``params/base.yaml``: every parameter once, with a comment saying what it means and its unit,
+   at the values the notebooks' ``parameters`` cells hold (those of the ``default`` profile);
+   ordered by notebook, each key in the section of the first notebook that declares it;
+2. ``params/<profile>.yaml``, the profile's delta: only the keys whose value differs from
+   ``base.yaml``, each with a comment saying why;
+3. ``params/<profile>/<notebook>.yaml``: optional per-notebook overrides (for example
+   ``params/ci/00_dataset_overview.yaml``), which may only set keys that notebook declares.
+
+Each notebook receives the keys its ``parameters`` cell declares (:func:`notebook_parameters`).
+A delta may only set keys ``base.yaml`` lists, with one exception by design: the profile's own
+dataset, :data:`PROFILE_KEYS` (``dataset_source``, ``dataset_root``, ``synthetic_*``,
+``skip_notebooks``), which has no meaningful common value and is set in each delta only
+(``base.yaml`` setting one is an error too). So adding a parameter is one line in ``base.yaml``
+(plus one in each delta whose value differs) and removing one is deleting its line there: a
+delta still setting it is reported with its file and line.
 
 A few keys are read by the runner itself, to make sure the profile's dataset exists before any
 notebook runs (:data:`DATASET_KEYS`):
@@ -30,6 +44,8 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from collections.abc import Collection
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -49,14 +65,54 @@ DATASET_KEYS: frozenset[str] = frozenset({
     "dask_scheduler",
 })
 DATASET_SOURCES = ("external", "synthetic", "fixture")
+#: Stem of the layer every profile starts from (``params/base.yaml``); not a profile itself.
+BASE = "base"
+#: Keys each profile sets in its own delta and ``base.yaml`` never does: the profile's dataset.
+PROFILE_KEYS: frozenset[str] = frozenset({
+    "dataset_source",
+    "dataset_root",
+    "skip_notebooks",
+    "synthetic_runs",
+    "synthetic_frames_per_run",
+    "synthetic_scale",
+    "synthetic_workers",
+})
 
 
 class ProfileError(ValueError):
     """A profile or override file is missing or malformed."""
 
 
+@dataclass(frozen=True)
+class Origin:
+    """Where a parameter's value was set: a file and its 1-based line."""
+
+    path: Path
+    line: int
+
+    def __str__(self) -> str:
+        return f"{self.path}, line {self.line}"
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A profile's merged parameters and where each was set.
+
+    Attributes:
+        name: the profile (``ci``, ``default``, ``paper``).
+        values: key -> value after merging ``base.yaml`` and the delta, plus ``profile``.
+        origins: key -> every place that set it, base first (the last one's value wins);
+            ``profile`` has none.
+    """
+
+    name: str
+    values: dict[str, Any]
+    origins: dict[str, tuple[Origin, ...]]
+
+
 def available_profiles(params_dir: Path = paths.PARAMS_DIR) -> list[str]:
-    return sorted(p.stem for p in params_dir.glob("*.yaml"))
+    """Names of the profiles in ``params_dir`` (every ``*.yaml`` but ``base.yaml``)."""
+    return sorted(p.stem for p in params_dir.glob("*.yaml") if p.stem != BASE)
 
 
 class _DuplicateKeyError(Exception):
@@ -88,49 +144,104 @@ class _UniqueKeyLoader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-def _load_flat_yaml(path: Path) -> dict[str, Any]:
-    """The mapping of a profile or override file.
+def _read_flat_yaml(path: Path) -> tuple[dict[str, Any], dict[str, int]]:
+    """The mapping of a params file, and the 1-based line of each key.
 
     Raises:
         ProfileError: for invalid YAML, a key set twice, a key that is not a Python identifier,
             or a nested mapping.
     """
+    loader = _UniqueKeyLoader(path.read_text(encoding="utf-8"))
     try:
-        content = yaml.load(path.read_text(encoding="utf-8"), Loader=_UniqueKeyLoader)
+        node = loader.get_single_node()
+        content = loader.construct_document(node) if node is not None else None
     except _DuplicateKeyError as exc:
         raise ProfileError(f"{path}, line {exc.line}: parameter {exc.key!r} is set twice (first "
                            f"on line {exc.first_line}); remove one of them") from None
     except yaml.YAMLError as exc:
         raise ProfileError(f"{path}: not valid YAML: {exc}") from exc
+    finally:
+        loader.dispose()
     if content is None:
-        return {}
+        return {}, {}
     if not isinstance(content, dict):
         raise ProfileError(f"{path}: expected a mapping of parameter names to values")
+    lines = {}
+    for key_node, _ in node.value:
+        if isinstance(key_node, yaml.ScalarNode):
+            lines.setdefault(loader.construct_object(key_node), key_node.start_mark.line + 1)
     for key, value in content.items():
+        where = f"{path}, line {lines[key]}" if key in lines else str(path)
         if not isinstance(key, str) or not key.isidentifier():
-            raise ProfileError(f"{path}: parameter name {key!r} is not a Python identifier")
+            raise ProfileError(f"{where}: parameter name {key!r} is not a Python identifier")
         if isinstance(value, dict):
             raise ProfileError(
-                f"{path}: parameter {key!r} is a nested mapping; profiles are flat (papermill "
+                f"{where}: parameter {key!r} is a nested mapping; profiles are flat (papermill "
                 f"merges parameters shallowly)")
-    return content
+    return content, lines
 
 
-def load_profile(profile: str, params_dir: Path = paths.PARAMS_DIR) -> dict[str, Any]:
-    """The flat parameter mapping of ``params/<profile>.yaml``."""
+def _load_flat_yaml(path: Path) -> dict[str, Any]:
+    """The mapping of a params file (:func:`_read_flat_yaml` without the lines)."""
+    return _read_flat_yaml(path)[0]
+
+
+def read_profile(profile: str, params_dir: Path = paths.PARAMS_DIR) -> Profile:
+    """``params/base.yaml`` merged with the delta ``params/<profile>.yaml``, with where each
+    value was set.
+
+    Raises:
+        ProfileError: naming the file (and line): no such profile or no base; a delta key
+            ``base.yaml`` does not list (other than :data:`PROFILE_KEYS`); ``base.yaml``
+            setting a :data:`PROFILE_KEYS` key or ``profile``; a delta's ``profile`` other than
+            its name; an unknown ``dataset_source``; and what :func:`_read_flat_yaml` refuses.
+    """
+    base_path = params_dir / f"{BASE}.yaml"
     path = params_dir / f"{profile}.yaml"
+    if profile == BASE:
+        raise ProfileError(f"{path}: the base every profile starts from, not a profile "
+                           f"(available: {', '.join(available_profiles(params_dir))})")
     if not path.is_file():
         raise ProfileError(
             f"{path}: no such profile (available: {', '.join(available_profiles(params_dir))})")
-    params = _load_flat_yaml(path)
-    if "profile" in params and params["profile"] != profile:
-        raise ProfileError(f"{path}: sets profile={params['profile']!r} but is profile {profile!r}")
-    params["profile"] = profile
-    source = params.get("dataset_source", "external")
+    if not base_path.is_file():
+        raise ProfileError(f"{base_path}: missing; a profile is base.yaml, then its delta "
+                           f"{path.name} (see dreyeve.study.profiles)")
+    base, base_lines = _read_flat_yaml(base_path)
+    misplaced = sorted((PROFILE_KEYS | {"profile"}) & set(base), key=base_lines.__getitem__)
+    if misplaced:
+        key = misplaced[0]
+        raise ProfileError(
+            f"{base_path}, line {base_lines[key]}: {key!r} is each profile's own "
+            f"(profiles.PROFILE_KEYS): set it in every params/<profile>.yaml, not in base.yaml")
+    delta, delta_lines = _read_flat_yaml(path)
+    for key in delta:
+        if key not in base and key not in PROFILE_KEYS and key != "profile":
+            raise ProfileError(
+                f"{path}, line {delta_lines[key]}: parameter {key!r} is not in {base_path}; "
+                f"a delta only changes base.yaml's values: add it there first (in the section "
+                f"of the first notebook that declares it, saying what it means), or remove it")
+    if "profile" in delta and delta["profile"] != profile:
+        raise ProfileError(f"{path}, line {delta_lines['profile']}: sets "
+                           f"profile={delta['profile']!r} but is profile {profile!r}")
+    origins: dict[str, tuple[Origin, ...]] = {}
+    for layer, lines, layer_path in ((base, base_lines, base_path), (delta, delta_lines, path)):
+        for key in layer:
+            origins[key] = (*origins.get(key, ()), Origin(layer_path, lines[key]))
+    origins.pop("profile", None)
+    values = {**base, **delta, "profile": profile}
+    source = values.get("dataset_source", "external")
     if source not in DATASET_SOURCES:
-        raise ProfileError(f"{path}: dataset_source {source!r} is not one of "
-                           f"{', '.join(DATASET_SOURCES)}")
-    return params
+        where = delta_lines.get("dataset_source")
+        raise ProfileError(f"{path}{f', line {where}' if where else ''}: dataset_source "
+                           f"{source!r} is not one of {', '.join(DATASET_SOURCES)}")
+    return Profile(profile, values, origins)
+
+
+def load_profile(profile: str, params_dir: Path = paths.PARAMS_DIR) -> dict[str, Any]:
+    """The flat parameter mapping of a profile: ``base.yaml``, then ``<profile>.yaml``
+    (:func:`read_profile`), plus ``profile``."""
+    return dict(read_profile(profile, params_dir).values)
 
 
 def load_overrides(profile: str, notebook: str,
@@ -140,6 +251,25 @@ def load_overrides(profile: str, notebook: str,
     if not path.is_file():
         return None, {}
     return path, _load_flat_yaml(path)
+
+
+def notebook_parameters(profile: Profile, notebook: str, declared: Collection[str],
+                        params_dir: Path = paths.PARAMS_DIR) -> dict[str, Any]:
+    """What one notebook receives: the profile's values, then its overrides
+    ``params/<profile>/<notebook>.yaml``, restricted to the names it ``declared``, in the
+    order it declares them.
+
+    Raises:
+        ProfileError: naming the override file, when it sets a key the notebook does not declare.
+    """
+    override_path, overrides = load_overrides(profile.name, notebook, params_dir)
+    undeclared = sorted(set(overrides) - set(declared))
+    if undeclared:
+        raise ProfileError(
+            f"{override_path}: notebook {notebook} does not declare parameter(s) "
+            f"{', '.join(undeclared)} (it declares: {', '.join(sorted(declared))})")
+    merged = {**profile.values, **overrides}
+    return {key: merged[key] for key in declared if key in merged}
 
 
 def dataset_root(params: dict[str, Any]) -> Path:

@@ -28,11 +28,12 @@ written under the lock) and ``index.html``; a failure on the way restores the pr
 the manifest, the results page and the reports always describe the same run. A reports folder
 that cannot be written ends the run with a :class:`RunnerError` naming it.
 
-Parameters: the flat profile ``params/<profile>.yaml`` (each notebook receives the keys it
-declares) plus optional per-notebook overrides ``params/<profile>/<notebook>.yaml``. An override
-a notebook does not declare, a profile key no notebook declares, a notebook without exactly
-one ``parameters``-tagged cell, and a file ``NN_*.ipynb`` that is not a notebook are rejected
-before anything runs.
+Parameters: ``params/base.yaml``, then the profile's delta ``params/<profile>.yaml``, then
+optional per-notebook overrides ``params/<profile>/<notebook>.yaml``, merged shallowly; each
+notebook receives the keys it declares (:mod:`dreyeve.study.profiles`). An override a notebook
+does not declare, a profile key no notebook declares (named with its file and line), a
+notebook without exactly one ``parameters``-tagged cell, and a file ``NN_*.ipynb`` that is not a
+notebook are rejected before anything runs.
 """
 
 from __future__ import annotations
@@ -185,9 +186,16 @@ def declared_parameters(path: Path) -> dict[str, dict[str, Any]]:
 def plan_run(profile: str, notebook_paths: list[Path], *,
              all_notebooks: list[Path] | None = None,
              params_dir: Path | None = None) -> list[NotebookPlan]:
-    """Validate everything and work out each notebook's parameters, before running any."""
+    """Validate everything and work out each notebook's parameters, before running any.
+
+    Raises:
+        RunnerError: naming file and line of a profile key that neither the runner nor any
+            notebook of the project declares, or the override file that sets a key its
+            notebook does not declare (and what :func:`declared_parameters` refuses).
+        ProfileError: for a malformed profile (:func:`profiles.read_profile`).
+    """
     params_dir = params_dir or paths.PARAMS_DIR
-    params = profiles.load_profile(profile, params_dir)
+    resolved = profiles.read_profile(profile, params_dir)
     plans = [NotebookPlan(p.stem, p, declared_parameters(p)) for p in notebook_paths]
     # A profile key must be meant for someone: the runner or at least one notebook of the
     # project (not only those selected for this run, so a single-notebook run is not refused).
@@ -195,20 +203,18 @@ def plan_run(profile: str, notebook_paths: list[Path], *,
     for other in all_notebooks or []:
         if other not in notebook_paths:
             everyone |= set(declared_parameters(other))
-    unknown = sorted(set(params) - everyone - profiles.DATASET_KEYS - {"profile"})
+    unknown = sorted(set(resolved.values) - everyone - profiles.DATASET_KEYS - {"profile"})
     if unknown:
-        raise RunnerError(
-            f"{params_dir / (profile + '.yaml')}: parameter(s) {', '.join(unknown)} are declared "
-            f"by no notebook's parameters cell")
+        where = "; ".join(f"{' and '.join(map(str, resolved.origins[key]))}: {key}"
+                          for key in unknown)
+        raise RunnerError(f"parameter(s) declared by no notebook's parameters cell (remove "
+                          f"them, or declare them in the notebook that reads them): {where}")
     for plan in plans:
-        override_path, overrides = profiles.load_overrides(profile, plan.name, params_dir)
-        undeclared = sorted(set(overrides) - set(plan.declared))
-        if undeclared:
-            raise RunnerError(
-                f"{override_path}: notebook {plan.name} does not declare parameter(s) "
-                f"{', '.join(undeclared)} (it declares: {', '.join(sorted(plan.declared))})")
-        merged = {**params, **overrides}
-        plan.parameters = {k: v for k, v in merged.items() if k in plan.declared}
+        try:
+            plan.parameters = profiles.notebook_parameters(resolved, plan.name, plan.declared,
+                                                           params_dir)
+        except profiles.ProfileError as exc:
+            raise RunnerError(str(exc)) from None
     return plans
 
 

@@ -1,0 +1,126 @@
+# The parameters every profile starts from: each key once, with what it means and its unit.
+#
+# A profile is three flat layers, merged shallowly (later wins), as papermill merges its -f files:
+#   1. params/base.yaml                        this file: every key, at the default profile's values
+#                                              (the values the notebooks' parameters cells hold);
+#   2. params/<profile>.yaml                   the profile's delta: only what differs, each line
+#                                              saying why (ci.yaml, default.yaml, paper.yaml);
+#   3. params/<profile>/<notebook>.yaml        optional per-notebook overrides.
+# Each notebook receives the keys its parameters cell declares (dreyeve.study.profiles).
+#
+# Rules, checked before anything runs:
+#   - a key here must be declared by some notebook's parameters cell, or read by the runner;
+#   - a delta may only set keys listed here, except the profile's own dataset (dataset_source,
+#     dataset_root, synthetic_*, skip_notebooks: profiles.PROFILE_KEYS), which only deltas set;
+#   - an override may only set keys its notebook declares; no file sets a key twice; no nesting.
+#
+# Order: by notebook, each key in the section of the first notebook that declares it.
+# To add a key: one line in its notebook's section here, plus a line in each delta whose value
+# differs. To remove one: delete its line here (a delta still setting it is then reported with
+# its file and line).
+
+# runner: read before any notebook runs
+seed: 0                            # one seed for everything random: the synthetic world, weights, batches, bootstrap (integer)
+dask_scheduler: ""                 # address (tcp://host:8786) of an existing dask cluster for the per-run stages; empty: a local cluster, one process per core
+
+# 00_dataset_overview: Tables 3.1, 3.3/3.4, Fig. 3.1
+sample_runs: 4                     # runs in the sample-frame grid of Fig. 3.1 (count)
+sample_frame_fraction: 0.5         # position of each sample frame within its run (0: first frame, 1: last)
+progress: false                    # progress bars while scanning runs, registering, training (every notebook)
+
+# 01_synthetic_world: the world that stands in for the release
+synthetic_example_run: 2           # run number shown in the single-run figures (must be in the world)
+
+# 02_fixation_maps: gaze registration and fixation maps (Sec. 3.1.2)
+workers: 0                         # processes registering runs (02) and making stimulus clips (10); 0: one per CPU core
+registration_equalise: true        # CLAHE contrast equalisation before SIFT (the original pipeline: false); rescues the synthetic night runs
+registration_features: 500         # SIFT keypoints kept per frame, strongest first (count; 0: all, as the original)
+registration_max_height: 190       # SIFT on frames at most this many rows (px): the 270-row roof near the 180-row glasses (the original: 540)
+map_step: 5                        # every n-th frame enters the map comparisons against the oracle (frames)
+transfer_runs: 4                   # runs registered with every pair for the roof-homography comparison (count)
+ablation_runs: 3                   # night runs in the CLAHE comparison (count)
+projection_frames: 6               # garmin frames timed per stage at the release resolution (release_projection table)
+
+# 03_metrics_and_baselines: the metrics and baselines of Tables 3.6 and 3.8
+n_bootstrap: 1000                  # bootstrap resamples of the test runs for the 95% intervals (count)
+gaussian_sigma_frac: 0.25          # centre-Gaussian baseline: sigma as a fraction of each image side
+mean_map_step: 5                   # every n-th frame of each training run enters the mean training map (frames)
+
+# 04_attention_analysis: the dataset analyses of Sec. 3.1.3
+map_source: release                # fixation maps analysed: release (video_saliency.avi) or pipeline (the maps of 02)
+analysis_height: 135               # analysis resolution, rows (px); maps and labels are resized to it (04, 09)
+analysis_width: 240                # analysis resolution, columns (px)
+frame_step: 5                      # every n-th garmin frame of each run is analysed (frames)
+segmentation_source: synthetic     # semantic labels: synthetic (the world's truth), probability_maps (files) or none
+segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data); empty: none
+example_run: 2                     # run of the single-run panel and the strip (thesis Fig. 3.6 uses 02; first run if absent)
+strip_rows: 5                      # frames shown in the Fig. 3.8 strip (count)
+strip_step: 30                     # garmin frames between strip rows (frames; thesis Fig. 3.8 uses 30)
+trend_tau_cut: 0.5                 # Kendall tau beyond which a class share counts as rising or falling
+trajectory_tolerance_pp: 10.0      # percentage points within which a straight-road share matches the thesis
+vp_cut_frac: 0.1                   # a peak within this fraction of the width of the vanishing point counts as attraction
+
+# 05_model_inputs: flow, segmentation and the 16-frame clips (Sec. 3.3.1, Fig. 3.15)
+flow_method: dis                   # OpenCV optical-flow estimator of the flow inputs: dis or farneback
+dis_preset: medium                 # DIS preset: ultrafast, fast or medium
+compare_flow_methods: true         # measure every estimator against the true motion field (synthetic world only)
+segmentation_kind: degraded        # segmentation inputs: oracle or degraded (synthetic world), files (real data)
+segmentation_step: 25              # every n-th frame of each run enters the segmentation quality (frames)
+example_clips: 3                   # clips shown in Fig. 3.15 (count)
+clip_full_size: 64                 # side (px) of the last frame and the refined target (paper 448)
+clip_precrop_size: 64              # side (px) of the frames the cropped stream is cut from (paper 256)
+clip_stream_size: 32               # side (px) of the resized and cropped streams (paper 112)
+crop_runs: 6                       # training runs whose samples show the crop policy's effect (count)
+crop_samples: 300                  # training samples drawn for the target-centre histograms (count)
+
+# 06_coarse_fine: the Sec. 3.2 network and the training every model shares (sizes chosen so that 06 and 07 train within 15 minutes on 2 cores)
+model_preset: paper                # architecture: paper (the thesis's C3D), fast (C3D on every 2nd frame) or separable
+model_width: 0.125                 # channel multiplier of every layer (paper 1.0: C3D 64..512)
+model_input_scale: 0.0078125       # RGB and flow inputs times this before the first layer (1.0: the original scale, as C3D's weights expect; 1/128 trains faster from scratch)
+train_batch_size: 8                # clips per step of COARSE, COARSE+FINE and each branch (thesis 32)
+train_learning_rate: 0.001         # Adam learning rate (thesis 1e-4, from C3D's weights; from scratch on the ci world 120 steps reach CC 0.24 at 1e-3, 0.00 at 1e-4)
+train_steps_per_epoch: 100         # optimiser steps per epoch (thesis code 512)
+train_epochs: 8                    # epochs at most (thesis: until convergence, code 20); 4 x 50 steps left the multi-branch below the mean map
+train_val_samples: 96              # validation clips per epoch, evenly spaced (count; 0: all)
+early_stopping_patience: 2         # epochs without a better validation loss before training stops
+train_processes: 1                 # training processes (torchrun, DistributedDataParallel); 1: in the notebook's kernel
+eval_batch_size: 32                # clips per forward pass when predicting the test frames
+keras_weights: ""                  # an original Keras 1 .h5 (C3D Sports-1M or DR(eye)VE) for the encoders; paper preset at width 1 only; empty: from scratch
+example_frames: 4                  # test frames of Figs. 3.13 (06) and 3.20 (08) (count)
+
+# 07_multibranch: the multi-branch model (Sec. 3.3, Alg. 1, Table 3.8)
+finetune_batch_size: 4             # clips per step of the multi-branch fine-tuning (thesis 4)
+finetune_learning_rate: 0.0001     # Adam during the fine-tuning (thesis 1e-5: a tenth of the branches' rate)
+finetune_steps_per_epoch: 20       # optimiser steps per fine-tuning epoch
+finetune_epochs: 16                # fine-tuning epochs at most; early stopping ends it (a cap of 4 stopped the fast preset early)
+fast_width: 0.125                  # channel multiplier of the fast preset's multi-branch model
+realtime_clips_per_s: 25.0         # the CPU-real-time target of the fast preset (clips/s on 2 cores)
+
+# 08_competitors_and_ablation: Tables 3.8-3.9, Fig. 3.20 (the competitors train with the train_* keys above)
+mlnet_width: 0.125                 # channel multiplier of the MLNet-like network (1.0: VGG's 64..512)
+rmdn_width: 0.125                  # channel multiplier of the RMDN-like encoder and LSTM (1.0: C3D, 256 units)
+rmdn_steps: 4                      # clips per RMDN sequence (the LSTM's time steps)
+rmdn_batch_size: 2                 # sequences per RMDN step: 2 x rmdn_steps 4 = 8 clips, as many as a branch's step (train_batch_size)
+rmdn_stride: 5                     # frames between the ends of consecutive clips of a sequence
+ablation_segmentation: oracle      # segmentation the S branch is retrained on for the second ablation ("": skip it)
+
+# 09_model_analysis: Figs. 3.21-3.24 and the ceiling
+semantic_frame_step: 2             # every n-th evaluated test frame enters Fig. 3.23 (frames)
+svm_frame_step: 1                  # candidate clips of Fig. 3.24: every n-th frame of each test run (turns are rare: 19 LEFT clips at 5)
+svm_max_clips_per_action: 150      # clips per action after balancing (thesis 5000 clips in all)
+svm_folds: 5                       # folds of the run-grouped cross-validation of the SVM
+expected_map_draws: 32             # other gaze draws averaged into each frame's expected map (the ceiling; synthetic world only)
+
+# 10_perceptual_experiment: foveated stimuli and the questionnaire (Sec. 3.4)
+stimulus_clips: 60                 # clips in the stimulus pool (paper 400)
+stimulus_clip_frames: 75           # frames per clip at 25 fps (paper 1000: 40 s; the synthetic runs are 300 frames)
+stimulus_height: 270               # rows (px) the frames are foveated and encoded at (paper 540)
+stimulus_width: 480                # columns (px) the frames are foveated and encoded at (paper 960)
+stimulus_codec: vp8                # WebM codec: vp8 or vp9 (VP9 encodes ~5x slower here)
+stimulus_map_step: 1               # a map every n frames, held in between (1: every frame, as the experiment)
+stimulus_prediction: multi_branch  # source of the prediction clips: multi_branch (notebook 07's model) or a stand-in: mean_train_gt, gaussian
+answers_export: ""                 # CSV export of real participants' answers; empty: simulated participants
+simulated_participants: 200        # simulated participants answering the server (thesis 50 people)
+simulation_concurrency: 8          # simulated participants answering at once
+speed_frames: 8                    # 540x960 frames of the foveation speed measurement (count)
+kept_pairs_step: 5                 # every n-th frame of each clip in the paired kept-resolution comparison (frames)
