@@ -58,7 +58,7 @@ lint: env
 
 ## lab: open the notebooks in JupyterLab
 lab: env
-	$(VENV)/bin/jupyter lab notebooks
+	$(VENV)/bin/jupyter lab notebooks $$(if [ "$$(id -u)" = 0 ]; then echo --allow-root; fi)
 
 ## benchmark: run every benchmark in benchmarks/ (on demand; prints figures and ratios)
 benchmark: env

@@ -387,3 +387,38 @@ def test_cli_names_a_broken_notebook_in_one_line(project, monkeypatch, capsys):
     assert runner.main(["--profile", "mini", "--list"]) == 1
     err = capsys.readouterr().err
     assert err.startswith(f"error: {bad}: line 1, column 12") and err.count("\n") == 1
+
+
+# --------------------------------------------------------------------------------------------
+# what the terminal shows
+
+
+def test_the_terminal_shows_progress_and_one_result_line_per_notebook(project, capfd):
+    """Nothing but a start line and a result line (status, duration, report) per notebook: no
+    kernel warning on stderr (the kernels talk over IPC, not TCP)."""
+    runner.run("mini", None, ensure_data=False, progress=True, **project)
+    out, err = capfd.readouterr()
+    assert err == ""
+    lines = out.splitlines()
+    assert len(lines) == 4, out
+    assert lines[0] == "[mini 1/2] 00_first ..."
+    assert re.fullmatch(r"\[mini 1/2\] 00_first: ok in \d+\.\d s, report \S*00_first\.html",
+                        lines[1]), lines[1]
+    assert lines[2] == "[mini 2/2] 01_second ..."
+
+
+def test_kernels_are_not_interrupted_on_the_way_to_a_clean_shutdown():
+    import asyncio
+
+    manager = runner._kernel_manager_class()()
+    assert manager.transport == "ipc"
+    with pytest.raises(RuntimeError, match="No kernel is running"):
+        asyncio.run(manager.interrupt_kernel())  # an interrupt asked for still goes through
+    manager.shutting_down = True
+    asyncio.run(manager._async_interrupt_kernel())  # the one before a shutdown does not
+
+
+@pytest.mark.parametrize("seconds, shown", [(12.44, "12.4 s"), (125, "2 min 05 s"),
+                                            (4020, "1 h 07 min"), (59.96, "1 min 00 s")])
+def test_durations_read_as_a_person_says_them(seconds, shown):
+    assert runner._duration(seconds) == shown

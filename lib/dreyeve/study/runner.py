@@ -309,6 +309,58 @@ def _make_work_dir(out_dir: Path) -> Path:
 # execution, rendering, and replacing a notebook's reports
 
 
+def _kernel_manager_class() -> type:
+    """The kernel manager of the notebooks' kernels: ``jupyter_client``'s asynchronous one
+    (papermill's default), with two changes that keep the terminal to progress and results:
+
+    * the kernel talks to the runner over IPC (Unix sockets in the Jupyter runtime folder, only
+      this user's) instead of TCP on localhost, so ipykernel has no reason to warn that "Kernel is
+      running over TCP without encryption" (``ipykernel.kernelapp.IPKernelApp.init_sockets``);
+    * a kernel being shut down after its notebook finished is not first sent SIGINT (jupyter_client
+      interrupts before every shutdown request, to stop code still running; papermill's kernels
+      are idle by then), which the kernel reports as ``ERROR | KeyboardInterrupt caught in
+      kernel`` when the signal lands while it handles a message. A kernel that does not stop is
+      still terminated, then killed, by ``finish_shutdown``.
+
+    Everything else the kernel writes to its stderr (a library's C-level warning, a crash) still
+    reaches the terminal.
+    """
+    from jupyter_client.manager import AsyncKernelManager
+    from traitlets import default
+
+    class RunnerKernelManager(AsyncKernelManager):
+        @default("transport")
+        def _default_transport(self) -> str:
+            return "ipc"
+
+        async def _async_interrupt_kernel(self) -> None:
+            if self.shutting_down:
+                return
+            await super()._async_interrupt_kernel()
+
+        interrupt_kernel = _async_interrupt_kernel
+
+    return RunnerKernelManager
+
+
+def _duration(seconds: float) -> str:
+    """``12.4 s``, ``2 min 05 s``, ``1 h 07 min``: a duration as a reader takes it in."""
+    if round(seconds, 1) < 60:
+        return f"{seconds:.1f} s"
+    minutes, secs = divmod(round(seconds), 60)
+    if minutes < 60:
+        return f"{minutes} min {secs:02d} s"
+    return f"{minutes // 60} h {minutes % 60:02d} min"
+
+
+def _shown(path: Path) -> str:
+    """A path as the terminal shows it: relative to the working folder when inside it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _render_reports(executed: Path, run_id: str, profile: str) -> dict[str, Path]:
     """Stamp the executed notebook with the run's id and render both HTML reports beside it.
 
@@ -424,10 +476,12 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
     run_info = {"git_commit": report.git_commit(), "packages": report.package_versions(),
                 "dataset": dataset or {}}
     manifest = None
+    kernel_manager_class = _kernel_manager_class()
     try:
-        for plan in plans:
+        for number, plan in enumerate(plans, start=1):
+            step = f"[{profile} {number}/{len(plans)}] {plan.name}"
             if progress:
-                print(f"[{profile}] {plan.name} ...", flush=True)
+                print(f"{step} ...", flush=True)
             scratch_dir = work_dir / plan.name
             executed = scratch_dir / f"{plan.name}{REPORT_SUFFIXES['executed']}"
             started = time.perf_counter()
@@ -445,7 +499,7 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
                 papermill.execute_notebook(
                     str(plan.path), str(executed), parameters=plan.parameters,
                     kernel_name=kernel_name, cwd=str(plan.path.parent), progress_bar=False,
-                    report_mode=False)
+                    report_mode=False, kernel_manager_class=kernel_manager_class)
             except papermill.PapermillExecutionError as exc:
                 error = exc
                 entry["error"] = f"{exc.ename}: {exc.evalue}"
@@ -469,8 +523,9 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
             manifest = _replace_reports(out_dir, work_dir, profile, plan.name, rendered, entry,
                                         run_info)
             if progress:
-                print(f"[{profile}] {plan.name}: {entry['status']} in "
-                      f"{entry['duration_s']:.1f} s", flush=True)
+                shown = out_dir / entry["html"] if "html" in entry else None
+                print(f"{step}: {entry['status']} in {_duration(entry['duration_s'])}"
+                      + (f", report {_shown(shown)}" if shown else ""), flush=True)
             if error is not None:
                 raise NotebookFailed(plan.name, out_dir / f"{plan.name}.ipynb",
                                      entry["error"]) from error
@@ -567,7 +622,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     out = paths.REPORTS_DIR / args.profile
-    print(f"{len(manifest['notebooks'])} report(s) in {out}; open {out / 'index.html'}")
+    print(f"{len(manifest['notebooks'])} report(s) in {_shown(out)}; the results: "
+          f"{_shown(out / 'index.html')}")
     return 0
 
 
