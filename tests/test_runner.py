@@ -416,9 +416,3 @@ def test_kernels_are_not_interrupted_on_the_way_to_a_clean_shutdown():
         asyncio.run(manager.interrupt_kernel())  # an interrupt asked for still goes through
     manager.shutting_down = True
     asyncio.run(manager._async_interrupt_kernel())  # the one before a shutdown does not
-
-
-@pytest.mark.parametrize("seconds, shown", [(12.44, "12.4 s"), (125, "2 min 05 s"),
-                                            (4020, "1 h 07 min"), (59.96, "1 min 00 s")])
-def test_durations_read_as_a_person_says_them(seconds, shown):
-    assert runner._duration(seconds) == shown

@@ -33,7 +33,7 @@ from .report import SYNTHETIC_DISCLAIMER
 STATEMENT_COLUMNS = ("claim", "thesis", "ours", "holds")
 _SAVERS = {"save_figure": "figure", "save_table": "table"}
 _HEADING = re.compile(r"^(#{1,6})\s+(.+?)\s*$", re.MULTILINE)
-_THESIS_TABLE = re.compile(r"^tab_(3_\d+(?:_3_\d+)*)(?:_(.*))?$")
+_THESIS_TABLE = re.compile(r"^tab_(\d+)_(\d+)((?:_\1_\d+)*)(?:_(.*))?$")
 
 
 @dataclass(frozen=True)
@@ -49,12 +49,24 @@ class Product:
 
 def thesis_item(name: str) -> str | None:
     """``tab_3_6_baselines`` -> ``Table 3.6``; ``tab_3_3_3_4_design`` -> ``Tables 3.3, 3.4``;
-    ``tab_3_8`` -> ``Table 3.8``; None for a name that is not a thesis table."""
+    ``tab_3_8`` -> ``Table 3.8``, ``tab_4_2_x`` -> ``Table 4.2``; None for a name that is not a
+    thesis table."""
+    numbers = thesis_numbers(name)
+    if not numbers:
+        return None
+    text = [f"{chapter}.{table}" for chapter, table in numbers]
+    return ("Tables " if len(text) > 1 else "Table ") + ", ".join(text)
+
+
+def thesis_numbers(name: str) -> list[tuple[int, int]]:
+    """(chapter, table) of each thesis table a table's name reproduces: ``tab_3_3_3_4_design``
+    -> ``[(3, 3), (3, 4)]``; empty for a name that is not a thesis table."""
     match = _THESIS_TABLE.match(name)
     if not match:
-        return None
-    numbers = [f"3.{n}" for n in re.findall(r"3_(\d+)", match.group(1))]
-    return ("Tables " if len(numbers) > 1 else "Table ") + ", ".join(numbers)
+        return []
+    chapter = int(match.group(1))
+    return [(chapter, int(match.group(2)))] + [
+        (chapter, int(n)) for n in re.findall(r"_\d+_(\d+)", match.group(3))]
 
 
 def _heading_ids(report_html: str) -> dict[str, str]:
@@ -113,7 +125,7 @@ def collect_products(out_dir: Path, manifest: dict[str, Any]) -> dict[tuple[str,
 
 def claims_table(tables_dir: Path, products: dict[tuple[str, str], Product]) -> pd.DataFrame:
     """Every ``*_statements.csv`` a current notebook saves, merged: ``claim, thesis, ours,
-    holds, notebook``.
+    holds, notebook``, ordered by notebook.
 
     Raises:
         ValueError: naming the file, when a statements table lacks a column.
@@ -131,7 +143,140 @@ def claims_table(tables_dir: Path, products: dict[tuple[str, str], Product]) -> 
         parts.append(table[list(STATEMENT_COLUMNS)].assign(notebook=product.notebook))
     if not parts:
         return pd.DataFrame(columns=[*STATEMENT_COLUMNS, "notebook"])
-    return pd.concat(parts, ignore_index=True)
+    claims = pd.concat(parts, ignore_index=True)  # in run order, each notebook's in its order
+    return claims.sort_values("notebook", kind="stable", ignore_index=True)
+
+
+# --------------------------------------------------------------------------------------------
+# chapters and headline tables
+
+#: The thesis's chapters, each with the number of its first notebook: a notebook belongs to the
+#: last chapter that starts at or before its number (00-10: Chapter 3, 11 on: Chapter 4).
+CHAPTERS: tuple[tuple[int, int, str], ...] = (
+    (0, 3, "the driver's viewpoint: the DR(eye)VE study"),
+    (11, 4, "the vehicle's viewpoint"),
+)
+#: Tables that lead their chapter's results, by name (``tab_3_6`` also stands for
+#: ``tab_3_6_*``: the one of them with the most rows leads, the others follow with the rest).
+HEADLINE_TABLES: tuple[str, ...] = ("tab_3_6", "tab_3_8", "tab_3_9", "tab_gap_to_ceiling")
+#: Tables longer than this are collapsed into one line that opens them.
+COLLAPSE_ROWS = 12
+#: Significant digits of a column's largest value; the column's other values get as many
+#: decimals.
+SIGNIFICANT_DIGITS = 3
+
+
+def notebook_number(notebook: str) -> int | None:
+    """``07_multibranch`` -> 7; None for a name without a two-digit prefix."""
+    prefix = notebook.split("_", 1)[0]
+    return int(prefix) if prefix.isdigit() else None
+
+
+def chapter_of(notebook: str) -> int:
+    """The thesis chapter of a notebook, by its number (:data:`CHAPTERS`)."""
+    number = notebook_number(notebook)
+    chapter = CHAPTERS[0][1]
+    for first, candidate, _ in CHAPTERS:
+        if number is not None and number >= first:
+            chapter = candidate
+    return chapter
+
+
+def headline_name(name: str) -> str | None:
+    """The :data:`HEADLINE_TABLES` entry a table's name falls under, if any."""
+    for headline in HEADLINE_TABLES:
+        if name == headline or name.startswith(headline + "_"):
+            return headline
+    return None
+
+
+# --------------------------------------------------------------------------------------------
+# numbers as a reader takes them in
+
+
+def format_duration(seconds: float) -> str:
+    """``12.4 s``, ``2 min 05 s``, ``1 h 07 min``."""
+    if round(seconds, 1) < 60:
+        return f"{seconds:.1f} s"
+    minutes, secs = divmod(round(seconds), 60)
+    if minutes < 60:
+        return f"{minutes} min {secs:02d} s"
+    return f"{minutes // 60} h {minutes % 60:02d} min"
+
+
+def column_decimals(values: Any, significant: int = SIGNIFICANT_DIGITS) -> int | None:
+    """Decimals that show a float column's largest magnitude with ``significant`` digits
+    (0.4926 -> 3: ``0.493``; 6.1667 -> 2: ``6.17``; 60.62 -> 1); None when the column's values
+    are all whole numbers (they show as integers) or span magnitudes a fixed number of
+    decimals would hide (a largest magnitude below 0.001 or from 100 000 up: each value then
+    gets ``significant`` digits of its own)."""
+    finite = [abs(float(v)) for v in values if pd.notna(v) and abs(float(v)) != float("inf")]
+    if not finite or all(v == int(v) for v in finite):
+        return None
+    largest = max(finite)
+    if largest < 1e-3 or largest >= 1e5:
+        return None
+    digits = significant - 1 - int(_floor_log10(largest))
+    return max(0, min(digits, 6))
+
+
+def _floor_log10(value: float) -> int:
+    import math
+
+    return math.floor(math.log10(value)) if value > 0 else 0
+
+
+def format_number(value: Any, decimals: int | None = None) -> str:
+    """A number as the page shows it: floats with ``decimals`` decimals (None: whole numbers as
+    integers, others with :data:`SIGNIFICANT_DIGITS` significant digits), integers as
+    integers, no ``-0``; blank for NaN; anything else as its text."""
+    if value is None or (isinstance(value, float) and value != value):
+        return ""
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if value in (float("inf"), float("-inf")):
+            return "∞" if value > 0 else "-∞"
+        if decimals is None and value == int(value) and abs(value) < 1e15:
+            return str(int(value))
+        text = (f"{value:.{decimals}f}" if decimals is not None else
+                f"{value:.0f}" if abs(value) >= 10 ** SIGNIFICANT_DIGITS and abs(value) < 1e15
+                else f"{value:.{SIGNIFICANT_DIGITS}g}")
+        return text[1:] if text.startswith("-") and float(text) == 0 else text
+    return str(value)
+
+
+def _format_text_cell(value: Any) -> str:
+    """A cell of a column of mixed text and numbers (``this_dataset`` of Table 3.1): a cell that
+    is a number is formatted on its own."""
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            return value
+        if value.strip().lower() in ("nan", "inf", "-inf", "infinity"):
+            return value
+        return format_number(number)
+    return format_number(value)
+
+
+def formatted_table(table: pd.DataFrame) -> pd.DataFrame:
+    """Every cell of ``table`` as the text the page shows (:func:`format_number`; per column:
+    the decimals of :func:`column_decimals`)."""
+    shown = {}
+    for column in table.columns:
+        values = table[column]
+        if pd.api.types.is_bool_dtype(values) or pd.api.types.is_integer_dtype(values):
+            shown[column] = [format_number(v.item() if hasattr(v, "item") else v)
+                             for v in values]
+        elif pd.api.types.is_float_dtype(values):
+            decimals = column_decimals(values)
+            shown[column] = [format_number(float(v), decimals) for v in values]
+        else:
+            shown[column] = [_format_text_cell(v) for v in values]
+    return pd.DataFrame(shown, index=table.index, columns=table.columns)
 
 
 # --------------------------------------------------------------------------------------------
@@ -155,82 +300,192 @@ def _read_table(path: Path) -> pd.DataFrame:
     return table.rename(columns={c: "" for c in table.columns if str(c).startswith("Unnamed: ")})
 
 
+def _is_thesis_column(column: Any) -> bool:
+    return "thesis" in str(column)
+
+
+def _thesis_partner(column: str, columns: list[str]) -> str | None:
+    """The column of ours a thesis column stands beside (``cc_thesis``, ``thesis_cc`` ->
+    ``cc``), if the table has it."""
+    for ours in (column.removesuffix("_thesis"), column.removeprefix("thesis_")):
+        if ours != column and ours in columns:
+            return ours
+    return None
+
+
 def _table_html(table: pd.DataFrame) -> str:
-    thesis = {c for c in table.columns if "thesis" in str(c)}
-    body = table.to_html(index=False, na_rep="", float_format=lambda v: f"{v:.4g}",
-                         border=0, classes="data", escape=True)
-    for column in thesis:  # reference columns in grey, so they are never read as results
-        body = body.replace(f"<th>{html.escape(str(column))}</th>",
-                            f'<th class="thesis">{html.escape(str(column))}</th>')
-    return body
+    """A table as the page shows it: numbers formatted (:func:`formatted_table`), each value
+    with interval columns ``X_lo``/``X_hi`` shown as ``X`` over ``[lo, hi]``, each thesis
+    column (grey: a reference, never a result) right after the column of ours it matches."""
+    columns = [str(c) for c in table.columns]
+    table = table.set_axis(columns, axis=1)
+    text = formatted_table(table)
+    intervals = {c for c in columns if f"{c}_lo" in columns and f"{c}_hi" in columns}
+    hidden = {f"{c}_{end}" for c in intervals for end in ("lo", "hi")}
+    order = [c for c in columns if c not in hidden and not (
+        _is_thesis_column(c) and _thesis_partner(c, columns))]
+    for column in columns:  # a thesis column right after its partner
+        partner = _thesis_partner(column, columns) if _is_thesis_column(column) else None
+        if partner is not None and column not in hidden:
+            order.insert(order.index(partner) + 1, column)
+    esc = html.escape
+    head = "".join(
+        ("<th class='thesis'>" if _is_thesis_column(c) else "<th>") + esc(c)
+        + (" <span class='ci'>[95% CI]</span>" if c in intervals else "") + "</th>"
+        for c in order)
+    rows = []
+    for i in range(len(table)):
+        cells = []
+        for c in order:
+            value = esc(text[c].iat[i])
+            if c in intervals and text[f"{c}_lo"].iat[i] != "":
+                decimals = column_decimals(table[c])
+                lo, hi = (format_number(float(table[f"{c}_{end}"].iat[i]), decimals)
+                          for end in ("lo", "hi"))
+                value += f"<br><span class='ci'>[{esc(lo)}, {esc(hi)}]</span>"
+            numeric = pd.api.types.is_numeric_dtype(table[c]) and \
+                not pd.api.types.is_bool_dtype(table[c])
+            classes = " ".join(k for k, on in (("thesis", _is_thesis_column(c)),
+                                               ("num", numeric)) if on)
+            cells.append((f"<td class='{classes}'>" if classes else "<td>") + value + "</td>")
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    return (f"<div class='wide'><table class='data'><tr>{head}</tr>" + "".join(rows)
+            + "</table></div>")
 
 
-def _claims_html(claims: pd.DataFrame) -> str:
-    if claims.empty:
-        return "<p>No notebook has written a statements table yet.</p>"
+def _match_summary(table: pd.DataFrame, item: str | None) -> str | None:
+    """``74 of 74 runs match Tables 3.3, 3.4`` for a table with a boolean ``match*`` column."""
+    for column in table.columns:
+        if str(column).startswith("match") and pd.api.types.is_bool_dtype(table[column]):
+            first = str(table.columns[0])
+            noun = f"{first}s" if first.isalpha() and first.islower() else "rows"
+            return (f"{int(table[column].sum())} of {len(table)} {noun} match "
+                    f"{item or 'the thesis'}")
+    return None
+
+
+def _collapsible_table_html(table: pd.DataFrame, csv_href: str, item: str | None) -> str:
+    """The table, or, beyond :data:`COLLAPSE_ROWS` rows, one line saying what it holds (how
+    many rows match the thesis, where it has a ``match*`` column) that opens it."""
+    body = _table_html(table)
+    if len(table) <= COLLAPSE_ROWS:
+        return body
+    summary = _match_summary(table, item) or f"{len(table)} rows"
+    return (f"<details><summary>{html.escape(summary)}: open the table "
+            f"(or <a href=\"{html.escape(csv_href)}\">the CSV</a>)</summary>{body}</details>")
+
+
+def _holds(value: Any) -> bool:
+    return str(value).strip().lower() in ("true", "1")
+
+
+def _claims_rows(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
+    esc = html.escape
     rows = []
     for row in claims.itertuples(index=False):
-        holds = str(row.holds).strip().lower() in ("true", "1")
-        mark = ('<td class="holds">holds</td>' if holds else '<td class="fails">does not hold</td>')
-        rows.append(f"<tr><td>{html.escape(str(row.claim))}</td>"
-                    f'<td class="thesis">{html.escape(str(row.thesis))}</td>'
-                    f"<td>{html.escape(str(row.ours))}</td>{mark}"
-                    f"<td>{html.escape(str(row.notebook))}</td></tr>")
-    n_hold = int(claims["holds"].astype(str).str.lower().isin(["true", "1"]).sum())
-    return (f"<p>{n_hold} of {len(claims)} statements hold on this run.</p>"
-            "<table class='data'><tr><th>claim</th><th class='thesis'>thesis</th><th>ours</th>"
-            "<th>holds</th><th>notebook</th></tr>" + "".join(rows) + "</table>")
+        mark = ('<td class="holds nowrap">holds</td>' if _holds(row.holds)
+                else '<td class="fails nowrap">does not hold</td>')
+        entry = manifest.get("notebooks", {}).get(row.notebook, {})
+        notebook = f'<a href="{esc(entry.get("html", row.notebook + ".html"))}">' \
+                   f"{esc(str(row.notebook))}</a>"
+        rows.append(f"<tr><td>{esc(str(row.claim))}</td>"
+                    f'<td class="thesis">{esc(_format_text_cell(row.thesis))}</td>'
+                    f"<td>{esc(_format_text_cell(row.ours))}</td>{mark}<td>{notebook}</td></tr>")
+    return ("<div class='wide'><table class='data'><tr><th>claim</th><th class='thesis'>thesis"
+            "</th><th>ours</th><th>holds</th><th>notebook</th></tr>" + "".join(rows)
+            + "</table></div>")
 
 
-def render_index(out_dir: Path, manifest: dict[str, Any]) -> str:
-    """The results page of ``out_dir`` (``reports/<profile>/``) as HTML text."""
+def claims_summary(claims: pd.DataFrame) -> str:
+    """``22 of 68 statements hold``."""
+    n_hold = int(sum(_holds(v) for v in claims["holds"]))
+    return f"{n_hold} of {len(claims)} statements hold"
+
+
+def _claims_html(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
+    """How many of the thesis's statements hold, the ones that do not (in full), and the ones
+    that do (collapsed)."""
+    if claims.empty:
+        return "<p>No notebook of this chapter has written a statements table yet.</p>"
+    failing = claims[[not _holds(v) for v in claims["holds"]]]
+    holding = claims[[_holds(v) for v in claims["holds"]]]
+    parts = [f"<p class='lead'>{html.escape(claims_summary(claims))} on this run.</p>"]
+    if len(failing):
+        parts.append(f"<p>The {len(failing)} that do not:</p>" + _claims_rows(failing, manifest))
+    if len(holding):
+        parts.append(f"<details><summary>The {len(holding)} that hold: open</summary>"
+                     + _claims_rows(holding, manifest) + "</details>")
+    return "".join(parts)
+
+
+def _table_section(path: Path, product: Product, manifest: dict[str, Any], *,
+                   level: int = 4) -> str:
     esc = html.escape
-    products = collect_products(out_dir, manifest)
-    dataset = manifest.get("dataset", {})
-    caveat = (f'<p class="caveat">{esc(SYNTHETIC_DISCLAIMER)}</p>' if dataset.get("synthetic")
-              else "")
+    item = thesis_item(path.stem)
+    title = product.section or item or path.stem
+    heading = title if not item or item in title or title.startswith("Table") \
+        else f"{item}: {title}"
+    table = _read_table(path)
+    source = " · ".join(x for x in (esc(item) if item else "",
+                                    f"<a href='tables/{esc(path.name)}'><code>tables/"
+                                    f"{esc(path.name)}</code></a>",
+                                    f"made by {_link(product, manifest)}") if x)
+    return (f"<h{level}>{esc(heading)}</h{level}><p class='source'>{source}</p>"
+            + _collapsible_table_html(table, f"tables/{path.name}", item))
 
-    notebook_rows = []
-    for name, entry in sorted(manifest.get("notebooks", {}).items()):
-        status = entry.get("status", "?")
-        links = " · ".join(
-            f'<a href="{esc(entry[key])}">{label}</a>'
-            for key, label in (("html", "report"), ("html_full", "with code"),
-                               ("executed", "notebook")) if entry.get(key))
-        notebook_rows.append(
-            f"<tr><td>{esc(name)}</td><td class='{'holds' if status == 'ok' else 'fails'}'>"
-            f"{esc(status)}</td><td>{entry.get('duration_s', 0):.1f} s</td><td>{links}</td>"
-            f"<td>{esc(entry.get('error') or '')}</td></tr>")
 
+def _table_order(path: Path) -> tuple:
+    """Thesis tables by chapter and number, then the rest by name."""
+    numbers = thesis_numbers(path.stem)
+    return (0, numbers[0], path.stem) if numbers else (1, (0, 0), path.stem)
+
+
+def _chapter_html(chapter: int, title: str, notebooks: list[str], out_dir: Path,
+                  manifest: dict[str, Any], products: dict[tuple[str, str], Product]) -> str:
+    """One chapter's results: its claims, its headline tables, its other thesis tables, its
+    figures, the list of its other tables."""
+    esc = html.escape
     tables_dir = out_dir / "tables"
-    thesis_sections = []
-    stale = sorted(f"{p.parent.name}/{p.name}" for folder, kind, suffix in
-                   (("figures", "figure", "*.png"), ("tables", "table", "*.csv"))
-                   for p in (out_dir / folder).glob(suffix) if (kind, p.stem) not in products)
-    for path in sorted(tables_dir.glob("tab_3_*.csv"),
-                       key=lambda p: [int(n) for n in re.findall(r"3_(\d+)", p.stem)[:1]]):
-        item = thesis_item(path.stem)
-        product = products.get(("table", path.stem))
-        if product is None:
-            continue
-        title = product.section or item
-        heading = title if title.startswith("Table") else f"{item}: {title}"
-        thesis_sections.append(
-            f"<h3>{esc(heading)}</h3>"
-            f"<p class='source'>{esc(item)} · <code>tables/{esc(path.name)}</code> · made by "
-            f"{_link(product, manifest) or 'an unknown notebook'}</p>"
-            + _table_html(_read_table(path)))
+    mine = {key: p for key, p in products.items() if p.notebook in notebooks}
+    tables = sorted((p for p in tables_dir.glob("*.csv") if ("table", p.stem) in mine),
+                    key=_table_order)
 
     try:
-        claims_html = _claims_html(claims_table(tables_dir, products))
+        claims_html = _claims_html(claims_table(tables_dir, mine), manifest)
     except ValueError as exc:
         claims_html = f'<p class="fails">{esc(str(exc))}</p>'
 
+    leads: dict[str, Path] = {}
+    for path in tables:
+        headline = headline_name(path.stem)
+        if headline is None:
+            continue
+        rows = sum(1 for _ in path.open(encoding="utf-8")) - 1
+        best = leads.get(headline)
+        if best is None or rows >= sum(1 for _ in best.open(encoding="utf-8")) - 1:
+            leads[headline] = path
+    headline_html = "".join(_table_section(leads[h], mine[("table", leads[h].stem)], manifest)
+                            for h in HEADLINE_TABLES if h in leads)
+    thesis_html = "".join(_table_section(p, mine[("table", p.stem)], manifest)
+                          for p in tables if thesis_numbers(p.stem)
+                          and p not in leads.values())
+    others = sorted((p for p in tables if not thesis_numbers(p.stem)
+                     and p not in leads.values() and not p.stem.endswith("_statements")),
+                    key=lambda p: (mine[("table", p.stem)].notebook, p.stem))
+    other_tables = "".join(
+        f'<li><a href="tables/{esc(p.name)}">{esc(p.name)}</a> · '
+        f"{_link(mine[('table', p.stem)], manifest)}</li>" for p in others)
+    if len(others) > COLLAPSE_ROWS:
+        other_tables = (f"<details><summary>{len(others)} tables, by notebook: open</summary>"
+                        f"<ul>{other_tables}</ul></details>")
+    elif other_tables:
+        other_tables = f"<ul>{other_tables}</ul>"
+
     figure_cells = []
     for path in sorted((out_dir / "figures").glob("*.png"),
-                       key=lambda p: (getattr(products.get(("figure", p.stem)), "notebook", "~"),
+                       key=lambda p: (getattr(mine.get(("figure", p.stem)), "notebook", "~"),
                                       p.stem)):
-        product = products.get(("figure", path.stem))
+        product = mine.get(("figure", path.stem))
         if product is None:
             continue
         entry = manifest.get("notebooks", {}).get(product.notebook, {})
@@ -238,16 +493,67 @@ def render_index(out_dir: Path, manifest: dict[str, Any]) -> str:
         figure_cells.append(
             f'<figure><a href="{esc(href)}"><img src="figures/{esc(path.name)}" '
             f'alt="{esc(path.stem)}" loading="lazy"></a><figcaption><code>{esc(path.stem)}'
-            f"</code><br>{esc(product.section if product else '')}</figcaption></figure>")
+            f"</code><br>{esc(product.section)}</figcaption></figure>")
 
-    other_tables = []
-    for path in sorted(tables_dir.glob("*.csv")):
-        product = products.get(("table", path.stem))
-        if path.stem.startswith("tab_3_") or product is None:
-            continue
-        other_tables.append(f'<li><a href="tables/{esc(path.name)}">{esc(path.name)}</a> '
-                            f"{_link(product, manifest)}</li>")
+    span = f"notebooks {notebooks[0][:2]}-{notebooks[-1][:2]}" if len(notebooks) > 1 else \
+        f"notebook {notebooks[0][:2]}"
+    return (
+        f"<h2 id='chapter-{chapter}'>Chapter {chapter}: {esc(title)}</h2>"
+        f"<p class='source'>{span}</p>"
+        f"<h3>The thesis's statements, checked on this run</h3>{claims_html}"
+        + (f"<h3>Headline tables</h3>{headline_html}" if headline_html else "")
+        + (f"<h3>The other thesis tables</h3>{thesis_html}" if thesis_html else "")
+        + (f"<h3>Figures</h3><p class='source'>Each thumbnail opens the notebook section that "
+           f"made it.</p>{''.join(figure_cells)}" if figure_cells else "")
+        + (f"<h3>Other tables</h3>{other_tables}" if other_tables else ""))
 
+
+def render_index(out_dir: Path, manifest: dict[str, Any]) -> str:
+    """The results page of ``out_dir`` (``reports/<profile>/``) as HTML text: per thesis
+    chapter (:data:`CHAPTERS`) its statements checked, its headline tables, the rest; then the
+    notebooks' status and the run's provenance."""
+    esc = html.escape
+    products = collect_products(out_dir, manifest)
+    dataset = manifest.get("dataset", {})
+    caveat = (f'<p class="caveat">{esc(SYNTHETIC_DISCLAIMER)}</p>' if dataset.get("synthetic")
+              else "")
+    entries = manifest.get("notebooks", {})
+
+    by_chapter: dict[int, list[str]] = {}
+    for name in sorted(entries):
+        by_chapter.setdefault(chapter_of(name), []).append(name)
+    titles = {chapter: title for _, chapter, title in CHAPTERS}
+    chapters_html, summary_items = [], []
+    for chapter, notebooks in sorted(by_chapter.items()):
+        chapters_html.append(_chapter_html(chapter, titles.get(chapter, ""), notebooks,
+                                           out_dir, manifest, products))
+        mine = {k: p for k, p in products.items() if p.notebook in notebooks}
+        try:
+            claims = claims_table(out_dir / "tables", mine)
+            claims_text = claims_summary(claims) if not claims.empty else "no statements yet"
+        except ValueError:
+            claims_text = "a statements table is malformed"
+        ok = sum(entries[n].get("status") == "ok" for n in notebooks)
+        summary_items.append(
+            f"<li><a href='#chapter-{chapter}'>Chapter {chapter}</a>: {esc(claims_text)}; "
+            f"{ok} of {len(notebooks)} notebooks ran ok</li>")
+
+    notebook_rows = []
+    for name, entry in sorted(entries.items()):
+        status = entry.get("status", "?")
+        links = " · ".join(
+            f'<a href="{esc(entry[key])}">{label}</a>'
+            for key, label in (("html", "report"), ("html_full", "with code"),
+                               ("executed", "notebook")) if entry.get(key))
+        notebook_rows.append(
+            f"<tr><td>{esc(name)}</td><td class='{'holds' if status == 'ok' else 'fails'}'>"
+            f"{esc(status)}</td><td class='num'>"
+            f"{esc(format_duration(float(entry.get('duration_s', 0))))}</td><td>{links}</td>"
+            f"<td>{esc(entry.get('error') or '')}</td></tr>")
+
+    stale = sorted(f"{p.parent.name}/{p.name}" for folder, kind, suffix in
+                   (("figures", "figure", "*.png"), ("tables", "table", "*.csv"))
+                   for p in (out_dir / folder).glob(suffix) if (kind, p.stem) not in products)
     packages = manifest.get("packages", {})
     provenance = (
         f"<p>Commit <code>{esc(str(manifest.get('git_commit', '?')))}</code>; dataset "
@@ -264,29 +570,31 @@ def render_index(out_dir: Path, manifest: dict[str, Any]) -> str:
 <style>
 body{{font-family:sans-serif;margin:2em auto;max-width:80em;padding:0 1em;color:#1f2328}}
 table{{border-collapse:collapse;margin:.5em 0 1.5em}}
-td,th{{padding:.25em .7em;border-bottom:1px solid #ddd;text-align:left;font-size:90%}}
+td,th{{padding:.25em .7em;border-bottom:1px solid #ddd;text-align:left;font-size:90%;
+vertical-align:top}}
+td.num{{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}}
 th.thesis,td.thesis{{color:#6e7781;font-style:italic}}
+.ci{{color:#6e7781;font-size:85%;font-weight:normal}}
+.wide{{overflow-x:auto}} .nowrap{{white-space:nowrap}}
 .holds{{color:#1a7f37;font-weight:bold}} .fails{{color:#cf222e;font-weight:bold}}
 .caveat{{background:#fff8c5;border:1px solid #d4a72c;padding:.6em 1em}}
+.lead{{font-size:115%;font-weight:bold}}
 .source{{color:#6e7781;font-size:85%}}
+h2{{border-bottom:2px solid #d0d7de;padding-bottom:.2em;margin-top:1.8em}}
+details{{margin:.4em 0 1.2em}} summary{{cursor:pointer;color:#0969da}}
 figure{{display:inline-block;width:250px;margin:.4em;vertical-align:top}}
 figure img{{width:250px;border:1px solid #ddd}} figcaption{{font-size:80%}}
 </style></head>
 <body><h1>dreyeve-study: results of profile <code>{profile}</code></h1>
 {caveat}
-<p>A re-implementation of the DR(eye)VE study (A. Palazzi, thesis Chapter 3). Thesis values are
-shown beside ours in grey, as references; they never enter a result.</p>
-<h2>Thesis tables reproduced</h2>
-{''.join(thesis_sections) or '<p>None yet.</p>'}
-<h2>The thesis's statements, checked on this run</h2>
-{claims_html}
-<h2>Figures</h2>
-<p class="source">Each thumbnail opens the notebook section that made it.</p>
-{''.join(figure_cells)}
+<p>A re-implementation of the thesis "Smart Cities: Bridging Driver's, Vehicle and Infrastructure
+Viewpoints" (A. Palazzi). Thesis values are shown beside ours in grey, as references; they never
+enter a result. Intervals are 95% bootstrap intervals over the test runs.</p>
+<ul>{''.join(summary_items)}</ul>
+{''.join(chapters_html) or '<p>No notebook has run yet.</p>'}
 <h2>Notebooks</h2>
 <table><tr><th>notebook</th><th>status</th><th>duration</th><th>reports</th><th>error</th></tr>
 {''.join(notebook_rows)}</table>
-<h2>Other tables</h2><ul>{''.join(other_tables)}</ul>
 <h2>Provenance</h2>
 {provenance}
 {"<p class='source'>Left by earlier runs, made by no current notebook (safe to delete): "

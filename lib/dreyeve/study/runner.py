@@ -343,16 +343,6 @@ def _kernel_manager_class() -> type:
     return RunnerKernelManager
 
 
-def _duration(seconds: float) -> str:
-    """``12.4 s``, ``2 min 05 s``, ``1 h 07 min``: a duration as a reader takes it in."""
-    if round(seconds, 1) < 60:
-        return f"{seconds:.1f} s"
-    minutes, secs = divmod(round(seconds), 60)
-    if minutes < 60:
-        return f"{minutes} min {secs:02d} s"
-    return f"{minutes // 60} h {minutes % 60:02d} min"
-
-
 def _shown(path: Path) -> str:
     """A path as the terminal shows it: relative to the working folder when inside it."""
     try:
@@ -524,7 +514,7 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
                                         run_info)
             if progress:
                 shown = out_dir / entry["html"] if "html" in entry else None
-                print(f"{step}: {entry['status']} in {_duration(entry['duration_s'])}"
+                print(f"{step}: {entry['status']} in {results.format_duration(entry['duration_s'])}"
                       + (f", report {_shown(shown)}" if shown else ""), flush=True)
             if error is not None:
                 raise NotebookFailed(plan.name, out_dir / f"{plan.name}.ipynb",
