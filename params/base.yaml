@@ -6,7 +6,10 @@
 #   2. params/<profile>.yaml                   the profile's delta: only what differs, each line
 #                                              saying why (ci.yaml, default.yaml, paper.yaml);
 #   3. params/<profile>/<notebook>.yaml        optional per-notebook overrides.
-# Each notebook receives the keys its parameters cell declares (dreyeve.study.profiles).
+# Each notebook receives the keys its parameters cell declares (dreyeve.study.profiles), and
+# `python -m dreyeve.study.runner --profile ci --list` prints what each one gets. By hand,
+# `papermill NB.ipynb OUT.ipynb -f params/base.yaml -f params/ci.yaml -p profile ci` gives a
+# notebook the same values (papermill warns about the keys that notebook does not declare).
 #
 # Rules, checked before anything runs:
 #   - a key here must be declared by some notebook's parameters cell, or read by the runner;
