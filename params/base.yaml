@@ -17,7 +17,8 @@
 #     dataset_root, synthetic_*, skip_notebooks: profiles.PROFILE_KEYS), which only deltas set;
 #   - an override may only set keys its notebook declares; no file sets a key twice; no nesting.
 #
-# Order: by notebook, each key in the section of the first notebook that declares it.
+# Order: by notebook, each key in the section of the first notebook that declares it; a section
+# opens with a line "# <notebook stem>: what it does" (the keys the runner reads: "# runner").
 # To add a key: one line in its notebook's section here, plus a line in each delta whose value
 # differs. To remove one: delete its line here (a delta still setting it is then reported with
 # its file and line).

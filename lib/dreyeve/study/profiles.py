@@ -166,10 +166,8 @@ def _read_flat_yaml(path: Path) -> tuple[dict[str, Any], dict[str, int]]:
         return {}, {}
     if not isinstance(content, dict):
         raise ProfileError(f"{path}: expected a mapping of parameter names to values")
-    lines = {}
-    for key_node, _ in node.value:
-        if isinstance(key_node, yaml.ScalarNode):
-            lines.setdefault(loader.construct_object(key_node), key_node.start_mark.line + 1)
+    lines = {key_node.value: key_node.start_mark.line + 1 for key_node, _ in reversed(node.value)
+             if isinstance(key_node, yaml.ScalarNode)}
     for key, value in content.items():
         where = f"{path}, line {lines[key]}" if key in lines else str(path)
         if not isinstance(key, str) or not key.isidentifier():

@@ -1,11 +1,21 @@
 """The results page a reader opens first: ``reports/<profile>/index.html``.
 
+It reads as a summary: one section per thesis chapter (a notebook's chapter follows from its
+number, :data:`CHAPTERS`: 00-10 are Chapter 3, 11 on Chapter 4), each opening with how many of
+the thesis's statements hold and the ones that do not, then its headline tables
+(:data:`HEADLINE_TABLES`), then its other thesis tables, figures and tables; then the notebooks'
+status and the run's provenance. A table longer than :data:`COLLAPSE_ROWS` rows is one line that
+opens it ("74 of 74 runs match Tables 3.3, 3.4" where it has a boolean ``match*`` column); every
+number is shown to :data:`SIGNIFICANT_DIGITS` significant digits of its column's largest value
+(:func:`formatted_table`), intervals ``X_lo``/``X_hi`` under ``X``, each thesis column beside
+ours.
+
 It is built from what the notebooks left behind, by convention, with no hand-kept list:
 
-* every ``tables/tab_3_N_*.csv`` is a thesis table reproduced (its ``*_thesis`` / ``thesis_*``
-  columns are the thesis's values beside ours);
-* every ``tables/*_statements.csv`` (columns ``claim, thesis, ours, holds``) is merged into one
-  claims table;
+* every ``tables/tab_C_N_*.csv`` is thesis Table C.N reproduced (its ``*_thesis`` /
+  ``thesis_*`` columns are the thesis's values beside ours);
+* every ``tables/*_statements.csv`` (columns ``claim, thesis, ours, holds``) is merged into its
+  chapter's claims table;
 * every figure and table is attributed to the notebook and section that saved it, by reading
   the executed notebooks' ``save_figure(fig, "name", ...)`` / ``save_table(t, "name", ...)``
   calls (the name is a literal) and the markdown heading above each;
@@ -411,9 +421,12 @@ def _claims_html(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
     holding = claims[[_holds(v) for v in claims["holds"]]]
     parts = [f"<p class='lead'>{html.escape(claims_summary(claims))} on this run.</p>"]
     if len(failing):
-        parts.append(f"<p>The {len(failing)} that do not:</p>" + _claims_rows(failing, manifest))
+        which = "The one that does not:" if len(failing) == 1 else \
+            f"The {len(failing)} that do not:"
+        parts.append(f"<p>{which}</p>" + _claims_rows(failing, manifest))
     if len(holding):
-        parts.append(f"<details><summary>The {len(holding)} that hold: open</summary>"
+        which = "The one that holds" if len(holding) == 1 else f"The {len(holding)} that hold"
+        parts.append(f"<details><summary>{which}: open</summary>"
                      + _claims_rows(holding, manifest) + "</details>")
     return "".join(parts)
 
@@ -502,7 +515,8 @@ def _chapter_html(chapter: int, title: str, notebooks: list[str], out_dir: Path,
         f"<p class='source'>{span}</p>"
         f"<h3>The thesis's statements, checked on this run</h3>{claims_html}"
         + (f"<h3>Headline tables</h3>{headline_html}" if headline_html else "")
-        + (f"<h3>The other thesis tables</h3>{thesis_html}" if thesis_html else "")
+        + (f"<h3>{'The other thesis tables' if headline_html else 'Thesis tables'}</h3>"
+           f"{thesis_html}" if thesis_html else "")
         + (f"<h3>Figures</h3><p class='source'>Each thumbnail opens the notebook section that "
            f"made it.</p>{''.join(figure_cells)}" if figure_cells else "")
         + (f"<h3>Other tables</h3>{other_tables}" if other_tables else ""))

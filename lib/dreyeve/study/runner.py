@@ -16,7 +16,10 @@ and after every notebook it updates ``manifest.json`` (per notebook: status ``ok
 duration, parameters, the id of the run that made it; plus git commit, package versions and
 dataset identity) and ``index.html``, the results page (:mod:`dreyeve.study.results`).
 Notebooks write their figures to ``figures/`` and tables to ``tables/`` themselves
-(:mod:`dreyeve.study.report`).
+(:mod:`dreyeve.study.report`). The terminal shows two lines per notebook, ``[ci 3/11]
+02_fixation_maps ...`` and ``[ci 3/11] 02_fixation_maps: ok in 1 min 40 s, report
+reports/ci/02_fixation_maps.html``; what the notebook prints goes to its reports, and its kernel
+is started so that it has nothing routine to say on the terminal (:func:`_kernel_manager_class`).
 
 One runner at a time per profile: a runner holds ``reports/<profile>/.runner.lock``
 (``fcntl.flock``, released by the kernel when its process ends, however it ends) from before the
