@@ -158,3 +158,11 @@ def test_a_notebooks_chapter_follows_its_number():
                                             (4020, "1 h 07 min"), (59.96, "1 min 00 s")])
 def test_durations_read_as_a_person_says_them(seconds, shown):
     assert results.format_duration(seconds) == shown
+
+
+def test_a_table_that_cannot_be_read_is_named_and_the_page_still_made(reports):
+    out, manifest = reports
+    (out / "tables" / "tab_3_1_summary.csv").write_text("")
+    page = results.render_index(out, manifest)
+    assert "tab_3_1_summary.csv cannot be read as a table" in page
+    assert "2 of 3 statements hold on this run" in page

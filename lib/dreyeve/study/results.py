@@ -330,7 +330,8 @@ def _table_html(table: pd.DataFrame) -> str:
     columns = [str(c) for c in table.columns]
     table = table.set_axis(columns, axis=1)
     text = formatted_table(table)
-    intervals = {c for c in columns if f"{c}_lo" in columns and f"{c}_hi" in columns}
+    intervals = {c for c in columns if f"{c}_lo" in columns and f"{c}_hi" in columns and all(
+        pd.api.types.is_float_dtype(table[x]) for x in (c, f"{c}_lo", f"{c}_hi"))}
     hidden = {f"{c}_{end}" for c in intervals for end in ("lo", "hi")}
     order = [c for c in columns if c not in hidden and not (
         _is_thesis_column(c) and _thesis_partner(c, columns))]
@@ -438,13 +439,15 @@ def _table_section(path: Path, product: Product, manifest: dict[str, Any], *,
     title = product.section or item or path.stem
     heading = title if not item or item in title or title.startswith("Table") \
         else f"{item}: {title}"
-    table = _read_table(path)
     source = " · ".join(x for x in (esc(item) if item else "",
                                     f"<a href='tables/{esc(path.name)}'><code>tables/"
                                     f"{esc(path.name)}</code></a>",
                                     f"made by {_link(product, manifest)}") if x)
-    return (f"<h{level}>{esc(heading)}</h{level}><p class='source'>{source}</p>"
-            + _collapsible_table_html(table, f"tables/{path.name}", item))
+    try:
+        body = _collapsible_table_html(_read_table(path), f"tables/{path.name}", item)
+    except (ValueError, UnicodeDecodeError) as exc:  # pandas' parser errors are ValueErrors
+        body = f"<p class='fails'>{esc(path.name)} cannot be read as a table: {esc(str(exc))}</p>"
+    return f"<h{level}>{esc(heading)}</h{level}><p class='source'>{source}</p>{body}"
 
 
 def _table_order(path: Path) -> tuple:
