@@ -82,9 +82,9 @@ model_preset: paper                # architecture: paper (the thesis's C3D), fas
 model_width: 0.125                 # channel multiplier of every layer (paper 1.0: C3D 64..512)
 model_input_scale: 0.0078125       # RGB and flow inputs times this before the first layer (1.0: the original scale, as C3D's weights expect; 1/128 trains faster from scratch)
 train_batch_size: 8                # clips per step of COARSE, COARSE+FINE and each branch (thesis 32)
-train_learning_rate: 0.001         # Adam learning rate (thesis 1e-4, from C3D's weights; from scratch on the ci world 120 steps reach CC 0.24 at 1e-3, 0.00 at 1e-4)
+train_learning_rate: 0.001         # Adam learning rate (thesis 1e-4, from C3D's weights; 1e-3 from scratch)
 train_steps_per_epoch: 100         # optimiser steps per epoch (thesis code 512)
-train_epochs: 8                    # epochs at most (thesis: until convergence, code 20); 4 x 50 steps left the multi-branch below the mean map
+train_epochs: 8                    # epochs at most (thesis: until convergence, code 20)
 train_val_samples: 96              # validation clips per epoch, evenly spaced (count; 0: all)
 early_stopping_patience: 2         # epochs without a better validation loss before training stops
 train_processes: 1                 # training processes (torchrun, DistributedDataParallel); 1: in the notebook's kernel
@@ -96,7 +96,7 @@ example_frames: 4                  # test frames of Figs. 3.13 (06) and 3.20 (08
 finetune_batch_size: 4             # clips per step of the multi-branch fine-tuning (thesis 4)
 finetune_learning_rate: 0.0001     # Adam during the fine-tuning (thesis 1e-5: a tenth of the branches' rate)
 finetune_steps_per_epoch: 20       # optimiser steps per fine-tuning epoch
-finetune_epochs: 16                # fine-tuning epochs at most; early stopping ends it (a cap of 4 stopped the fast preset early)
+finetune_epochs: 16                # fine-tuning epochs at most; early stopping ends it
 fast_width: 0.125                  # channel multiplier of the fast preset's multi-branch model
 realtime_clips_per_s: 25.0         # the CPU-real-time target of the fast preset (clips/s on 2 cores)
 
@@ -110,7 +110,7 @@ ablation_segmentation: oracle      # segmentation the S branch is retrained on f
 
 # 09_model_analysis: Figs. 3.21-3.24 and the ceiling
 semantic_frame_step: 2             # every n-th evaluated test frame enters Fig. 3.23 (frames)
-svm_frame_step: 1                  # candidate clips of Fig. 3.24: every n-th frame of each test run (turns are rare: 19 LEFT clips at 5)
+svm_frame_step: 1                  # candidate clips of Fig. 3.24: every n-th frame of each test run (turns are rare: every frame gives enough LEFT clips)
 svm_max_clips_per_action: 150      # clips per action after balancing (thesis 5000 clips in all)
 svm_folds: 5                       # folds of the run-grouped cross-validation of the SVM
 expected_map_draws: 32             # other gaze draws averaged into each frame's expected map (the ceiling; synthetic world only)
@@ -120,7 +120,7 @@ stimulus_clips: 60                 # clips in the stimulus pool (paper 400)
 stimulus_clip_frames: 75           # frames per clip at 25 fps (paper 1000: 40 s; the synthetic runs are 300 frames)
 stimulus_height: 270               # rows (px) the frames are foveated and encoded at (paper 540)
 stimulus_width: 480                # columns (px) the frames are foveated and encoded at (paper 960)
-stimulus_codec: vp8                # WebM codec: vp8 or vp9 (VP9 encodes ~5x slower here)
+stimulus_codec: vp8                # WebM codec: vp8 or vp9 (VP9 encodes several times slower)
 stimulus_map_step: 1               # a map every n frames, held in between (1: every frame, as the experiment)
 stimulus_prediction: multi_branch  # source of the prediction clips: multi_branch (notebook 07's model) or a stand-in: mean_train_gt, gaussian
 answers_export: ""                 # CSV export of real participants' answers; empty: simulated participants
