@@ -16,7 +16,10 @@ and after every notebook it updates ``manifest.json`` (per notebook: status ``ok
 duration, parameters, the id of the run that made it; plus git commit, package versions and
 dataset identity) and ``index.html``, the results page (:mod:`dreyeve.study.results`).
 Notebooks write their figures to ``figures/`` and tables to ``tables/`` themselves
-(:mod:`dreyeve.study.report`).
+(:mod:`dreyeve.study.report`). The terminal shows two lines per notebook, ``[ci 3/11]
+02_fixation_maps ...`` and ``[ci 3/11] 02_fixation_maps: ok in 1 min 40 s, report
+reports/ci/02_fixation_maps.html``; what the notebook prints goes to its reports, and its kernel
+is started so that it has nothing routine to say on the terminal (:func:`_kernel_manager_class`).
 
 One runner at a time per profile: a runner holds ``reports/<profile>/.runner.lock``
 (``fcntl.flock``, released by the kernel when its process ends, however it ends) from before the
@@ -28,11 +31,12 @@ written under the lock) and ``index.html``; a failure on the way restores the pr
 the manifest, the results page and the reports always describe the same run. A reports folder
 that cannot be written ends the run with a :class:`RunnerError` naming it.
 
-Parameters: the flat profile ``params/<profile>.yaml`` (each notebook receives the keys it
-declares) plus optional per-notebook overrides ``params/<profile>/<notebook>.yaml``. An override
-a notebook does not declare, a profile key no notebook declares, a notebook without exactly
-one ``parameters``-tagged cell, and a file ``NN_*.ipynb`` that is not a notebook are rejected
-before anything runs.
+Parameters: ``params/base.yaml``, then the profile's delta ``params/<profile>.yaml``, then
+optional per-notebook overrides ``params/<profile>/<notebook>.yaml``, merged shallowly; each
+notebook receives the keys it declares (:mod:`dreyeve.study.profiles`). An override a notebook
+does not declare, a profile key no notebook declares (named with its file and line), a
+notebook without exactly one ``parameters``-tagged cell, and a file ``NN_*.ipynb`` that is not a
+notebook are rejected before anything runs.
 """
 
 from __future__ import annotations
@@ -185,9 +189,16 @@ def declared_parameters(path: Path) -> dict[str, dict[str, Any]]:
 def plan_run(profile: str, notebook_paths: list[Path], *,
              all_notebooks: list[Path] | None = None,
              params_dir: Path | None = None) -> list[NotebookPlan]:
-    """Validate everything and work out each notebook's parameters, before running any."""
+    """Validate everything and work out each notebook's parameters, before running any.
+
+    Raises:
+        RunnerError: naming file and line of a profile key that neither the runner nor any
+            notebook of the project declares, or the override file that sets a key its
+            notebook does not declare (and what :func:`declared_parameters` refuses).
+        ProfileError: for a malformed profile (:func:`profiles.read_profile`).
+    """
     params_dir = params_dir or paths.PARAMS_DIR
-    params = profiles.load_profile(profile, params_dir)
+    resolved = profiles.read_profile(profile, params_dir)
     plans = [NotebookPlan(p.stem, p, declared_parameters(p)) for p in notebook_paths]
     # A profile key must be meant for someone: the runner or at least one notebook of the
     # project (not only those selected for this run, so a single-notebook run is not refused).
@@ -195,20 +206,18 @@ def plan_run(profile: str, notebook_paths: list[Path], *,
     for other in all_notebooks or []:
         if other not in notebook_paths:
             everyone |= set(declared_parameters(other))
-    unknown = sorted(set(params) - everyone - profiles.DATASET_KEYS - {"profile"})
+    unknown = sorted(set(resolved.values) - everyone - profiles.DATASET_KEYS - {"profile"})
     if unknown:
-        raise RunnerError(
-            f"{params_dir / (profile + '.yaml')}: parameter(s) {', '.join(unknown)} are declared "
-            f"by no notebook's parameters cell")
+        where = "; ".join(f"{' and '.join(map(str, resolved.origins[key]))}: {key}"
+                          for key in unknown)
+        raise RunnerError(f"parameter(s) declared by no notebook's parameters cell (remove "
+                          f"them, or declare them in the notebook that reads them): {where}")
     for plan in plans:
-        override_path, overrides = profiles.load_overrides(profile, plan.name, params_dir)
-        undeclared = sorted(set(overrides) - set(plan.declared))
-        if undeclared:
-            raise RunnerError(
-                f"{override_path}: notebook {plan.name} does not declare parameter(s) "
-                f"{', '.join(undeclared)} (it declares: {', '.join(sorted(plan.declared))})")
-        merged = {**params, **overrides}
-        plan.parameters = {k: v for k, v in merged.items() if k in plan.declared}
+        try:
+            plan.parameters = profiles.notebook_parameters(resolved, plan.name, plan.declared,
+                                                           params_dir)
+        except profiles.ProfileError as exc:
+            raise RunnerError(str(exc)) from None
     return plans
 
 
@@ -301,6 +310,48 @@ def _make_work_dir(out_dir: Path) -> Path:
 
 # --------------------------------------------------------------------------------------------
 # execution, rendering, and replacing a notebook's reports
+
+
+def _kernel_manager_class() -> type:
+    """The kernel manager of the notebooks' kernels: ``jupyter_client``'s asynchronous one
+    (papermill's default), with two changes that keep the terminal to progress and results:
+
+    * the kernel talks to the runner over IPC (Unix sockets in the Jupyter runtime folder, only
+      this user's) instead of TCP on localhost, so ipykernel has no reason to warn that "Kernel is
+      running over TCP without encryption" (``ipykernel.kernelapp.IPKernelApp.init_sockets``);
+    * a kernel being shut down after its notebook finished is not first sent SIGINT (jupyter_client
+      interrupts before every shutdown request, to stop code still running; papermill's kernels
+      are idle by then), which the kernel reports as ``ERROR | KeyboardInterrupt caught in
+      kernel`` when the signal lands while it handles a message. A kernel that does not stop is
+      still terminated, then killed, by ``finish_shutdown``.
+
+    Everything else the kernel writes to its stderr (a library's C-level warning, a crash) still
+    reaches the terminal.
+    """
+    from jupyter_client.manager import AsyncKernelManager
+    from traitlets import default
+
+    class RunnerKernelManager(AsyncKernelManager):
+        @default("transport")
+        def _default_transport(self) -> str:
+            return "ipc"
+
+        async def _async_interrupt_kernel(self) -> None:
+            if self.shutting_down:
+                return
+            await super()._async_interrupt_kernel()
+
+        interrupt_kernel = _async_interrupt_kernel
+
+    return RunnerKernelManager
+
+
+def _shown(path: Path) -> str:
+    """A path as the terminal shows it: relative to the working folder when inside it."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def _render_reports(executed: Path, run_id: str, profile: str) -> dict[str, Path]:
@@ -418,10 +469,12 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
     run_info = {"git_commit": report.git_commit(), "packages": report.package_versions(),
                 "dataset": dataset or {}}
     manifest = None
+    kernel_manager_class = _kernel_manager_class()
     try:
-        for plan in plans:
+        for number, plan in enumerate(plans, start=1):
+            step = f"[{profile} {number}/{len(plans)}] {plan.name}"
             if progress:
-                print(f"[{profile}] {plan.name} ...", flush=True)
+                print(f"{step} ...", flush=True)
             scratch_dir = work_dir / plan.name
             executed = scratch_dir / f"{plan.name}{REPORT_SUFFIXES['executed']}"
             started = time.perf_counter()
@@ -439,7 +492,7 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
                 papermill.execute_notebook(
                     str(plan.path), str(executed), parameters=plan.parameters,
                     kernel_name=kernel_name, cwd=str(plan.path.parent), progress_bar=False,
-                    report_mode=False)
+                    report_mode=False, kernel_manager_class=kernel_manager_class)
             except papermill.PapermillExecutionError as exc:
                 error = exc
                 entry["error"] = f"{exc.ename}: {exc.evalue}"
@@ -463,8 +516,9 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
             manifest = _replace_reports(out_dir, work_dir, profile, plan.name, rendered, entry,
                                         run_info)
             if progress:
-                print(f"[{profile}] {plan.name}: {entry['status']} in "
-                      f"{entry['duration_s']:.1f} s", flush=True)
+                shown = out_dir / entry["html"] if "html" in entry else None
+                print(f"{step}: {entry['status']} in {results.format_duration(entry['duration_s'])}"
+                      + (f", report {_shown(shown)}" if shown else ""), flush=True)
             if error is not None:
                 raise NotebookFailed(plan.name, out_dir / f"{plan.name}.ipynb",
                                      entry["error"]) from error
@@ -561,7 +615,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 1
     out = paths.REPORTS_DIR / args.profile
-    print(f"{len(manifest['notebooks'])} report(s) in {out}; open {out / 'index.html'}")
+    print(f"{len(manifest['notebooks'])} report(s) in {_shown(out)}; the results: "
+          f"{_shown(out / 'index.html')}")
     return 0
 
 
