@@ -11,6 +11,15 @@ Tables:
 * ``assignments``: the clips each participant watches, ``(participant, trial)`` unique.
 * ``answers``: one row per ``(participant, trial)``: ``safety`` (1-5, checked by the database
   too), ``human`` (yes/no), ``response_ms``, ``answered_at``.
+* ``plays``: every play event the page reports, in order of arrival: ``kind`` (``start``, ``end``
+  or ``error``), ``at_s`` (the server's clock when it arrived, seconds since the epoch) and, for
+  an ``error``, ``detail`` (what the browser said about the clip that failed to load).
+* ``views``: one row per ``(participant, trial)`` whose clip the server saw played to its end: a
+  start and an end event at least the clip's duration apart (less a tolerance), with no other
+  clip of the participant started in between; ``started_s``, ``ended_s`` (epoch seconds).
+
+Times are stored in UTC; SQLite returns them without an offset, so readers attach UTC
+(:func:`as_utc`).
 
 Every request runs in one transaction. On SQLite a transaction starts with ``BEGIN IMMEDIATE``
 (the database's write lock), so concurrent requests are serialised; the file runs in WAL mode.
@@ -88,6 +97,25 @@ class Assignment(Base):
                       CheckConstraint("trial >= 0", name="trial_non_negative"))
 
 
+class Play(Base):
+    __tablename__ = "plays"
+    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
+    participant: Mapped[int] = mapped_column(ForeignKey("participants.id"), index=True)
+    trial: Mapped[int] = mapped_column(Integer)
+    kind: Mapped[str] = mapped_column(String(8))
+    at_s: Mapped[float] = mapped_column(Float)
+    detail: Mapped[str | None] = mapped_column(String(300), nullable=True)
+    __table_args__ = (CheckConstraint("kind IN ('start', 'end', 'error')", name="play_kind"),)
+
+
+class View(Base):
+    __tablename__ = "views"
+    participant: Mapped[int] = mapped_column(ForeignKey("participants.id"), primary_key=True)
+    trial: Mapped[int] = mapped_column(Integer, primary_key=True)
+    started_s: Mapped[float] = mapped_column(Float)
+    ended_s: Mapped[float] = mapped_column(Float)
+
+
 class Answer(Base):
     __tablename__ = "answers"
     participant: Mapped[int] = mapped_column(ForeignKey("participants.id"), primary_key=True)
@@ -98,6 +126,11 @@ class Answer(Base):
     response_ms: Mapped[int | None] = mapped_column(Integer, nullable=True)
     answered_at: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True))
     __table_args__ = (CheckConstraint("safety BETWEEN 1 AND 5", name="safety_1_to_5"),)
+
+
+def as_utc(moment: dt.datetime) -> dt.datetime:
+    """``moment`` with its UTC offset (SQLite hands stored UTC times back without one)."""
+    return moment.replace(tzinfo=dt.UTC) if moment.tzinfo is None else moment.astimezone(dt.UTC)
 
 
 def make_engine(url: str) -> Engine:

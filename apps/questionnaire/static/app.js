@@ -1,7 +1,11 @@
 // The DR(eye)VE perceptual experiment (thesis Sec. 3.4) in the browser, with jsPsych.
 // Consent, then the server's clips, each followed by the two questions, then a completion code.
-// Every answer is sent to the server as soon as it is given; the participant id is kept in
-// sessionStorage, so a reload resumes at the first unanswered clip.
+// Every answer is sent to the server as soon as it is given. The participant id is kept in
+// localStorage, which every tab and window of this browser profile shares: a reload, a second
+// tab or a later visit resumes the same participant at its first unanswered clip (or shows its
+// completion code) and never registers another one. The page reports when each clip starts and
+// ends playing (the server accepts an answer only after a whole play) and when a clip fails to
+// load (the participant is told and continues with the next clip).
 "use strict";
 
 const ROOT = document.getElementById("experiment");
@@ -27,8 +31,10 @@ class ApiError extends Error {
   }
 }
 
+// Every page the app draws itself uses jsPsych's layout, so all pages share one column.
 function show(html) {
-  ROOT.innerHTML = html;
+  ROOT.innerHTML = `<div class="jspsych-content-wrapper"><div class="jspsych-content">${html}
+    </div></div>`;
 }
 
 function escapeHtml(text) {
@@ -65,6 +71,7 @@ async function api(method, path, body, retry = true) {
 
 async function askConsent() {
   let agreed = false;
+  ROOT.innerHTML = "";  // jsPsych adds its own layout column
   const jsPsych = initJsPsych({ display_element: ROOT });
   await jsPsych.run([{
     type: jsPsychHtmlButtonResponse,
@@ -77,6 +84,7 @@ async function askConsent() {
 }
 
 async function watchClips(state, config) {
+  ROOT.innerHTML = "";  // the consent's column goes; jsPsych adds its own
   const jsPsych = initJsPsych({ display_element: ROOT });
   const total = state.clips.length;
   const timeline = [];
@@ -88,9 +96,16 @@ async function watchClips(state, config) {
       choices: ["Start"],
     });
   }
+  const skipped = state.answered.concat(state.failed || []);
   for (const clip of state.clips) {
-    if (state.answered.includes(clip.trial)) continue;
+    if (skipped.includes(clip.trial)) continue;
     let answer = null;
+    let failed = false;
+    let ended = Promise.resolve(null);
+    const event = { participant_id: state.participant_id, trial: clip.trial, clip_id: clip.clip_id };
+    const report = (kind, detail) =>
+      api("POST", "/api/plays", { ...event, event: kind, ...(detail ? { detail } : {}) })
+        .catch(() => null);
     timeline.push({
       type: jsPsychVideoButtonResponse,
       stimulus: [clip.url],
@@ -101,8 +116,49 @@ async function watchClips(state, config) {
       controls: false,
       response_allowed_while_playing: false,
       data: { stage: "video", trial: clip.trial, clip_id: clip.clip_id },
+      on_load: () => {
+        const video = document.getElementById("jspsych-video-button-response-stimulus");
+        // the end is reported no sooner than the clip's duration after the server
+        // acknowledged the start, so the server's clock sees a whole play however slowly the
+        // start request travelled
+        let started = Promise.resolve(null);
+        let acknowledged = 0;
+        video.addEventListener("play", () => {
+          started = report("start").then(() => { acknowledged = performance.now(); });
+        });
+        video.addEventListener("ended", () => {
+          ended = started
+            .then(() => new Promise((resolve) => setTimeout(resolve,
+              Math.max(0, acknowledged + 1000 * clip.duration_s - performance.now()))))
+            .then(() => report("end"));
+        });
+        const fail = () => {
+          if (failed) return;
+          failed = true;
+          const media = video.error;
+          const detail = media ? `MediaError ${media.code}: ${media.message || "no message"}`
+            : `${clip.url} could not be loaded`;
+          report("error", detail.slice(0, 300));
+          const note = document.createElement("div");
+          note.id = "clip-error";
+          note.className = "error";
+          note.innerHTML = `<p>Video ${clip.trial + 1} of ${total} could not be played. The
+            problem has been reported to the researchers; please continue with the next
+            video.</p>`;
+          video.replaceWith(note);
+          for (const button of document.querySelectorAll(
+            "#jspsych-video-button-response-btngroup button")) {
+            button.removeAttribute("disabled");
+          }
+        };
+        // a <source> that cannot be fetched fires "error" on itself (it does not bubble, so
+        // listen while capturing); a clip that cannot be decoded fires it on the video
+        video.addEventListener("error", fail, true);
+        if (video.error) fail();
+      },
     });
-    timeline.push({
+    const questions = [];
+    questions.push({
       type: jsPsychSurveyMultiChoice,
       questions: [
         { name: "safety", prompt: escapeHtml(config.question_safety),
@@ -123,11 +179,12 @@ async function watchClips(state, config) {
         };
       },
     });
-    timeline.push({
+    questions.push({
       type: jsPsychCallFunction,
       async: true,
       func: (done) => {
-        api("POST", "/api/answers", answer)
+        ended  // the server counts the clip as watched once its end event has arrived
+          .then(() => api("POST", "/api/answers", answer))
           .then(() => done({ saved: true }))
           .catch((err) => {
             jsPsych.abortExperiment(`<p class="error">Your answer could not be saved:
@@ -135,6 +192,7 @@ async function watchClips(state, config) {
           });
       },
     });
+    timeline.push({ timeline: questions, conditional_function: () => !failed });
   }
   await jsPsych.run(timeline);
 }
@@ -144,18 +202,23 @@ function finish(code) {
     code is:</p><p id="completion-code">${escapeHtml(code)}</p></div>`);
 }
 
+// The participant this browser holds (localStorage), or null.
+async function resume() {
+  const saved = localStorage.getItem(STORAGE_KEY);
+  if (!saved) return null;
+  try {
+    return await api("GET", `/api/participants/${encodeURIComponent(saved)}`);
+  } catch (err) {
+    if (err.status === 404) localStorage.removeItem(STORAGE_KEY);  // another study's id
+    if (err.status === 404) return null;
+    throw err;
+  }
+}
+
 async function main() {
   const config = await api("GET", "/api/config");
   let state = null;
-  const saved = sessionStorage.getItem(STORAGE_KEY);
-  if (saved) {
-    try {
-      state = await api("GET", `/api/participants/${encodeURIComponent(saved)}`);
-    } catch (err) {
-      sessionStorage.removeItem(STORAGE_KEY);
-      state = null;
-    }
-  }
+  state = await resume();
   if (state && state.completion_code) {
     finish(state.completion_code);
     return;
@@ -166,13 +229,22 @@ async function main() {
         this page.</p>`);
       return;
     }
-    state = await api("POST", "/api/participants", { consent: true }, false);
-    state.answered = [];
-    sessionStorage.setItem(STORAGE_KEY, state.participant_id);
+    // another tab of this browser may have registered while this one showed the consent
+    state = (await resume()) ||
+      await api("POST", "/api/participants", { consent: true }, false);
+    if (state.completion_code) {
+      finish(state.completion_code);
+      return;
+    }
+    state.answered = state.answered || [];
+    state.failed = state.failed || [];
+    localStorage.setItem(STORAGE_KEY, state.participant_id);
   }
   await watchClips(state, config);
   const answered = await api("GET", `/api/participants/${encodeURIComponent(state.participant_id)}`);
-  if (answered.answered.length < answered.clips.length) return;  // aborted: the error is shown
+  if (answered.answered.length + answered.failed.length < answered.clips.length) {
+    return;  // aborted: the error is shown
+  }
   const done = await api("POST", `/api/participants/${encodeURIComponent(state.participant_id)}/complete`);
   finish(done.completion_code);
 }

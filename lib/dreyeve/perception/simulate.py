@@ -1,7 +1,7 @@
 """Simulated participants: where no people take part (the synthetic profiles), answers come from
 a stated response model with known effects, given through the questionnaire server's HTTP API
-exactly as the browser gives them (consent, the server's five clips, one answer per clip, the
-completion code).
+exactly as the browser gives them (consent, the server's five clips, each played to its end
+with the play events the page sends, one answer per clip, the completion code).
 
 **Response model** (:class:`ResponseModel`). A participant watching a clip of map source ``s``
 that does (``a = 1``) or does not (``a = 0``) contain acting frames, recorded by driver ``d``:
@@ -24,6 +24,7 @@ deterministic however its HTTP requests interleave, once participants register i
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
@@ -154,10 +155,25 @@ def register(client, index: int) -> SimulatedParticipant:
     return SimulatedParticipant(index, body["participant_id"], body["clips"])
 
 
+def watch_clip(client, participant: SimulatedParticipant, item: dict) -> None:
+    """Play one clip as the page plays it: a ``start`` play event, the clip's duration
+    (``item["duration_s"]``, seconds, from the server's clip list) of watching, an ``end``
+    event; the server must then count the clip as watched."""
+    event = {"participant_id": participant.participant_id, "trial": item["trial"],
+             "clip_id": item["clip_id"]}
+    what = f"participant {participant.index}, trial {item['trial']}"
+    _check(client.post("/api/plays", json={**event, "event": "start"}), f"{what}: play start")
+    time.sleep(float(item["duration_s"]))
+    ended = _check(client.post("/api/plays", json={**event, "event": "end"}), f"{what}: play end")
+    if not ended.get("watched"):
+        raise RuntimeError(f"{what}: the server did not count the clip as watched: {ended}")
+
+
 def take_part(client, participant: SimulatedParticipant, manifest: dict[str, dict],
               model: ResponseModel, drivers: dict[str, float], seed: int, *,
               resend_share: float = 0.0) -> SimulatedParticipant:
-    """Answer every clip of a registered participant and ask for the completion code.
+    """Watch (:func:`watch_clip`) and answer every clip of a registered participant, then ask
+    for the completion code. A participant takes at least the sum of its clips' durations.
 
     Args:
         manifest: clip id -> manifest row (source, acting, driver).
@@ -170,6 +186,7 @@ def take_part(client, participant: SimulatedParticipant, manifest: dict[str, dic
     answers = []
     for item in participant.clips:
         clip = manifest[item["clip_id"]]
+        watch_clip(client, participant, item)
         safety, human = answer_clip(model, clip, u, drivers.get(clip["driver"], 0.0), rng)
         payload = {"participant_id": participant.participant_id, "trial": item["trial"],
                    "clip_id": item["clip_id"], "safety": safety, "human": human,
@@ -189,7 +206,10 @@ def run_participants(base_url: str, manifest: pd.DataFrame, model: ResponseModel
                      seed: int = 0, concurrency: int = 8, resend_share: float = 0.05,
                      timeout_s: float = 30.0, progress: bool = True) -> pd.DataFrame:
     """``n`` simulated participants take the questionnaire at ``base_url``: they register in
-    order, then answer ``concurrency`` at a time, each on its own HTTP connection.
+    order, then watch and answer ``concurrency`` at a time, each on its own HTTP connection (the
+    wall time is about ``n / concurrency`` times the five clips' durations). The server must
+    let one address register ``n`` participants (:class:`QuestionnaireServer` lifts its
+    per-client limit).
 
     Returns:
         What they sent, one row per answer: ``participant`` (index), ``participant_id``,
@@ -234,19 +254,25 @@ class QuestionnaireServer:
     Args:
         stimuli: a stimulus folder; ``database_url``: its database (SQLAlchemy URL).
         admin_token: the token of ``/admin``; ``seed``: the assignment's tie-breaks.
+        registration_limit: the server's ``--registration-limit`` (``"COUNT/SECONDS"``);
+            ``"off"`` by default, as every simulated participant registers from 127.0.0.1;
+            None: the server's own default.
         startup_s: how long to wait for the server to answer.
     Attributes:
         base_url: ``http://127.0.0.1:<port>`` once started.
     """
 
     def __init__(self, stimuli, database_url: str, *, admin_token: str, seed: int | None = None,
-                 startup_s: float = 60.0, extra_args: Sequence[str] = ()):
+                 registration_limit: str | None = "off", startup_s: float = 60.0,
+                 extra_args: Sequence[str] = ()):
         from .. import paths
 
         self.script = paths.REPO_ROOT / SERVER_SCRIPT
         self.args = ["--stimuli", str(stimuli), "--database-url", database_url,
                      "--host", "127.0.0.1", "--port", "0", "--admin-token", admin_token,
-                     *(["--seed", str(seed)] if seed is not None else []), *extra_args]
+                     *(["--seed", str(seed)] if seed is not None else []),
+                     *(["--registration-limit", registration_limit]
+                       if registration_limit is not None else []), *extra_args]
         self.admin_token = admin_token
         self.startup_s = startup_s
         self.process = None
