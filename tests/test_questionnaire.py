@@ -517,7 +517,8 @@ def _chunked_post(base_url: str, total_bytes: int, chunk_bytes: int = 64 * 1024,
         deadline = time.monotonic() + limit_s
         sock.setblocking(False)
         reply = b""
-        while sent < total_bytes and time.monotonic() < deadline:
+        # whole chunks only: a partial send continues the same chunk
+        while (sent < total_bytes or sent % len(chunk)) and time.monotonic() < deadline:
             try:
                 reply += sock.recv(65536)
                 break  # the server answered (or closed) before the body ended
@@ -526,7 +527,7 @@ def _chunked_post(base_url: str, total_bytes: int, chunk_bytes: int = 64 * 1024,
             except OSError:
                 break
             try:
-                sent += sock.send(chunk)
+                sent += sock.send(chunk[sent % len(chunk):])
             except BlockingIOError:
                 time.sleep(0.001)
             except OSError:
@@ -641,7 +642,7 @@ def test_clips_only_from_the_stimulus_folder(live):
         assert b"not in the manifest" not in r.content
 
 
-def test_vendor_serves_only_the_files_the_page_loads_and_headers_guard_every_page(live):
+def test_vendor_serves_only_the_files_the_page_loads(live):
     client, _ = live
     page = client.get("/")
     loaded = re.findall(r'(?:src|href)="/vendor/([^"]+)"', page.text)
@@ -651,13 +652,16 @@ def test_vendor_serves_only_the_files_the_page_loads_and_headers_guard_every_pag
     others = sorted(p.relative_to(NODE_MODULES).as_posix() for p in NODE_MODULES.rglob("*")
                     if p.is_file() and p.relative_to(NODE_MODULES).as_posix() not in loaded)
     assert len(others) > 20
-    for name in others[::max(1, len(others) // 25)] + ["jspsych/package.json",
-                                                      "jspsych/dist/index.js",
-                                                      "jspsych/dist/index.browser.min.js.map"]:
+    for name in ["jspsych/package.json", "jspsych/dist/index.js",
+                 "jspsych/dist/index.browser.min.js.map", *others[::max(1, len(others) // 25)]]:
         r = client.get(f"/vendor/{name}")
         assert r.status_code == 404 and r.json()["error"], name
-    for r in (page, client.get("/api/config"), client.get("/clips/c0000.webm"),
-              client.get("/vendor/" + loaded[0]), client.get("/nowhere"),
+
+
+def test_every_response_carries_a_csp_and_frame_options(live):
+    client, _ = live
+    for r in (client.get("/"), client.get("/api/config"), client.get("/clips/c0000.webm"),
+              client.get("/static/app.js"), client.get("/nowhere"),
               client.post("/api/answers", content=b"x" * 20_000)):
         csp = r.headers.get("content-security-policy", "")
         assert "default-src 'self'" in csp and "frame-ancestors 'none'" in csp, r.url
@@ -665,7 +669,7 @@ def test_vendor_serves_only_the_files_the_page_loads_and_headers_guard_every_pag
         assert r.headers.get("x-content-type-options") == "nosniff", r.url
 
 
-def test_errors_share_one_shape_and_replays_return_what_the_docstring_says(live):
+def test_errors_share_one_shape(live):
     client, _ = live
     for r, status in ((client.get("/nowhere"), 404), (client.get("/api/nothing"), 404),
                       (client.delete("/api/answers"), 405), (client.get("/api/answers"), 405),
@@ -676,6 +680,10 @@ def test_errors_share_one_shape_and_replays_return_what_the_docstring_says(live)
         assert r.status_code == status, (r.request.url, r.status_code, r.text)
         body = r.json()
         assert list(body) == ["error"] and isinstance(body["error"], str) and body["error"]
+
+
+def test_replays_after_completion_return_what_the_docstring_says(live):
+    client, _ = live
     pid, clips, code = _complete(client)
     # a replayed completion: 200 and the same code; a replayed answer: 200, stored once
     again = client.post(f"/api/participants/{pid}/complete")
