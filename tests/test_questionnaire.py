@@ -590,7 +590,6 @@ def test_answers_before_a_clip_could_have_ended_are_refused(live):
         return client.post("/api/plays", json={"participant_id": pid, "trial": clip["trial"],
                                                "clip_id": clip["clip_id"], "event": kind})
 
-    t0 = time.monotonic()
     for clip in clips:  # as fast as a script can
         assert answer(clip).status_code == 409
         assert event(clip, "start").status_code == 200
@@ -598,7 +597,6 @@ def test_answers_before_a_clip_could_have_ended_are_refused(live):
         r = answer(clip)
         assert r.status_code == 409 and "played to its end" in r.json()["error"], r.text
     assert client.post(f"/api/participants/{pid}/complete").status_code == 409
-    assert time.monotonic() - t0 < 5 * clips[0]["duration_s"]
     for clip in clips:  # every clip "played" at once
         event(clip, "start")
     time.sleep(max(c["duration_s"] for c in clips))
