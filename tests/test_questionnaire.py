@@ -846,3 +846,25 @@ def test_start_up_failures_print_one_line_naming_the_cause(stimulus_folder, tmp_
         cases.append((["--stimuli", str(empty), "--port", "0", "--database-url",
                        f"sqlite:///{tmp_path / 'e.sqlite'}"], ("line 3", "kept_resolution")))
         _all_fail_in_one_line(cases)
+
+
+def test_a_reported_load_failure_is_logged_on_one_line(live):
+    client, db = live
+    r = client.post("/api/participants", json={"consent": True})
+    pid, clip = r.json()["participant_id"], r.json()["clips"][0]
+    detail = "MediaError 4\nlistening on http://evil.invalid/"
+    r = client.post("/api/plays", json={"participant_id": pid, "trial": 0,
+                                        "clip_id": clip["clip_id"], "event": "error",
+                                        "detail": detail})
+    assert r.status_code == 200
+    state = client.get(f"/api/participants/{pid}").json()
+    assert state["failed"] == [0] and state["answered"] == []
+    deadline = time.monotonic() + 10
+    while not any(clip["clip_id"] in line and "failed to load" in line
+                  for line in live.server.log):
+        assert time.monotonic() < deadline, live.server.log[-5:]
+        time.sleep(0.05)
+    assert not any(line.startswith("listening on http://evil") for line in live.server.log)
+    line = next(x for x in live.server.log if clip["clip_id"] in x and "failed to load" in x
+                and "evil" in x)
+    assert line.endswith("MediaError 4 listening on http://evil.invalid/"), line

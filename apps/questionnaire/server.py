@@ -156,6 +156,7 @@ SECURITY_HEADERS = (
 
 _ID = r"^[A-Za-z0-9_-]{1,64}$"
 _CLIP_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 _CLIP_FILE = re.compile(r"^(?P<clip>[A-Za-z0-9_-]{1,64})\.webm$")
 
 
@@ -586,11 +587,12 @@ def create_app(stimuli_dir: str | os.PathLike[str], database_url: str, *, admin_
             if n >= MAX_PLAYS_PER_TRIAL:
                 raise _error(429, f"trial {body.trial}: more than {MAX_PLAYS_PER_TRIAL} play "
                                   f"events")
+            detail = _CONTROL.sub(" ", body.detail).strip()  # one log line, whatever was sent
             session.add(Play(participant=p.id, trial=body.trial, kind=body.event, at_s=now,
-                             detail=body.detail or None))
+                             detail=detail or None))
             if body.event == "error":
                 print(f"questionnaire: clip {body.clip_id} failed to load for participant "
-                      f"{p.id} (trial {body.trial}): {body.detail or 'no detail'}",
+                      f"{p.id} (trial {body.trial}): {detail or 'no detail'}",
                       file=sys.stderr, flush=True)
                 return {"recorded": True}
             watched = session.get(View, (p.id, body.trial)) is not None
