@@ -49,8 +49,9 @@ def _probe(package_root, data_dir) -> str:
 
 
 def test_editing_a_constant_two_imports_away_misses_the_cache(tmp_path):
-    """``evaluation.protocol`` reads the drift threshold from ``fixmaps.drifts``: editing it in a
-    copy of the package gives a new key; editing a module it does not import does not."""
+    """``evaluation.protocol`` reads the map window's length from ``data.layout`` through
+    ``data``: editing it in a copy of the package gives a new key; editing a module it does not
+    import does not."""
     root = tmp_path / "lib"
     shutil.copytree(paths.REPO_ROOT / "lib" / "dreyeve", root / "dreyeve",
                     ignore=shutil.ignore_patterns("__pycache__"))
@@ -62,10 +63,10 @@ def test_editing_a_constant_two_imports_away_misses_the_cache(tmp_path):
     unrelated.write_text(unrelated.read_text() + "\n# an edit elsewhere\n")
     assert _probe(root, data_dir) == "served"
 
-    drifts = root / "dreyeve" / "fixmaps" / "drifts.py"
-    text = drifts.read_text()
-    assert "DRIFT_CC_THRESHOLD = 0.3\n" in text
-    drifts.write_text(text.replace("DRIFT_CC_THRESHOLD = 0.3\n", "DRIFT_CC_THRESHOLD = 0.25\n"))
+    layout = root / "dreyeve" / "data" / "layout.py"
+    text = layout.read_text()
+    assert "MAP_WINDOW_FRAMES = 25\n" in text
+    layout.write_text(text.replace("MAP_WINDOW_FRAMES = 25\n", "MAP_WINDOW_FRAMES = 24\n"))
     assert _probe(root, data_dir) == "computed"
     assert _probe(root, data_dir) == "served"
 
@@ -74,10 +75,10 @@ def test_dependencies_are_found_recursively():
     files = {p.relative_to(cache.PACKAGE_DIR).as_posix()
              for p in cache.dependency_files(["dreyeve.evaluation.protocol"])}
     assert {"evaluation/protocol.py", "evaluation/metrics.py", "evaluation/baselines.py",
-            "fixmaps/drifts.py", "data/reader.py", "data/layout.py", "study/cache.py",
+            "data/protocol.py", "data/reader.py", "data/layout.py", "study/cache.py",
             "evaluation/__init__.py", "__init__.py"} <= files
-    assert not any(f.startswith("synth/") for f in files)
-    assert "fixmaps/render.py" not in files  # the Eq. 3.1 renderer is not the protocol's
+    # the harness stands below the fixation-map pipeline and the generator
+    assert not any(f.startswith(("synth/", "fixmaps/")) for f in files)
 
 
 def test_an_explicit_version_string_keys_instead_of_the_code():

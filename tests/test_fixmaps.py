@@ -560,12 +560,12 @@ def test_mean_of_the_training_pipeline_maps(world_ds):
 
 
 # --------------------------------------------------------------------------------------------
-# the full release, projected (dreyeve.study.projection)
+# the full release, projected (dreyeve.fixmaps.projection)
 
 
 def test_release_projection_arithmetic():
     """74 runs of 7,500 frames, one run per task: N workers take ceil(74 / N) rounds."""
-    from dreyeve.study import projection
+    from dreyeve.fixmaps import projection
 
     costs = pd.DataFrame({"seconds_per_frame": [0.1, np.nan], "frames_timed": [3, 0],
                           "product": ["a", "b"], "bytes_per_frame": [1024.0, 0.0],
@@ -589,7 +589,7 @@ def test_release_projection_arithmetic():
 
 
 def test_stage_costs_measured_at_the_release_resolution(world_ds):
-    from dreyeve.study import projection
+    from dreyeve.fixmaps import projection
 
     # a profile's SIFT height suits its own small videos: the release's frames get the original's
     small_videos = pipeline.GazeParams(registration=homography.RegistrationParams(max_height=190))

@@ -5,9 +5,10 @@ Images are (H, W) or (H, W, 3) arrays; every figure function of the project retu
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from .analysis.attention import normalise_max
 from .data import CITYSCAPES_CLASSES, LANDSCAPES, SUBSEQUENCE_NAMES
 
 #: Fig. 3.7 bar colours of the thesis caption: downtown red, countryside green, highway blue.
@@ -23,6 +24,17 @@ CITYSCAPES_RGB = np.array([
     (0, 80, 100), (0, 0, 230), (119, 11, 32)], np.uint8)
 assert len(CITYSCAPES_RGB) == len(CITYSCAPES_CLASSES)
 assert set(LANDSCAPE_COLOURS) == set(LANDSCAPES) and set(SUBSEQUENCE_COLOURS) == set(SUBSEQUENCE_NAMES)
+
+
+def normalise_max(fmap: np.ndarray) -> np.ndarray:
+    """(H, W) map scaled to max 1 (float64); an all-zero or non-finite map gives zeros.
+
+    The one scaling of a map for display and for the analyses that compare maps by their peak
+    (:mod:`dreyeve.analysis.attention` re-exports it).
+    """
+    m = np.asarray(fmap, dtype=np.float64)
+    top = float(m.max()) if m.size else 0.0
+    return m / top if top > 0 and math.isfinite(top) else np.zeros_like(m)
 
 
 def heat(ax, fmap: np.ndarray, title: str = "", *, cmap: str = "inferno") -> None:

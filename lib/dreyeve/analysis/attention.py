@@ -31,6 +31,7 @@ from scipy import stats as sps
 from .. import data, thesis
 from ..data import CITYSCAPES_CLASSES, LANDSCAPES
 from ..study.progress import progress_bar
+from ..viz import normalise_max
 from .segmentation import SegmentationSource
 from .trajectory import run_trajectories
 
@@ -54,13 +55,6 @@ TREND_TAU_CUT = 0.5
 
 # ------------------------------------------------------------------------------------------
 # maps as distributions
-
-
-def normalise_max(fmap: np.ndarray) -> np.ndarray:
-    """(H, W) map scaled to max 1 (float64); an all-zero or non-finite map gives zeros."""
-    m = np.asarray(fmap, dtype=np.float64)
-    top = float(m.max()) if m.size else 0.0
-    return m / top if top > 0 and math.isfinite(top) else np.zeros_like(m)
 
 
 def normalise_sum(fmap: np.ndarray) -> np.ndarray:

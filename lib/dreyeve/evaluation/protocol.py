@@ -10,7 +10,7 @@
   figure is the nan-mean over frames inside ``k`` sub-sequences within each run, then the
   unweighted mean over runs; the *drift* subset of thesis Table 3.6 holds the frames whose ground
   truth correlates with the run's mean ground truth by CC below
-  :data:`dreyeve.fixmaps.drifts.DRIFT_CC_THRESHOLD` (0.3; per-frame mean over them).
+  :data:`DRIFT_CC_THRESHOLD` (0.3; per-frame mean over them).
 * 95% confidence intervals by bootstrap over runs (runs drawn with replacement, the statistic
   recomputed on their frames).
 
@@ -34,38 +34,18 @@ import pandas as pd
 
 from .. import data, thesis
 from ..data import subsequence_mask
-from ..fixmaps.drifts import DRIFT_CC_THRESHOLD
+from ..data.protocol import Protocol
 from ..study import cache
 from ..study.progress import progress_bar
 from . import baselines, metrics
 
+#: A frame whose ground truth correlates with its run's mean ground truth by CC below this is a
+#: drift (thesis Sec. 3.1.2): Table 3.6's drift subset, and the candidates of
+#: :mod:`dreyeve.fixmaps.drifts`.
+DRIFT_CC_THRESHOLD = 0.3
+
 #: Columns of the per-frame table that hold metric values.
 METRIC_COLUMNS = ("cc", "kld", "ig", "kld_double_eps", "ig_weighted", "nss", "sim")
-
-
-@dataclass(frozen=True)
-class Protocol:
-    """Which frames are evaluated, and at which resolution.
-
-    Attributes:
-        runs: runs to evaluate; None = every test run present.
-        first_frame: first evaluated frame (15: the first full 16-frame clip ends there).
-        step: every ``step``-th frame from ``first_frame``.
-        resolution: (height, width) both maps are resized to; None = the ground truth's own.
-    """
-
-    runs: tuple[int, ...] | None = None
-    first_frame: int = 15
-    step: int = 5
-    resolution: tuple[int, int] | None = None
-
-    def frames(self, n_frames: int) -> range:
-        return range(self.first_frame, n_frames, self.step)
-
-    def select_runs(self, dataset: data.Dataset) -> list[int]:
-        if self.runs is not None:
-            return [r for r in self.runs if r in dataset.runs]
-        return [r for r in dataset.runs if dataset.run(r).design.split == "test"]
 
 
 class Predictor(TypingProtocol):

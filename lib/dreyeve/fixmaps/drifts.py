@@ -13,10 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..evaluation import metrics
-
-#: A frame whose map has CC below this with the run's mean map is a drift candidate (thesis
-#: Sec. 3.1.2); Table 3.6's drift subset uses the same threshold.
-DRIFT_CC_THRESHOLD = 0.3
+from ..evaluation.protocol import DRIFT_CC_THRESHOLD
 
 
 def cc_to_mean(maps: np.ndarray, mean_map: np.ndarray | None = None) -> np.ndarray:

@@ -50,7 +50,7 @@ outside the run's validation frames; ``val``: the central :data:`VALIDATION_FRAM
 :data:`dreyeve.data.GARMIN_FRAMES_PER_RUN` frames of each training run (frames 3500-3999 of a
 7500-frame run), on runs of other lengths the same central share (``round(500 n / 7500)``
 frames, at least one); ``test``: the test runs' frames of
-:meth:`dreyeve.evaluation.protocol.Protocol.frames` (15, 20, ...). Every split leaves out the
+:meth:`dreyeve.data.protocol.Protocol.frames` (15, 20, ...). Every split leaves out the
 frames of ``missing_gt.txt`` and frames whose window would start before frame 0.
 
 Caches (:func:`build_caches`), per run, one ``.npy`` per modality, array and resolution (each
@@ -112,7 +112,7 @@ from ..data import (
     MEAN_FRAME_FILE,
     SALIENCY_VIDEO,
 )
-from ..evaluation.protocol import Protocol
+from ..data.protocol import Protocol
 from ..study import cache
 from ..study.atomic import atomic_write_bytes
 from ..study.parallel import map_jobs

@@ -28,6 +28,9 @@ world, frames resized up to 1080p are smoother than real video: SIFT then finds 
 so matching (a small share) is underestimated; the image pyramids, the flow and the maps cost
 what their sizes make them cost.
 
+It sits in :mod:`dreyeve.fixmaps`, the lowest room that may import both the registration and
+the model inputs (:mod:`dreyeve.preprocess`) whose costs it measures.
+
 **The projection.** Stages run as one task per run (:func:`dreyeve.study.parallel.map_jobs`),
 the release's 74 runs of 7,500 frames: with N workers of one core each, a stage takes
 ``ceil(74 / N)`` rounds of one run, ``ceil(74 / N) * 7500 * cost`` (equal runs; more than 74
@@ -55,6 +58,8 @@ import pandas as pd
 
 from .. import data, thesis
 from ..data import CITYSCAPES_CLASSES, ETG_SIZE, GARMIN_FRAMES_PER_RUN, GARMIN_SIZE
+from ..preprocess import clips, flow
+from . import homography, pipeline, registration
 
 #: Garmin frames of the release and its runs (thesis Sec. 3.1; 74 runs of 7,500 frames).
 RELEASE_FRAMES: int = int(thesis.RELEASE_SUMMARY["frames"])
@@ -118,9 +123,6 @@ def measure_stage_costs(dataset: data.Dataset, run: int | None = None, *, frames
         One row per stage (index ``stage``): ``seconds_per_frame`` (NaN: not measured),
         ``frames_timed``, ``product``, ``bytes_per_frame`` and ``note``.
     """
-    from ..fixmaps import homography, pipeline, registration
-    from ..preprocess import clips, flow
-
     if frames < 1:
         raise ValueError(f"frames must be at least 1, got {frames}")
     gaze_params = gaze_params or pipeline.GazeParams()
@@ -213,8 +215,6 @@ def _clip_stream_cost(roofs: Sequence[np.ndarray], vectors: Sequence[np.ndarray]
     RGB and the target resized to every side, flow vectors resized and colour-coded (plain and
     mirrored), and 19-class segmentation probabilities (given at the full side, as a source
     returns them) resized and quantised."""
-    from ..preprocess import clips, flow
-
     full = spec.full_size
     rng = np.random.default_rng(0)
     # a segmentation source hands the cache probabilities at the full side already
