@@ -34,7 +34,7 @@ map_source: release                # release: video_saliency.avi; pipeline: maps
 analysis_height: 135
 analysis_width: 240
 frame_step: 5
-segmentation_source: synthetic
+segmentation_source: oracle
 segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data)
 example_run: 2
 strip_step: 30

@@ -30,7 +30,7 @@ map_source: release                # release: video_saliency.avi; pipeline: maps
 analysis_height: 135
 analysis_width: 240
 frame_step: 5
-segmentation_source: probability_maps
+segmentation_source: files
 segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data)
 example_run: 2
 strip_step: 30

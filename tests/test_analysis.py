@@ -137,7 +137,7 @@ def test_probability_map_loader_reads_the_argmax(tmp_path):
     expected[0, :] = 10
     expected[1:3, 2:5] = 13
     np.testing.assert_array_equal(labels, expected)
-    source = segmentation.SegmentationSource("probability_maps", tmp_path, str(tmp_path))
+    source = segmentation.SegmentationSource("files", tmp_path, str(tmp_path))
     assert source.labels(7, 42, (8, 12)).shape == (8, 12)
     with pytest.raises(FileNotFoundError):
         segmentation.load_probability_map(tmp_path / "missing.npz")
@@ -148,11 +148,22 @@ def test_probability_map_loader_reads_the_argmax(tmp_path):
 
 def test_segmentation_for_skips_without_a_source(tmp_path):
     assert segmentation.segmentation_for("none", tmp_path)[0] is None
-    assert segmentation.segmentation_for("probability_maps", tmp_path, "")[0] is None
-    assert segmentation.segmentation_for("synthetic", tmp_path)[0] is None  # no _truth here
+    assert segmentation.segmentation_for("files", tmp_path, "")[0] is None  # no ROOT/segmentation
+    assert segmentation.segmentation_for("oracle", tmp_path)[0] is None  # no _truth here
     assert segmentation.segmentation_for("degraded", tmp_path)[0] is None
     with pytest.raises(FileNotFoundError, match="missing"):  # a named folder must exist
-        segmentation.segmentation_for("probability_maps", tmp_path, str(tmp_path / "missing"))
+        segmentation.segmentation_for("files", tmp_path, str(tmp_path / "missing"))
+    (tmp_path / "segmentation").mkdir()  # the default folder, as notebook 05 reads it
+    source, reason = segmentation.segmentation_for("files", tmp_path, "")
+    assert reason == "" and source.probability_source.directory == tmp_path / "segmentation"
+
+
+@pytest.mark.parametrize(("old", "new"), [("synthetic", "oracle"), ("probability_maps", "files")])
+def test_old_source_names_are_refused_with_the_new_one(tmp_path, old, new):
+    with pytest.raises(ValueError, match=f"now called '{new}'"):
+        segmentation.segmentation_for(old, tmp_path)
+    with pytest.raises(ValueError, match=f"now called '{new}'"):
+        segmentation.SegmentationSource(old, tmp_path)
 
 
 def test_synthetic_labels_are_the_truth_resized_by_nearest(tmp_path):
@@ -162,7 +173,7 @@ def test_synthetic_labels_are_the_truth_resized_by_nearest(tmp_path):
     folder = tmp_path / "_truth" / "05"
     folder.mkdir(parents=True)
     np.savez_compressed(folder / "labels.npz", labels=labels)
-    source, reason = segmentation.segmentation_for("synthetic", tmp_path)
+    source, reason = segmentation.segmentation_for("oracle", tmp_path)
     assert source is not None and reason == ""
     for frame in range(3):
         got = source.labels(5, frame, (13, 20))

@@ -89,6 +89,9 @@ CONFUSION_PAIRS = (
 )
 #: The source kinds :func:`segmentation_source` builds.
 SOURCE_KINDS = ("oracle", "degraded", "files", "model")
+#: Names of earlier versions (notebook 04's ``segmentation_source``) -> the kind that replaced
+#: each: one vocabulary for every profile key that names a segmentation source.
+RENAMED_KINDS = {"synthetic": "oracle", "probability_maps": "files"}
 #: How scores are read as probabilities: detected, or forced.
 SCORE_MODES = ("auto", "probabilities", "logits")
 
@@ -859,6 +862,18 @@ class ModelSource(_Source):
         return out
 
 
+def check_kind(kind: str) -> None:
+    """Raise ValueError unless ``kind`` is one of :data:`SOURCE_KINDS`; an old name's message
+    names the kind that replaced it (:data:`RENAMED_KINDS`)."""
+    if kind in RENAMED_KINDS:
+        raise ValueError(f"segmentation source {kind!r} is now called "
+                         f"{RENAMED_KINDS[kind]!r}: set segmentation_source / segmentation_kind "
+                         f"to {RENAMED_KINDS[kind]!r}")
+    if kind not in SOURCE_KINDS:
+        raise ValueError(f"unknown segmentation source {kind!r}: choose one of "
+                         f"{', '.join(SOURCE_KINDS)}")
+
+
 def segmentation_source(kind: str, dataset_root: str | os.PathLike[str] | None = None,
                         **options) -> ProbabilitySource:
     """The segmentation source ``kind`` (one of :data:`SOURCE_KINDS`).
@@ -876,9 +891,7 @@ def segmentation_source(kind: str, dataset_root: str | os.PathLike[str] | None =
             degraded, no folder for files); the message names the path and the alternatives.
         ValueError / TypeError: an unknown kind or option, or a missing required option.
     """
-    if kind not in SOURCE_KINDS:
-        raise ValueError(f"unknown segmentation source {kind!r}: choose one of "
-                         f"{', '.join(SOURCE_KINDS)}")
+    check_kind(kind)
     if kind == "model":
         if "segmenter" not in options:
             raise TypeError("the 'model' segmentation source needs segmenter=: a callable "
