@@ -75,7 +75,7 @@ def test_dependencies_are_found_recursively():
     files = {p.relative_to(cache.PACKAGE_DIR).as_posix()
              for p in cache.dependency_files(["dreyeve.evaluation.protocol"])}
     assert {"evaluation/protocol.py", "evaluation/metrics.py", "evaluation/baselines.py",
-            "data/protocol.py", "data/reader.py", "data/layout.py", "study/cache.py",
+            "data/protocol.py", "data/reader/__init__.py", "data/reader/runs.py", "data/layout.py", "study/cache.py",
             "evaluation/__init__.py", "__init__.py"} <= files
     # the harness stands below the fixation-map pipeline and the generator
     assert not any(f.startswith(("synth/", "fixmaps/")) for f in files)
