@@ -235,13 +235,14 @@ def test_a_changed_size_flow_setting_or_input_gives_new_caches(world, tmp_path, 
 _CRASH = """
 import os, signal, sys
 from dreyeve.preprocess import clips
-real, calls = clips.run_flow, []
+from dreyeve.preprocess.clips import build
+real, calls = build.run_flow, []
 def dying(*args, **kwargs):
     calls.append(1)
     if len(calls) == 3:  # the third chunk of the flow: some of it is already on disk
         os.kill(os.getpid(), signal.SIGKILL)
     return real(*args, **kwargs)
-clips.run_flow = dying
+build.run_flow = dying  # the flow of the cache builder
 spec = clips.ClipSpec(full_size=40, precrop_size=32, stream_size=16, statistics_step=10,
                       modalities=("rgb", "flow"))
 clips.build_caches(sys.argv[1], spec, [2], chunk_frames=8)

@@ -6,9 +6,10 @@ is written through these.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 _UMASK = os.umask(0)
@@ -16,6 +17,48 @@ os.umask(_UMASK)
 
 #: What can be written: ``bytes``, ``bytearray``, ``memoryview`` (a buffer is not copied).
 Buffer = bytes | bytearray | memoryview
+
+
+def temporary_prefix(path: str | os.PathLike[str], pid: int | None = None) -> str:
+    """The start of the names of ``path``'s temporaries written by process ``pid`` (default:
+    this one): ``.<name>.<pid>.``, so a cleaner can tell a dead writer's leftovers from a live
+    one's (:func:`temporary_pid`)."""
+    return f".{Path(path).name}.{os.getpid() if pid is None else pid}."
+
+
+def temporary_pid(path: str | os.PathLike[str], temporary: str | os.PathLike[str]) -> int | None:
+    """The id of the process that wrote ``temporary`` (a temporary of ``path``), or None when
+    its name is not one of :func:`atomic_path`'s."""
+    name, head = Path(temporary).name, f".{Path(path).name}."
+    if not name.startswith(head):
+        return None
+    pid = name[len(head):].split(".", 1)[0]
+    return int(pid) if pid.isdigit() else None
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], *, suffix: str = ".tmp") -> Iterator[Path]:
+    """A temporary file name in ``path``'s folder for any writer that takes a name (a video
+    encoder, ``torch.save``); renamed to ``path`` when the block ends without error, removed
+    (and ``path`` untouched) otherwise.
+
+    Args:
+        suffix: the temporary's suffix (a writer that picks its format by the name's suffix,
+            such as OpenCV's video writer, needs the real one).
+    Yields:
+        The temporary path (created empty, mode 0600 until the rename gives the usual mode).
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=temporary_prefix(path), suffix=suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the usual permissions
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def atomic_write_parts(path: str | os.PathLike[str], parts: Iterable[Buffer]) -> Path:
