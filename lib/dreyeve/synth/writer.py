@@ -7,6 +7,7 @@ import json
 import os
 import shutil
 import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -220,67 +221,70 @@ def _post_etg(img, gain, rng):
     return _add_noise(rgb, 3.0)
 
 
-def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: int, scale: float, seed: int) -> dict:
-    """Render and write one run into ``out_dir`` (release files) and ``truth_dir`` (truth).
+@dataclass
+class _RoofPass:
+    """What the roof camera's pass leaves for the later steps (n garmin frames)."""
 
-    Returns {'subsequences': [(start, end, type)], 'missing': [frames]} (0-based frames).
-    """
-    cv2.setNumThreads(1)
-    torch.set_num_threads(1)  # one process per core already
-    cv2.setRNGSeed(int(rng_for(seed, run, "cv2").integers(2**31 - 1)))
-    out_dir.mkdir(parents=True, exist_ok=True)
-    truth_dir.mkdir(parents=True, exist_ok=True)
-    des = design_of(run)
-    roof_size, etg_size = rig.sizes(scale)
-    n = int(frames_per_run)
-    motion = simulate_motion(run, n, seed)
-    world = build_world(motion, seed)
-    gaze = simulate_gaze(world, seed, roof_size)
-    n_etg = n_etg_frames(n)
-    night = des.time_of_day == "Night"
-    rain = des.weather == "Rainy"
-    rng_post = rng_for(seed, run, "post")
+    cams: list  # n roof cameras
+    labels: np.ndarray  # (n, H, W) uint8 semantic truth
+    depth_grid: list  # n (g, 3) world points of the pixel grid (NaN: no depth)
+    grid: np.ndarray  # (g, 2) the roof pixel grid the homographies are fitted on
+    objects: list  # (frame, oid, cls, x0, y0, x1, y1, distance) of every visible object
+    flow_frames: list = field(default_factory=list)  # frames f of the true motion field into f
+    flows: list = field(default_factory=list)  # (H, W, 2) float16 px
+    flow_valid: list = field(default_factory=list)  # (H, W) bool
 
-    # Roof camera.
-    roof_cams = [rig.roof_camera(motion, f / GARMIN_FPS, roof_size) for f in range(n)]
+
+def _render_roof(world, motion, n: int, roof_size: tuple[int, int], *, night: bool, rain: bool,
+                 rng_post, out_dir: Path) -> _RoofPass:
+    """Render the roof camera's ``n`` frames into ``video_garmin.avi`` and ``mean_frame.png``;
+    keep the labels, depths, visible objects and the sampled true motion fields."""
+    cams = [rig.roof_camera(motion, f / GARMIN_FPS, roof_size) for f in range(n)]
+    roof = _RoofPass(cams=cams, labels=np.zeros((n, *roof_size), np.uint8), depth_grid=[],
+                     grid=_grid(roof_size), objects=[])
     video = _Video(out_dir / "video_garmin.avi", GARMIN_FPS, roof_size)
     mean_acc = np.zeros((*roof_size, 3), np.float64)
-    labels = np.zeros((n, *roof_size), np.uint8)
-    roof_depth_grid = []
-    objects = []
-    grid_roof = _grid(roof_size)
-    flow_frames, flows, flow_valid = [], [], []
     for f in range(n):
         vis: list = []
-        img, lab, depth = render_view(world, roof_cams[f], f / GARMIN_FPS, visible=vis)
+        img, lab, depth = render_view(world, cams[f], f / GARMIN_FPS, visible=vis)
         if f + 1 < n and (f + 1) % TRUE_FLOW_EVERY == TRUE_FLOW_OFFSET:
-            field, valid = true_forward_flow(roof_cams[f], roof_cams[f + 1], depth)
-            flow_frames.append(f + 1)
+            field_, valid = true_forward_flow(cams[f], cams[f + 1], depth)
+            roof.flow_frames.append(f + 1)
             with np.errstate(over="ignore"):  # beyond float16: inf, read as not valid
-                flows.append(field.astype(np.float16))
-            flow_valid.append(valid)
+                roof.flows.append(field_.astype(np.float16))
+            roof.flow_valid.append(valid)
         rgb = _post_roof(img, night, rain, rng_post)
         video.write_rgb(rgb)
         mean_acc += rgb
-        labels[f] = lab
-        roof_depth_grid.append(_backproject(roof_cams[f], grid_roof, depth))
-        objects.extend((f,) + o for o in vis)
+        roof.labels[f] = lab
+        roof.depth_grid.append(_backproject(cams[f], roof.grid, depth))
+        roof.objects.extend((f,) + o for o in vis)
     video.close()
     cv2.imwrite(str(out_dir / "mean_frame.png"), np.round(mean_acc / max(n, 1)).astype(np.uint8)[..., ::-1])
+    return roof
 
-    # Glasses camera.
-    etg_cams = []
+
+def _render_glasses(world, motion, gaze, n: int, etg_size: tuple[int, int], *, night: bool,
+                    rng_post, out_dir: Path) -> tuple[list, np.ndarray, dict]:
+    """Render the glasses camera (auto exposure, the car's interior) into ``video_etg.avi``.
+
+    Returns:
+        the glasses cameras, the glasses frame of each garmin frame (n,), and for the glasses
+        frames some garmin frame uses: (pixel grid (g, 2), its world points (g, 3)).
+    """
+    n_etg = n_etg_frames(n)
+    cams = []
     video = _Video(out_dir / "video_etg.avi", ETG_FPS, etg_size)
     gain = 1.0
     etg_of_gar = np.minimum(np.round(np.arange(n) * ETG_FPS / GARMIN_FPS).astype(int), n_etg - 1)
-    etg_points_for_gar = {}
+    points_for_gar = {}
     grid_etg = _grid(etg_size)
     need = set(etg_of_gar.tolist())
     for i in range(n_etg):
         yaw, pitch, roll = gaze.head[min(2 * i, len(gaze.head) - 1)]
         t = i / ETG_FPS
         cam = rig.etg_camera(motion, t, float(yaw), float(pitch), float(roll), etg_size)
-        etg_cams.append(cam)
+        cams.append(cam)
         img, _, depth = render_view(world, cam, t, labels=False, headlights=True, extra_quads=rig.interior_quads(motion, t))
         # Auto exposure: drift towards a target mean brightness.
         mean = float(np.mean(img)) + 1e-3
@@ -288,15 +292,20 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
         gain = float(np.clip(0.85 * gain + 0.15 * (target / mean), 0.5, 6.0))
         video.write_rgb(_post_etg(img, gain, rng_post))
         if i in need:
-            etg_points_for_gar[i] = (grid_etg, _backproject(cam, grid_etg, depth))
+            points_for_gar[i] = (grid_etg, _backproject(cam, grid_etg, depth))
     video.close()
+    return cams, etg_of_gar, points_for_gar
 
-    # Gaze samples: true points -> glasses pixels (measured) and roof pixels (truth).
-    S = gaze.t.size
-    etg_xy = np.full((S, 2), np.nan)
-    meas_xy = np.full((S, 2), np.nan)
-    roof_xy = np.full((S, 2), np.nan)
-    for k in range(S):
+
+def _project_gaze(gaze, etg_cams: list, roof_cams: list) -> tuple[np.ndarray, np.ndarray,
+                                                                   np.ndarray]:
+    """The true gaze points projected: (S, 2) glasses pixels, the tracker's measured glasses
+    pixels (with its angular offset), and roof pixels (truth); NaN where not visible."""
+    samples = gaze.t.size
+    etg_xy = np.full((samples, 2), np.nan)
+    meas_xy = np.full((samples, 2), np.nan)
+    roof_xy = np.full((samples, 2), np.nan)
+    for k in range(samples):
         P = gaze.point[k]
         if not np.isfinite(P).all():
             continue
@@ -310,22 +319,31 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
             meas_xy[k] = (cam.K[0, 0] * np.tan(yaw) + cam.K[0, 2], cam.K[1, 1] * np.tan(pit) / np.cos(yaw) + cam.K[1, 2])
         uvr, _ = roof_cams[gaze.frame_gar[k]].project(P[None])
         roof_xy[k] = uvr[0]
+    return etg_xy, meas_xy, roof_xy
+
+
+def _write_gaze_file(out_dir: Path, gaze, meas_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Write ``etg_samples.txt`` (tracker losses as NaN, event ``-``); returns the written
+    coordinates (S, 2) and events (S,)."""
     written = meas_xy.copy()
     event = gaze.event.copy()
     lost = gaze.lost & (event != "Blink")
     written[lost] = np.nan
     event[lost] = "-"
     lines = ["frame_etg frame_gar X Y event_type code\n"]
-    for k in range(S):
+    for k in range(gaze.t.size):
         x, y = written[k]
         xs = "NaN" if not np.isfinite(x) else f"{x:.2f}"
         ys = "NaN" if not np.isfinite(y) else f"{y:.2f}"
         lines.append(f"{gaze.frame_etg[k]} {gaze.frame_gar[k]} {xs} {ys} {event[k]} {int(round(gaze.t[k] * 1e6))}\n")
     _write_text(out_dir / "etg_samples.txt", "".join(lines))
-    _write_text(out_dir / "speed_course_coord.txt", speed_course_text(motion))
+    return written, event
 
-    # Oracle fixation maps.
-    sig = sigma_px(scale)
+
+def _write_fixation_maps(out_dir: Path, gaze, roof_cams: list, n: int, roof_size: tuple[int, int],
+                         sig: float) -> list[int]:
+    """The oracle fixation maps into ``video_saliency.avi`` and ``mean_gt.png``; returns the
+    frames without any gaze point in their window (``missing_gt.txt``)."""
     half = MAP_WINDOW_FRAMES // 2
     video = _Video(out_dir / "video_saliency.avi", GARMIN_FPS, roof_size)
     by_frame = samples_by_frame(gaze, n)
@@ -344,38 +362,61 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     mean_gt = gt_acc / max(n, 1)
     mean_gt = mean_gt / max(mean_gt.max(), 1e-9) * 255
     cv2.imwrite(str(out_dir / "mean_gt.png"), np.round(mean_gt).astype(np.uint8))
+    return missing
 
-    # Truth.
+
+def _vanishing_points(motion, roof_cams: list, n: int) -> np.ndarray:
+    """(n, 2) roof pixels of the road's centre line 150 m ahead of the car."""
     vp = np.zeros((n, 2))
     for f in range(n):
         s_, d_, _, _ = motion.at(f / GARMIN_FPS)
         x, y, _ = motion.road.pose(s_ + 150.0, d_)
         uv, _ = roof_cams[f].project(np.array([[float(x), float(y), 0.0]]))
         vp[f] = uv[0]
+    return vp
+
+
+def _true_homographies(roof: _RoofPass, etg_of_gar: np.ndarray, etg_points_for_gar: dict,
+                       n: int) -> dict[str, np.ndarray]:
+    """Per garmin frame, the homography glasses -> roof and roof -> next roof frame fitted on
+    the true scene points, with their RMS residuals (px); NaN where none fits."""
     H_er = np.full((n, 3, 3), np.nan)
     H_er_rms = np.full(n, np.nan)
     H_next = np.full((n, 3, 3), np.nan)
     H_next_rms = np.full(n, np.nan)
     for f in range(n):
         src, P = etg_points_for_gar[int(etg_of_gar[f])]
-        dst, _ = roof_cams[f].project(np.where(np.isfinite(P), P, 0.0))
+        dst, _ = roof.cams[f].project(np.where(np.isfinite(P), P, 0.0))
         dst[~np.isfinite(P).all(1)] = np.nan
         H_er[f], H_er_rms[f] = _fit_homography(src, dst)
         if f + 1 < n:
-            P = roof_depth_grid[f]
-            dst, _ = roof_cams[f + 1].project(np.where(np.isfinite(P), P, 0.0))
+            P = roof.depth_grid[f]
+            dst, _ = roof.cams[f + 1].project(np.where(np.isfinite(P), P, 0.0))
             dst[~np.isfinite(P).all(1)] = np.nan
-            H_next[f], H_next_rms[f] = _fit_homography(grid_roof, dst)
+            H_next[f], H_next_rms[f] = _fit_homography(roof.grid, dst)
+    return dict(H_etg_to_roof=H_er, H_etg_to_roof_rms=H_er_rms, H_roof_next=H_next,
+                H_roof_next_rms=H_next_rms)
+
+
+def _write_truth(truth_dir: Path, *, motion, gaze, roof: _RoofPass, etg_cams: list,
+                 etg_of_gar: np.ndarray, etg_points_for_gar: dict, projected: tuple,
+                 written: np.ndarray, event: np.ndarray, n: int, roof_size: tuple[int, int]
+                 ) -> None:
+    """The truth folder's arrays: frames (cameras, homographies, motion), gaze, labels, true
+    flow and objects."""
+    etg_xy, _, roof_xy = projected
+    vp = _vanishing_points(motion, roof.cams, n)
+    homographies = _true_homographies(roof, etg_of_gar, etg_points_for_gar, n)
     ep_frames = np.full(n, "", dtype="<U1")
     for a, b, ty in gaze.episodes:
         ep_frames[a:b + 1] = ty
+    roof_cams = roof.cams
     save_npz(
         truth_dir / "frames.npz",
         vp=vp.astype(np.float32), roof_K=roof_cams[0].K, etg_K=etg_cams[0].K,
         roof_R=np.array([c.R for c in roof_cams]), roof_C=np.array([c.C for c in roof_cams]),
         etg_R=np.array([c.R for c in etg_cams]), etg_C=np.array([c.C for c in etg_cams]),
-        etg_frame_of_gar=etg_of_gar, H_etg_to_roof=H_er, H_etg_to_roof_rms=H_er_rms,
-        H_roof_next=H_next, H_roof_next_rms=H_next_rms,
+        etg_frame_of_gar=etg_of_gar, **homographies,
         speed_kmh=motion.speed_kmh[:n], course_deg=motion.course[:n], s_m=motion.s[:n], d_m=motion.d[:n],
         episode=ep_frames, trajectory=trajectory_labels(motion.speed_kmh[:n], motion.course[:n]),
     )
@@ -386,13 +427,51 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
         event=event, target_cls=gaze.target_cls, target_oid=gaze.target_oid, episode=gaze.episode,
         head=gaze.head.astype(np.float32),
     )
-    save_npz(truth_dir / "labels.npz", labels=labels)
-    save_npz(truth_dir / "flow.npz", frames=np.array(flow_frames, np.int64),
-             flow=np.array(flows, np.float16).reshape(-1, *roof_size, 2),
-             valid=np.array(flow_valid, bool).reshape(-1, *roof_size))
-    obj = np.array(objects, dtype=np.float64).reshape(-1, 8)
+    save_npz(truth_dir / "labels.npz", labels=roof.labels)
+    save_npz(truth_dir / "flow.npz", frames=np.array(roof.flow_frames, np.int64),
+             flow=np.array(roof.flows, np.float16).reshape(-1, *roof_size, 2),
+             valid=np.array(roof.flow_valid, bool).reshape(-1, *roof_size))
+    obj = np.array(roof.objects, dtype=np.float64).reshape(-1, 8)
     save_npz(truth_dir / "objects.npz", frame=obj[:, 0].astype(np.int32), oid=obj[:, 1].astype(np.int32),
              cls=obj[:, 2].astype(np.uint8), box=obj[:, 3:7].astype(np.float32), distance_m=obj[:, 7].astype(np.float32))
+
+
+def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: int, scale: float, seed: int) -> dict:
+    """Render and write one run into ``out_dir`` (release files) and ``truth_dir`` (truth).
+
+    The steps, in the order their random draws are taken: motion, world and gaze simulated;
+    the roof camera rendered, then the glasses camera; the gaze samples projected and written;
+    the oracle fixation maps; the truth folder and ``meta.json``.
+
+    Returns {'subsequences': [(start, end, type)], 'missing': [frames]} (0-based frames).
+    """
+    cv2.setNumThreads(1)
+    torch.set_num_threads(1)  # one process per core already
+    cv2.setRNGSeed(int(rng_for(seed, run, "cv2").integers(2**31 - 1)))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    truth_dir.mkdir(parents=True, exist_ok=True)
+    des = design_of(run)
+    roof_size, etg_size = rig.sizes(scale)
+    n = int(frames_per_run)
+    motion = simulate_motion(run, n, seed)
+    world = build_world(motion, seed)
+    gaze = simulate_gaze(world, seed, roof_size)
+    night = des.time_of_day == "Night"
+    rain = des.weather == "Rainy"
+    rng_post = rng_for(seed, run, "post")
+
+    roof = _render_roof(world, motion, n, roof_size, night=night, rain=rain, rng_post=rng_post,
+                        out_dir=out_dir)
+    etg_cams, etg_of_gar, etg_points_for_gar = _render_glasses(
+        world, motion, gaze, n, etg_size, night=night, rng_post=rng_post, out_dir=out_dir)
+    projected = _project_gaze(gaze, etg_cams, roof.cams)
+    written, event = _write_gaze_file(out_dir, gaze, projected[1])
+    _write_text(out_dir / "speed_course_coord.txt", speed_course_text(motion))
+    sig = sigma_px(scale)
+    missing = _write_fixation_maps(out_dir, gaze, roof.cams, n, roof_size, sig)
+    _write_truth(truth_dir, motion=motion, gaze=gaze, roof=roof, etg_cams=etg_cams,
+                 etg_of_gar=etg_of_gar, etg_points_for_gar=etg_points_for_gar,
+                 projected=projected, written=written, event=event, n=n, roof_size=roof_size)
     meta = dict(
         _params(run, n, scale, seed),
         design=[des.run, des.time_of_day, des.weather, des.landscape, des.driver,
