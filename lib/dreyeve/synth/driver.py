@@ -208,13 +208,132 @@ def eye_track(motion: Motion) -> np.ndarray:
     return np.array([rig.eye_position(motion, float(x)) for x in gaze_times(motion.n_frames)])
 
 
+def _angular_offset(motion: Motion, eyes: np.ndarray, P: np.ndarray, ts: np.ndarray,
+                    yaw_off, pitch_off) -> np.ndarray:
+    """World points ``P`` (k, 3) moved by ``yaw_off`` / ``pitch_off`` degrees as seen from the
+    driver's eyes at sample times ``ts`` (k,)."""
+    eye = eyes[np.rint(ts * GAZE_HZ).astype(np.int64)]  # ts are sample times t[ks]
+    _, _, c_, _ = motion.at(ts)
+    right = np.stack([np.cos(c_), -np.sin(c_), np.zeros_like(c_)], -1)
+    dist = np.linalg.norm(P - eye, axis=1, keepdims=True)
+    return P + dist * (np.tan(np.deg2rad(yaw_off)) * right + np.tan(np.deg2rad(pitch_off)) * np.array([0, 0, 1.0]))
+
+
+def _road_anchor(motion: Motion, eyes: np.ndarray, ts: np.ndarray, yaw_off, pitch_off,
+                 extra_ahead=0.0, d_target=None) -> np.ndarray:
+    """(k, 3) gaze points on the road ahead (farther at speed; on lane ``d_target`` when
+    given), offset by the angles (degrees)."""
+    s_, d_, c_, _ = motion.at(ts)
+    v = np.interp(ts, motion.t, motion.speed)
+    ahead = np.clip(18.0 + 2.6 * v, 20.0, 110.0) + extra_ahead
+    lane = d_ if d_target is None else np.full_like(d_, d_target)
+    lane_ahead = np.interp(s_ + ahead, motion.s, motion.d) if d_target is None else lane
+    x, y, _ = motion.road.pose(s_ + ahead, lane_ahead)
+    P = np.stack([x, y, np.full_like(x, ROAD_ANCHOR_HEIGHT_M)], -1)
+    return _angular_offset(motion, eyes, P, ts, yaw_off, pitch_off)
+
+
+@dataclass
+class _Fixation:
+    """What one fixation looks at: ``kind`` (anchor, anticipate, object, scenery, offroad), the
+    target's class and object id (-1: none), its duration (samples) and, for ``anticipate``,
+    the road anchor's (yaw, pitch, extra_ahead, lane)."""
+
+    kind: str
+    cls_id: int
+    oid: int
+    duration: int
+    anticipation: tuple | None = None
+
+
+def _choose_fixation(world: World, motion: Motion, params: DriverParams, rng, ep_type: str,
+                     frame: int, tk: float, v: float, cam, duration: int,
+                     lights_red: set) -> _Fixation:
+    """The next fixation's target, by the episode type (``k``: the task's objects or the road
+    ahead of a manoeuvre; ``i``: scenery; ``u``: off the road; else glances at objects weighted
+    by class and role); draws from ``rng`` in the generator's fixed order."""
+    fix = _Fixation("anchor", -1, -1, duration)
+    if ep_type == "k":
+        ev = _active_event(motion, frame)
+        ctr, cls, oids, roles, uv, boxes, bidx = _candidates(world, tk, cam)
+        task = [i for i in range(len(cls)) if cls[i] == LIGHT or roles[i] in ("crossing", "overtaking", "cyclist")
+                or cls[i] == SIGN]
+        if ev is not None and ev.kind in ("curve", "lane_change") and rng.random() < 0.8:
+            fix.kind = "anticipate"
+            d_t = None
+            if ev.kind == "lane_change":
+                d_t = float(np.interp(ev.end, np.arange(motion.d.size), motion.d))
+            extra = rng.uniform(-10, 5) if ev.kind == "curve" else rng.uniform(0, 20)
+            yaw_a = rng.normal(0, 1.0) + (4.0 * ev.direction if ev.kind == "lane_change" else 0.0)
+            pitch_a = rng.normal(-1, 0.8)
+            fix.anticipation = (yaw_a, pitch_a, extra, d_t)
+        elif task and rng.random() < 0.85:
+            j = task[int(rng.integers(len(task)))]
+            fix.kind, fix.cls_id, fix.oid = "object", int(cls[j]), int(oids[j])
+        else:
+            fix.kind = "offroad"
+    elif ep_type == "i":
+        fix.kind = "scenery"
+        fix.duration = int(duration * 1.4)
+    elif ep_type == "u":
+        fix.kind = "offroad"
+    elif rng.random() < params.glance_rate * (0.3 + 0.7 * np.exp(-v / 35.0)):
+        ctr, cls, oids, roles, uv, boxes, bidx = _candidates(world, tk, cam)
+        if len(cls):
+            wts = np.array([_CLASS_WEIGHT.get(int(c), 0.05) for c in cls])
+            for j, (c, r) in enumerate(zip(cls, roles, strict=True)):
+                if c == LIGHT:
+                    wts[j] *= params.light_w * (2.0 if oids[j] in lights_red else 1.0)
+                elif c in (PERSON, RIDER):
+                    wts[j] *= params.person_w * (5.0 if r == "crossing" else 1.0)
+                elif c == SIGN:
+                    wts[j] *= params.sign_w
+                elif c in (CAR, TRUCK, BUS):
+                    wts[j] *= params.vehicle_w * (2.0 if r == "lead" else 0.4 if r == "" else 1.0)
+            j = int(rng.choice(len(cls), p=wts / wts.sum()))
+            fix.kind, fix.cls_id, fix.oid = "object", int(cls[j]), int(oids[j])
+    return fix
+
+
+def _fixation_points(world: World, motion: Motion, eyes: np.ndarray, rng, fix: _Fixation,
+                     ts: np.ndarray, tk: float, cam, yaw_off, pitch_off) -> np.ndarray:
+    """(k, 3) world points of a fixation at sample times ``ts``; sets ``fix.cls_id`` to the
+    class actually looked at (-1 road, -2 sky/scenery, -3 off the road)."""
+    if fix.kind == "anchor":
+        return _road_anchor(motion, eyes, ts, yaw_off, pitch_off)
+    if fix.kind == "anticipate":
+        fix.cls_id = -1
+        return _road_anchor(motion, eyes, ts, *fix.anticipation)
+    if fix.kind == "object":
+        return _object_track(world, fix.oid, ts, rng)
+    if fix.kind == "scenery":
+        ctr, cls, oids, roles, uv, boxes, bidx = _candidates(world, tk, cam, max_dist=150.0)
+        w_img = cam.size[1]
+        far = [j for j in range(len(cls)) if cls[j] in (BUILDING, VEGETATION, POLE, SIGN) and abs(uv[j, 0] - w_img / 2) > 0.12 * w_img]
+        if far and rng.random() < 0.8:
+            j = far[int(rng.integers(len(far)))]
+            fix.cls_id, fix.oid = int(cls[j]), int(oids[j])
+            return _object_track(world, fix.oid, ts, rng)
+        fix.cls_id = -2
+        side = rng.choice([-1, 1])
+        return _road_anchor(motion, eyes, ts, side * rng.uniform(10, 25), rng.uniform(2, 10))
+    # offroad: road points off the centre, near the car
+    fix.cls_id = -3
+    return _road_anchor(motion, eyes, ts, rng.normal(0, 9.0), rng.uniform(-7, -2),
+                        extra_ahead=-rng.uniform(5, 40))
+
+
 def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int], draw: int = 0,
                   eyes: np.ndarray | None = None) -> Gaze:
     """The driver's true gaze and head pose over a run, with the episode record.
 
     ``draw`` picks the random stream of the gaze alone (:func:`gaze_stream`): the driver's
     parameters and the annotated episodes (their own streams) are the same in every draw.
-    ``eyes``: :func:`eye_track` of the run, when the caller has it already."""
+    ``eyes``: :func:`eye_track` of the run, when the caller has it already.
+
+    Per fixation: a blink when one is due; else the duration and angular offsets, the target
+    (:func:`_choose_fixation`), its points (:func:`_fixation_points`), fixational
+    micro-movements and the saccade from the previous fixation."""
     motion = world.motion
     des = design_of(motion.run)
     params = driver_params(des.driver, seed)
@@ -232,26 +351,8 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int], draw: int
     event = np.full(S, "Fixation", dtype="<U8")
     tcls = np.full(S, -1, np.int64)
     toid = np.full(S, -1, np.int64)
-    s_arr, d_arr, c_arr, _ = motion.at(t)
     speed = np.interp(t, motion.t, motion.speed) * 3.6
     lights_red = {lt["oid"] for lt in world.lights}
-
-    def anchor(ts, yaw_off, pitch_off, extra_ahead=0.0, d_target=None):
-        s_, d_, c_, _ = motion.at(ts)
-        v = np.interp(ts, motion.t, motion.speed)
-        ahead = np.clip(18.0 + 2.6 * v, 20.0, 110.0) + extra_ahead
-        lane = d_ if d_target is None else np.full_like(d_, d_target)
-        lane_ahead = np.interp(s_ + ahead, motion.s, motion.d) if d_target is None else lane
-        x, y, _ = motion.road.pose(s_ + ahead, lane_ahead)
-        P = np.stack([x, y, np.full_like(x, ROAD_ANCHOR_HEIGHT_M)], -1)
-        return _offset(P, ts, yaw_off, pitch_off)
-
-    def _offset(P, ts, yaw_off, pitch_off):
-        eye = eyes[np.rint(ts * GAZE_HZ).astype(np.int64)]  # ts are sample times t[ks]
-        _, _, c_, _ = motion.at(ts)
-        right = np.stack([np.cos(c_), -np.sin(c_), np.zeros_like(c_)], -1)
-        dist = np.linalg.norm(P - eye, axis=1, keepdims=True)
-        return P + dist * (np.tan(np.deg2rad(yaw_off)) * right + np.tan(np.deg2rad(pitch_off)) * np.array([0, 0, 1.0]))
 
     k = 0
     last_dir_point = None
@@ -266,79 +367,15 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int], draw: int
             continue
         tk = t[k]
         v = speed[k]
-        ep_type = episode[k]
         cam = rig.roof_camera(motion, tk, roof_size)
         dur = int(max(8, rng.gamma(9.0, params.fix_ms / 9.0) * GAZE_HZ / 1000.0))
         spread = params.spread * (0.15 + 1.0 / (1.0 + v / 25.0))
         yaw_off = params.bias_yaw + rng.normal(0, spread)
         pitch_off = params.bias_pitch + rng.normal(0, 0.55 * spread)
-        kind, cls_id, oid = "anchor", -1, -1
-        target_fn = None
-        if ep_type == "k":
-            ev = _active_event(motion, frame_gar[k])
-            ctr, cls, oids, roles, uv, boxes, bidx = _candidates(world, tk, cam)
-            task = [i for i in range(len(cls)) if cls[i] == LIGHT or roles[i] in ("crossing", "overtaking", "cyclist")
-                    or cls[i] == SIGN]
-            if ev is not None and ev.kind in ("curve", "lane_change") and rng.random() < 0.8:
-                kind = "anticipate"
-                d_t = None
-                if ev.kind == "lane_change":
-                    d_t = float(np.interp(ev.end, np.arange(motion.d.size), motion.d))
-                extra = rng.uniform(-10, 5) if ev.kind == "curve" else rng.uniform(0, 20)
-                yaw_a = rng.normal(0, 1.0) + (4.0 * ev.direction if ev.kind == "lane_change" else 0.0)
-                pitch_a = rng.normal(-1, 0.8)
-
-                def target_fn(ts, e=extra, d_t=d_t, y=yaw_a, p=pitch_a):
-                    return anchor(ts, y, p, e, d_t)
-            elif task and rng.random() < 0.85:
-                j = task[int(rng.integers(len(task)))]
-                kind, cls_id, oid = "object", int(cls[j]), int(oids[j])
-            else:
-                kind = "offroad"
-        elif ep_type == "i":
-            kind = "scenery"
-            dur = int(dur * 1.4)
-        elif ep_type == "u":
-            kind = "offroad"
-        elif rng.random() < params.glance_rate * (0.3 + 0.7 * np.exp(-v / 35.0)):
-            ctr, cls, oids, roles, uv, boxes, bidx = _candidates(world, tk, cam)
-            if len(cls):
-                wts = np.array([_CLASS_WEIGHT.get(int(c), 0.05) for c in cls])
-                for j, (c, r) in enumerate(zip(cls, roles, strict=True)):
-                    if c == LIGHT:
-                        wts[j] *= params.light_w * (2.0 if oids[j] in lights_red else 1.0)
-                    elif c in (PERSON, RIDER):
-                        wts[j] *= params.person_w * (5.0 if r == "crossing" else 1.0)
-                    elif c == SIGN:
-                        wts[j] *= params.sign_w
-                    elif c in (CAR, TRUCK, BUS):
-                        wts[j] *= params.vehicle_w * (2.0 if r == "lead" else 0.4 if r == "" else 1.0)
-                j = int(rng.choice(len(cls), p=wts / wts.sum()))
-                kind, cls_id, oid = "object", int(cls[j]), int(oids[j])
-        ks = np.arange(k, min(k + dur, S))
-        ts = t[ks]
-        if kind == "anchor":
-            P = anchor(ts, yaw_off, pitch_off)
-        elif kind == "anticipate":
-            P = target_fn(ts)
-            cls_id = -1
-        elif kind == "object":
-            P = _object_track(world, oid, ts, rng)
-        elif kind == "scenery":
-            ctr, cls, oids, roles, uv, boxes, bidx = _candidates(world, tk, cam, max_dist=150.0)
-            w_img = cam.size[1]
-            far = [j for j in range(len(cls)) if cls[j] in (BUILDING, VEGETATION, POLE, SIGN) and abs(uv[j, 0] - w_img / 2) > 0.12 * w_img]
-            if far and rng.random() < 0.8:
-                j = far[int(rng.integers(len(far)))]
-                cls_id, oid = int(cls[j]), int(oids[j])
-                P = _object_track(world, oid, ts, rng)
-            else:
-                cls_id = -2
-                side = rng.choice([-1, 1])
-                P = anchor(ts, side * rng.uniform(10, 25), rng.uniform(2, 10))
-        else:  # offroad: road points off the centre, near the car
-            cls_id = -3
-            P = anchor(ts, rng.normal(0, 9.0), rng.uniform(-7, -2), extra_ahead=-rng.uniform(5, 40))
+        fix = _choose_fixation(world, motion, params, rng, episode[k], frame_gar[k], tk, v, cam,
+                               dur, lights_red)
+        ks = np.arange(k, min(k + fix.duration, S))
+        P = _fixation_points(world, motion, eyes, rng, fix, t[ks], tk, cam, yaw_off, pitch_off)
         # Fixational micro-movements.
         P = P + rng.normal(0, 0.02, P.shape) * np.linalg.norm(P - eyes[ks[0]], axis=1, keepdims=True) * 0.15
         # Saccade from the previous fixation: the first 2-3 samples interpolate.
@@ -349,8 +386,8 @@ def simulate_gaze(world: World, seed: int, roof_size: tuple[int, int], draw: int
             P[i] = (1 - a) * last_dir_point + a * P[n_sac]
             event[ks[i]] = "Saccade"
         point[ks] = P
-        tcls[ks] = cls_id
-        toid[ks] = oid
+        tcls[ks] = fix.cls_id
+        toid[ks] = fix.oid
         last_dir_point = P[-1]
         k = ks[-1] + 1
 
