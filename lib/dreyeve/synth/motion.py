@@ -197,22 +197,15 @@ def _place(rng, n_total: int, length: int, taken: list[tuple[int, int]], margin:
     return None
 
 
-def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
-    """Ego motion of ``run`` for ``n_frames`` garmin frames; deterministic in (seed, run)."""
-    des = design_of(run)
-    lm = LANDSCAPE_MOTION[des.landscape]
-    rng = rng_for(seed, run, "motion")
+def _place_curves(rng, lm, seed: int, run: int, n_frames: int, t: np.ndarray, cap: np.ndarray,
+                  taken: list, events: list) -> tuple[np.ndarray, list]:
+    """Sharp bends and turns: speed capped at ``curve_kmh`` while on the arc (m/s ``cap``
+    lowered, with the braking and acceleration ramps around it).
+
+    Returns:
+        the new cap (n,) m/s and the curves' (start, end, radius m, direction) in frames.
+    """
     dt = 1.0 / GARMIN_FPS
-    n = n_frames + PAD_FRAMES
-    t = np.arange(n) * dt
-
-    cruise = rng.uniform(*lm.cruise_kmh) + _ou(rng, n, dt, 8.0, lm.cruise_sd_kmh)
-    cruise = np.clip(cruise, lm.cruise_kmh[0] * 0.7, lm.cruise_kmh[1] * 1.05) / 3.6
-    cap = cruise.copy()
-    events: list[Event] = []
-    taken: list[tuple[int, int]] = []
-
-    # Sharp bends / turns: speed capped at curve_kmh while on the arc.
     curve_mean = min(lm.curve_event_frames, 0.6 * n_frames)
     n_curve = _event_count(seed, run, "curve", lm.curve_share * n_frames / curve_mean)
     curve_specs = []
@@ -235,8 +228,14 @@ def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
             cap,
             np.where(t < ta, v_turn + lm.decel * (ta - t), np.where(t > tb, v_turn + lm.accel * (t - tb), v_turn)),
         )
+    return cap, curve_specs
 
-    # Stops: still for D frames, i.e. the measured still frames minus the ramps below 5 km/h.
+
+def _place_stops(rng, lm, seed: int, run: int, n_frames: int, t: np.ndarray, cap: np.ndarray,
+                 taken: list, events: list) -> np.ndarray:
+    """Stops: still for D frames, i.e. the measured still frames minus the ramps below 5 km/h;
+    returns the cap (n,) m/s with the stops' ramps to 0."""
+    dt = 1.0 / GARMIN_FPS
     ramp = (STILL_KMH / 3.6) * (1 / lm.decel + 1 / lm.accel) * GARMIN_FPS
     still_mean = float(np.mean(lm.still_event_frames))
     still_mean = min(still_mean, 0.6 * n_frames)
@@ -255,14 +254,25 @@ def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
         events.append(Event("stop", a, b))
         ta, tb = a * dt, b * dt
         cap = np.minimum(cap, np.where(t < ta, lm.decel * (ta - t), np.where(t > tb, lm.accel * (t - tb), 0.0)))
+    return cap
 
+
+def _speed_and_distance(cap: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Speed (n,) m/s following the cap smoothly (never above it by more than 0.3 m/s, 0 where
+    it is 0) and the distance travelled s (n,) m."""
+    dt = 1.0 / GARMIN_FPS
     speed = gaussian_filter1d(cap, 0.3 * GARMIN_FPS, mode="nearest")
     speed = np.minimum(speed, cap + 0.3)
     speed[cap <= 0.0] = 0.0
     speed = np.maximum(speed, 0.0)
     s = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
+    return speed, s
 
-    # Road: curvature on an arc-length grid.
+
+def _build_road(rng, lm, s: np.ndarray, speed: np.ndarray, cruise: np.ndarray,
+                curve_specs: list) -> Road:
+    """The road: gentle random curvature on a 0.5 m arc-length grid (bounded by what the speed
+    allows), the placed curves' arcs, integrated into a centre line of random heading."""
     ds = 0.5
     s_grid = np.arange(-60.0, s[-1] + 420.0, ds)
     v_at_s = np.interp(s_grid, s, speed, left=speed[0], right=cruise[-1])
@@ -281,9 +291,15 @@ def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
     ry = np.concatenate([[0.0], np.cumsum(np.cos(heading[:-1]) * ds)])
     rx -= np.interp(0.0, s_grid, rx)
     ry -= np.interp(0.0, s_grid, ry)
-    road = Road(s_grid, rx, ry, heading, kappa)
+    return Road(s_grid, rx, ry, heading, kappa)
 
-    # Lane changes (lateral offset d, smooth cosine steps).
+
+def _lane_changes(rng, lm, landscape: str, n_frames: int, speed: np.ndarray, taken: list,
+                  events: list) -> np.ndarray:
+    """Lateral offset d (n,) m: lane changes as smooth cosine steps, at exponential intervals,
+    where no other event is placed and the car moves."""
+    dt = 1.0 / GARMIN_FPS
+    n = speed.size
     d = np.zeros(n)
     lane = 0.0
     tt = rng.exponential(1 / lm.lane_change_rate)
@@ -292,7 +308,7 @@ def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
         length = int(lm.lane_change_s * GARMIN_FPS)
         clear = all(a + length + 10 <= s0 or a >= e0 + 10 for s0, e0 in taken)
         if clear and speed[min(a, n - 1)] > 5.0:
-            if des.landscape == "Downtown":
+            if landscape == "Downtown":
                 target = float(rng.choice([-0.6, 0.6])) if lane == 0.0 else 0.0
             elif lane == 0.0:
                 target = -lm.lane_width
@@ -305,13 +321,20 @@ def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
             taken.append((a, b))
             lane = target
         tt += rng.exponential(1 / lm.lane_change_rate) + lm.lane_change_s
+    return d
 
+
+def _position_and_course(road: Road, s: np.ndarray, d: np.ndarray,
+                         speed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """World position x, y (n,) m and GPS course (n,) degrees in [0, 360): the road's heading
+    plus the lane change's yaw; while standing the course holds its last value."""
+    dt = 1.0 / GARMIN_FPS
+    n = speed.size
     _, _, road_heading = road.pose(s)
     x, y, _ = road.pose(s, d)
     dd = np.gradient(d, dt)
     yaw = np.arctan2(dd, np.maximum(speed, 0.5)) * (speed > 0.3)
     course_rad = road_heading + yaw
-    # While standing the GPS course holds its last value.
     moving = speed > 0.3
     if moving.any():
         idx = np.where(moving, np.arange(n), 0)
@@ -319,15 +342,47 @@ def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
         first = int(np.argmax(moving))
         idx[:first] = first
         course_rad = course_rad[idx]
-    course = np.mod(np.rad2deg(course_rad), 360.0)
+    return x, y, np.mod(np.rad2deg(course_rad), 360.0)
 
+
+def _gps_and_pitch(rng, lm, landscape: str, x: np.ndarray,
+                   y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Latitude and longitude (n,) degrees around the landscape's area, and the road bumps'
+    camera pitch (n,) degrees."""
     base = {"Downtown": (44.6471, 10.9252), "Countryside": (44.5600, 10.8500), "Highway": (44.6800, 10.9800)}
-    lat0, lon0 = base[des.landscape]
+    lat0, lon0 = base[landscape]
     lat0 += rng.uniform(-0.02, 0.02)
     lon0 += rng.uniform(-0.02, 0.02)
     lat = lat0 + y / 111_320.0
     lon = lon0 + x / (111_320.0 * np.cos(np.deg2rad(lat0)))
-    pitch = gaussian_filter1d(rng.normal(0, 1, n), 2.0) * lm.bump_deg * 2.5
+    pitch = gaussian_filter1d(rng.normal(0, 1, x.size), 2.0) * lm.bump_deg * 2.5
+    return lat, lon, pitch
+
+
+def simulate_motion(run: int, n_frames: int, seed: int) -> Motion:
+    """Ego motion of ``run`` for ``n_frames`` garmin frames; deterministic in (seed, run).
+
+    The steps, in the order of their random draws: cruise speed, curves, stops, the speed
+    profile, the road, lane changes, position and course, GPS and pitch.
+    """
+    des = design_of(run)
+    lm = LANDSCAPE_MOTION[des.landscape]
+    rng = rng_for(seed, run, "motion")
+    dt = 1.0 / GARMIN_FPS
+    n = n_frames + PAD_FRAMES
+    t = np.arange(n) * dt
+
+    cruise = rng.uniform(*lm.cruise_kmh) + _ou(rng, n, dt, 8.0, lm.cruise_sd_kmh)
+    cruise = np.clip(cruise, lm.cruise_kmh[0] * 0.7, lm.cruise_kmh[1] * 1.05) / 3.6
+    events: list[Event] = []
+    taken: list[tuple[int, int]] = []
+    cap, curve_specs = _place_curves(rng, lm, seed, run, n_frames, t, cruise.copy(), taken, events)
+    cap = _place_stops(rng, lm, seed, run, n_frames, t, cap, taken, events)
+    speed, s = _speed_and_distance(cap)
+    road = _build_road(rng, lm, s, speed, cruise, curve_specs)
+    d = _lane_changes(rng, lm, des.landscape, n_frames, speed, taken, events)
+    x, y, course = _position_and_course(road, s, d, speed)
+    lat, lon, pitch = _gps_and_pitch(rng, lm, des.landscape, x, y)
 
     events.sort(key=lambda e: e.start)
     return Motion(run, des.landscape, n_frames, t, speed, s, d, course, x, y, lat, lon, pitch, road, events)
