@@ -144,62 +144,11 @@ def measure_stage_costs(dataset: data.Dataset, run: int | None = None, *, frames
     rows: dict[str, dict] = {}
 
     with one_thread():
-        # registration, steady state (frames past the largest offset)
-        clock: list[float] = []
-        arrays = registration.register_frames(_timed(zip(roofs, glasses, strict=True), clock),
-                                              count, release_registration, offsets)
-        per_frame = np.diff(clock)  # [i]: the work on frame i (until the next request)
-        steady = per_frame[lead:] if count > lead else per_frame
-        reg = registration.RunRegistration(
-            run=number, etg_index=np.arange(count), roof_size=GARMIN_SIZE, etg_size=ETG_SIZE,
-            **arrays)
-        buf = io.BytesIO()
-        reg.save(buf)
-        rows["registration"] = dict(
-            seconds_per_frame=float(np.median(steady)), frames_timed=int(steady.size),
-            product="run registrations (.npz)", bytes_per_frame=buf.tell() / count,
-            note=f"SIFT at most {release_registration.max_height} rows, "
-                 f"{release_registration.sift_features or 'all'} keypoints, "
-                 f"{gaze_params.roof_homographies} roof pairs {offsets}; {source}")
-
-        # fixation maps of the run's own gaze windows, at the release's size
-        points, _, own = pipeline.run_window_points(the_run, gaze_params)
-        sample = points[: min(frames, len(points))]
-        times = []
-        for p in sample:
-            start = time.perf_counter()
-            maps = pipeline.maps_from_points([p], own.roof_size, GARMIN_SIZE, gaze_params)
-            np.rint(maps * 65535).astype(np.uint16)
-            times.append(time.perf_counter() - start)
-        rows["fixation maps"] = dict(
-            seconds_per_frame=float(np.median(times)), frames_timed=len(times),
-            product="fixation-map stack (uint16)",
-            bytes_per_frame=float(2 * GARMIN_SIZE[0] * GARMIN_SIZE[1]),
-            note=f"Eq. 3.1 at {GARMIN_SIZE[1]}x{GARMIN_SIZE[0]}, "
-                 f"{np.mean([len(p) for p in sample]):.0f} gaze points per window")
-
-        # optical flow between consecutive roof frames
-        times, vectors = [], []
-        for previous, current in zip(roofs[: frames], roofs[1: frames + 1], strict=False):
-            start = time.perf_counter()
-            vectors.append(flow.estimate_flow(previous, current, flow_params))
-            times.append(time.perf_counter() - start)
-        rows["optical flow"] = dict(
-            seconds_per_frame=float(np.median(times)) if times else np.nan,
-            frames_timed=len(times), product="(inside the clip caches)", bytes_per_frame=0.0,
-            note=f"{flow_params.method}"
-                 f"{' ' + flow_params.dis_preset if flow_params.method == 'dis' else ''} "
-                 f"at {GARMIN_SIZE[1]}x{GARMIN_SIZE[0]}")
-
-        # clip caches: the streams of one frame at the paper's sides
-        cost = _clip_stream_cost(roofs[: frames], vectors, clip_spec)
-        per_frame_bytes = clips.cache_bytes_per_frame(clip_spec)
-        rows["clip caches"] = dict(
-            seconds_per_frame=cost, frames_timed=min(frames, len(vectors)),
-            product=f"clip caches ({', '.join(per_frame_bytes)})",
-            bytes_per_frame=float(sum(per_frame_bytes.values())),
-            note=f"sides {'/'.join(map(str, clip_spec.sides))} px; resizing and coding only "
-                 f"(flow estimated above)")
+        rows["registration"] = _registration_cost(roofs, glasses, number, count, lead, offsets,
+                                                  release_registration, gaze_params, source)
+        rows["fixation maps"] = _map_cost(the_run, frames, gaze_params)
+        rows["optical flow"], vectors = _flow_cost(roofs, frames, flow_params)
+        rows["clip caches"] = _clip_cost(roofs, vectors, frames, clip_spec)
     rows["segmentation"] = dict(
         seconds_per_frame=np.nan, frames_timed=0, product="(inside the clip caches)",
         bytes_per_frame=0.0, note="a segmentation network's cost: not measured (no weights)")
@@ -207,6 +156,75 @@ def measure_stage_costs(dataset: data.Dataset, run: int | None = None, *, frames
     table.index.name = "stage"
     table.attrs["source"] = f"run {number:02d} of {dataset.root}: {source}"
     return table
+
+
+def _registration_cost(roofs, glasses, number: int, count: int, lead: int, offsets,
+                       release_registration, gaze_params, source: str) -> dict:
+    """The registration's row: median seconds per frame in the steady state (frames past the
+    largest roof offset) and the bytes per frame of the run registration it saves."""
+    clock: list[float] = []
+    arrays = registration.register_frames(_timed(zip(roofs, glasses, strict=True), clock),
+                                          count, release_registration, offsets)
+    per_frame = np.diff(clock)  # [i]: the work on frame i (until the next request)
+    steady = per_frame[lead:] if count > lead else per_frame
+    reg = registration.RunRegistration(
+        run=number, etg_index=np.arange(count), roof_size=GARMIN_SIZE, etg_size=ETG_SIZE,
+        **arrays)
+    buf = io.BytesIO()
+    reg.save(buf)
+    return dict(
+        seconds_per_frame=float(np.median(steady)), frames_timed=int(steady.size),
+        product="run registrations (.npz)", bytes_per_frame=buf.tell() / count,
+        note=f"SIFT at most {release_registration.max_height} rows, "
+             f"{release_registration.sift_features or 'all'} keypoints, "
+             f"{gaze_params.roof_homographies} roof pairs {offsets}; {source}")
+
+
+def _map_cost(the_run: data.Run, frames: int, gaze_params) -> dict:
+    """The fixation maps' row: Eq. 3.1 maps of the run's own gaze windows rendered at the
+    release's size and quantised to 16 bits."""
+    points, _, own = pipeline.run_window_points(the_run, gaze_params)
+    sample = points[: min(frames, len(points))]
+    times = []
+    for p in sample:
+        start = time.perf_counter()
+        maps = pipeline.maps_from_points([p], own.roof_size, GARMIN_SIZE, gaze_params)
+        np.rint(maps * 65535).astype(np.uint16)
+        times.append(time.perf_counter() - start)
+    return dict(
+        seconds_per_frame=float(np.median(times)), frames_timed=len(times),
+        product="fixation-map stack (uint16)",
+        bytes_per_frame=float(2 * GARMIN_SIZE[0] * GARMIN_SIZE[1]),
+        note=f"Eq. 3.1 at {GARMIN_SIZE[1]}x{GARMIN_SIZE[0]}, "
+             f"{np.mean([len(p) for p in sample]):.0f} gaze points per window")
+
+
+def _flow_cost(roofs, frames: int, flow_params) -> tuple[dict, list[np.ndarray]]:
+    """The optical flow's row (between consecutive roof frames), and the vectors estimated."""
+    times, vectors = [], []
+    for previous, current in zip(roofs[: frames], roofs[1: frames + 1], strict=False):
+        start = time.perf_counter()
+        vectors.append(flow.estimate_flow(previous, current, flow_params))
+        times.append(time.perf_counter() - start)
+    row = dict(
+        seconds_per_frame=float(np.median(times)) if times else np.nan,
+        frames_timed=len(times), product="(inside the clip caches)", bytes_per_frame=0.0,
+        note=f"{flow_params.method}"
+             f"{' ' + flow_params.dis_preset if flow_params.method == 'dis' else ''} "
+             f"at {GARMIN_SIZE[1]}x{GARMIN_SIZE[0]}")
+    return row, vectors
+
+
+def _clip_cost(roofs, vectors, frames: int, clip_spec) -> dict:
+    """The clip caches' row: the streams of one frame at the paper's sides."""
+    cost = _clip_stream_cost(roofs[: frames], vectors, clip_spec)
+    per_frame_bytes = clips.cache_bytes_per_frame(clip_spec)
+    return dict(
+        seconds_per_frame=cost, frames_timed=min(frames, len(vectors)),
+        product=f"clip caches ({', '.join(per_frame_bytes)})",
+        bytes_per_frame=float(sum(per_frame_bytes.values())),
+        note=f"sides {'/'.join(map(str, clip_spec.sides))} px; resizing and coding only "
+             f"(flow estimated above)")
 
 
 def _clip_stream_cost(roofs: Sequence[np.ndarray], vectors: Sequence[np.ndarray],
