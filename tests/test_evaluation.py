@@ -26,6 +26,16 @@ def test_protocol_frames_and_runs(release):
     assert protocol.Protocol(runs=(1, 38, 70)).select_runs(ds) == [1, 38]
 
 
+def test_the_frame_rule_lives_in_data_and_is_the_harness_own():
+    """The clips (preprocess) read the rule from data; the harness's name is the same class."""
+    from dreyeve.data.protocol import Protocol
+    from dreyeve.fixmaps import drifts
+    from dreyeve.preprocess.clips import splits
+
+    assert protocol.Protocol is Protocol and splits.Protocol is Protocol
+    assert drifts.DRIFT_CC_THRESHOLD is protocol.DRIFT_CC_THRESHOLD == 0.3
+
+
 def frames_table(values_by_run: dict[int, list[float]], acting: dict[int, list[bool]]):
     rows = []
     for run, values in values_by_run.items():
