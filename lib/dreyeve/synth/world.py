@@ -160,6 +160,116 @@ CAR_COLORS = ((0.8, 0.8, 0.82), (0.15, 0.15, 0.17), (0.6, 0.1, 0.1), (0.2, 0.3, 
               (0.85, 0.85, 0.85), (0.3, 0.35, 0.3), (0.7, 0.6, 0.3))
 
 
+def _downtown_scenery(rng, road, motion: Motion, boxes: _BoxList, s_lo: float, s_hi: float,
+                      free, stops: list) -> list[dict]:
+    """Facades on both sides, parked cars, poles with signs, traffic lights (one at every stop
+    and maybe one more) and street trees; returns the lights (object id, red intervals (s),
+    arc length)."""
+    lights = []
+    for side, d0 in ((1, 7.2), (-1, -10.4)):
+        s = s_lo
+        while s < s_hi:
+            width = rng.uniform(8, 20)
+            depth = rng.uniform(10, 16)
+            if free(s + width / 2):
+                hgt = rng.uniform(8, 24)
+                col = _jitter_color(rng, (0.62, 0.55, 0.48), 0.12)
+                boxes.add(road, s + width / 2, d0 + side * depth / 2, 0.0, width, depth, hgt, BUILDING,
+                          f"facade{int(rng.integers(4))}", col)
+            s += width + (rng.uniform(0.5, 6) if rng.random() < 0.3 else 0.2)
+    for d_park in (2.7, -5.9):
+        s = s_lo + rng.uniform(0, 6)
+        while s < s_hi:
+            if free(s) and rng.random() < 0.55:
+                boxes.add(road, s, d_park, 0.0, 4.2, 1.8, 1.5, CAR, "car",
+                          CAR_COLORS[int(rng.integers(len(CAR_COLORS)))])
+            s += rng.uniform(5.5, 8)
+    s = s_lo + rng.uniform(0, 20)
+    while s < s_hi:
+        side = 4.4 if rng.random() < 0.6 else -7.6
+        boxes.add(road, s, side, 0.0, 0.2, 0.2, rng.uniform(4, 7), POLE, "pole", (0.4, 0.4, 0.42))
+        if rng.random() < 0.5:
+            boxes.add(road, s, side, 2.4, 0.08, 0.8, 0.8, SIGN, f"sign{int(rng.integers(3))}", (1, 1, 1), np.pi / 2)
+        s += rng.uniform(15, 35)
+    for e in stops + [None] * int(rng.integers(0, 2)):
+        s_light = (motion.s[e.start] + 9.0) if e is not None else rng.uniform(s_lo + 30, s_hi - 30)
+        boxes.add(road, s_light, 4.5, 0.0, 0.15, 0.15, 3.2, POLE, "pole", (0.3, 0.3, 0.3))
+        oid = boxes.add(road, s_light, 4.5, 3.2, 0.35, 0.35, 1.0, LIGHT, "light", (1, 1, 1))
+        red = [(e.start / GARMIN_FPS - 6.0, e.end / GARMIN_FPS - 0.5)] if e is not None else [(0.0, 1e9)] if rng.random() < 0.3 else []
+        lights.append({"oid": oid, "red": red, "s": s_light})
+    s = s_lo + rng.uniform(0, 40)
+    while s < s_hi:
+        if free(s) and rng.random() < 0.3:
+            boxes.add(road, s, 6.3, 0.0, 0.3, 0.3, 2.8, POLE, "pole", (0.3, 0.3, 0.3))
+            boxes.add(road, s, 6.3, 2.6, 0.6, 0.6, 3.5, VEGETATION, "foliage", (0.3, 0.5, 0.25))
+        s += 12
+    return lights
+
+
+def _roadside_vegetation(rng, road, land: str, boxes: _BoxList, s_lo: float, s_hi: float,
+                         free) -> None:
+    """Trees and bushes beside the road, tree lines further away (countryside and highway)."""
+    near = (4.5, 30.0) if land == "Countryside" else (8.0, 40.0)
+    for side in (1, -1):
+        s = s_lo
+        while s < s_hi:
+            dist = rng.uniform(*near)
+            d = side * dist + (0 if side > 0 else (-5.0 if land == "Countryside" else -25.0))
+            if free(s) or dist > 20:
+                if rng.random() < 0.75:
+                    trunk_h = rng.uniform(1.5, 3.0)
+                    boxes.add(road, s, d, 0.0, 0.4, 0.4, trunk_h, VEGETATION, "bark", (0.35, 0.25, 0.18))
+                    cw = rng.uniform(2.5, 6)
+                    boxes.add(road, s, d, trunk_h, cw, cw, rng.uniform(3, 8), VEGETATION, "foliage",
+                              _jitter_color(rng, (0.25, 0.42, 0.18), 0.08))
+                else:
+                    bw = rng.uniform(1, 3)
+                    boxes.add(road, s, d, 0.0, bw, bw, rng.uniform(0.6, 1.8), VEGETATION, "foliage",
+                              _jitter_color(rng, (0.3, 0.45, 0.2), 0.08))
+            s += rng.uniform(4, 14) if land == "Countryside" else rng.uniform(8, 25)
+        s = s_lo
+        while s < s_hi:
+            d = side * rng.uniform(60, 140)
+            boxes.add(road, s, d, 0.0, rng.uniform(30, 60), rng.uniform(8, 15), rng.uniform(8, 18), VEGETATION,
+                      "foliage", _jitter_color(rng, (0.22, 0.36, 0.16), 0.06))
+            s += rng.uniform(30, 60)
+
+
+def _countryside_extras(rng, road, boxes: _BoxList, s_lo: float, s_hi: float) -> None:
+    """Wooden poles, small signs and farm buildings of the countryside."""
+    s = s_lo + rng.uniform(0, 40)
+    while s < s_hi:
+        boxes.add(road, s, 4.0, 0.0, 0.25, 0.25, 7.0, POLE, "pole", (0.45, 0.38, 0.3))
+        s += 40
+    s = s_lo + rng.uniform(20, 120)
+    while s < s_hi:
+        boxes.add(road, s, 3.0, 0.0, 0.08, 0.08, 2.0, POLE, "pole", (0.6, 0.6, 0.6))
+        boxes.add(road, s, 3.0, 1.7, 0.06, 0.7, 0.7, SIGN, f"sign{int(rng.integers(3))}", (1, 1, 1), np.pi / 2)
+        s += rng.uniform(80, 200)
+    s = s_lo + rng.uniform(0, 100)
+    while s < s_hi:
+        side = rng.choice([-1, 1])
+        boxes.add(road, s, side * rng.uniform(22, 50), 0.0, rng.uniform(8, 14), rng.uniform(8, 12),
+                  rng.uniform(5, 9), BUILDING, f"facade{int(rng.integers(4))}", _jitter_color(rng, (0.75, 0.65, 0.5)))
+        s += rng.uniform(60, 200)
+
+
+def _highway_extras(rng, road, boxes: _BoxList, s_lo: float, s_hi: float) -> None:
+    """Guard rails on both sides and big signs of the highway."""
+    for d in (4.7, -10.2):
+        s = s_lo
+        while s < s_hi:
+            boxes.add(road, s + 6, d, 0.35, 12.0, 0.25, 0.4, FENCE, "rail", (0.7, 0.7, 0.72))
+            boxes.add(road, s + 6, d, 0.0, 0.12, 0.12, 0.4, FENCE, "pole", (0.55, 0.55, 0.55))
+            s += 12.0
+    s = s_lo + rng.uniform(50, 250)
+    while s < s_hi:
+        boxes.add(road, s, 6.5, 0.0, 0.25, 0.25, 3.5, POLE, "pole", (0.5, 0.5, 0.5))
+        boxes.add(road, s, 6.5, 3.5, 0.1, 4.0, 2.2, SIGN, "sign_big", (1, 1, 1), np.pi / 2)
+        s += rng.uniform(200, 400)
+
+
+
 def build_world(motion: Motion, seed: int) -> World:
     """All static and moving content of one run; deterministic in (seed, run)."""
     des = design_of(motion.run)
@@ -177,99 +287,15 @@ def build_world(motion: Motion, seed: int) -> World:
     def free(s):
         return not any(a <= s <= b for a, b in curve_gaps)
 
-    lights = []
     if land == "Downtown":
-        for side, d0 in ((1, 7.2), (-1, -10.4)):
-            s = s_lo
-            while s < s_hi:
-                width = rng.uniform(8, 20)
-                depth = rng.uniform(10, 16)
-                if free(s + width / 2):
-                    hgt = rng.uniform(8, 24)
-                    col = _jitter_color(rng, (0.62, 0.55, 0.48), 0.12)
-                    boxes.add(road, s + width / 2, d0 + side * depth / 2, 0.0, width, depth, hgt, BUILDING,
-                              f"facade{int(rng.integers(4))}", col)
-                s += width + (rng.uniform(0.5, 6) if rng.random() < 0.3 else 0.2)
-        for d_park in (2.7, -5.9):
-            s = s_lo + rng.uniform(0, 6)
-            while s < s_hi:
-                if free(s) and rng.random() < 0.55:
-                    boxes.add(road, s, d_park, 0.0, 4.2, 1.8, 1.5, CAR, "car",
-                              CAR_COLORS[int(rng.integers(len(CAR_COLORS)))])
-                s += rng.uniform(5.5, 8)
-        s = s_lo + rng.uniform(0, 20)
-        while s < s_hi:
-            side = 4.4 if rng.random() < 0.6 else -7.6
-            boxes.add(road, s, side, 0.0, 0.2, 0.2, rng.uniform(4, 7), POLE, "pole", (0.4, 0.4, 0.42))
-            if rng.random() < 0.5:
-                boxes.add(road, s, side, 2.4, 0.08, 0.8, 0.8, SIGN, f"sign{int(rng.integers(3))}", (1, 1, 1), np.pi / 2)
-            s += rng.uniform(15, 35)
-        for e in stops + [None] * int(rng.integers(0, 2)):
-            s_light = (motion.s[e.start] + 9.0) if e is not None else rng.uniform(s_lo + 30, s_hi - 30)
-            boxes.add(road, s_light, 4.5, 0.0, 0.15, 0.15, 3.2, POLE, "pole", (0.3, 0.3, 0.3))
-            oid = boxes.add(road, s_light, 4.5, 3.2, 0.35, 0.35, 1.0, LIGHT, "light", (1, 1, 1))
-            red = [(e.start / GARMIN_FPS - 6.0, e.end / GARMIN_FPS - 0.5)] if e is not None else [(0.0, 1e9)] if rng.random() < 0.3 else []
-            lights.append({"oid": oid, "red": red, "s": s_light})
-        s = s_lo + rng.uniform(0, 40)
-        while s < s_hi:
-            if free(s) and rng.random() < 0.3:
-                boxes.add(road, s, 6.3, 0.0, 0.3, 0.3, 2.8, POLE, "pole", (0.3, 0.3, 0.3))
-                boxes.add(road, s, 6.3, 2.6, 0.6, 0.6, 3.5, VEGETATION, "foliage", (0.3, 0.5, 0.25))
-            s += 12
+        lights = _downtown_scenery(rng, road, motion, boxes, s_lo, s_hi, free, stops)
     else:
-        # Trees and bushes beside the road, tree lines further away.
-        near = (4.5, 30.0) if land == "Countryside" else (8.0, 40.0)
-        for side in (1, -1):
-            s = s_lo
-            while s < s_hi:
-                dist = rng.uniform(*near)
-                d = side * dist + (0 if side > 0 else (-5.0 if land == "Countryside" else -25.0))
-                if free(s) or dist > 20:
-                    if rng.random() < 0.75:
-                        trunk_h = rng.uniform(1.5, 3.0)
-                        boxes.add(road, s, d, 0.0, 0.4, 0.4, trunk_h, VEGETATION, "bark", (0.35, 0.25, 0.18))
-                        cw = rng.uniform(2.5, 6)
-                        boxes.add(road, s, d, trunk_h, cw, cw, rng.uniform(3, 8), VEGETATION, "foliage",
-                                  _jitter_color(rng, (0.25, 0.42, 0.18), 0.08))
-                    else:
-                        bw = rng.uniform(1, 3)
-                        boxes.add(road, s, d, 0.0, bw, bw, rng.uniform(0.6, 1.8), VEGETATION, "foliage",
-                                  _jitter_color(rng, (0.3, 0.45, 0.2), 0.08))
-                s += rng.uniform(4, 14) if land == "Countryside" else rng.uniform(8, 25)
-            s = s_lo
-            while s < s_hi:
-                d = side * rng.uniform(60, 140)
-                boxes.add(road, s, d, 0.0, rng.uniform(30, 60), rng.uniform(8, 15), rng.uniform(8, 18), VEGETATION,
-                          "foliage", _jitter_color(rng, (0.22, 0.36, 0.16), 0.06))
-                s += rng.uniform(30, 60)
+        lights = []
+        _roadside_vegetation(rng, road, land, boxes, s_lo, s_hi, free)
         if land == "Countryside":
-            s = s_lo + rng.uniform(0, 40)
-            while s < s_hi:
-                boxes.add(road, s, 4.0, 0.0, 0.25, 0.25, 7.0, POLE, "pole", (0.45, 0.38, 0.3))
-                s += 40
-            s = s_lo + rng.uniform(20, 120)
-            while s < s_hi:
-                boxes.add(road, s, 3.0, 0.0, 0.08, 0.08, 2.0, POLE, "pole", (0.6, 0.6, 0.6))
-                boxes.add(road, s, 3.0, 1.7, 0.06, 0.7, 0.7, SIGN, f"sign{int(rng.integers(3))}", (1, 1, 1), np.pi / 2)
-                s += rng.uniform(80, 200)
-            s = s_lo + rng.uniform(0, 100)
-            while s < s_hi:
-                side = rng.choice([-1, 1])
-                boxes.add(road, s, side * rng.uniform(22, 50), 0.0, rng.uniform(8, 14), rng.uniform(8, 12),
-                          rng.uniform(5, 9), BUILDING, f"facade{int(rng.integers(4))}", _jitter_color(rng, (0.75, 0.65, 0.5)))
-                s += rng.uniform(60, 200)
+            _countryside_extras(rng, road, boxes, s_lo, s_hi)
         else:
-            for d in (4.7, -10.2):
-                s = s_lo
-                while s < s_hi:
-                    boxes.add(road, s + 6, d, 0.35, 12.0, 0.25, 0.4, FENCE, "rail", (0.7, 0.7, 0.72))
-                    boxes.add(road, s + 6, d, 0.0, 0.12, 0.12, 0.4, FENCE, "pole", (0.55, 0.55, 0.55))
-                    s += 12.0
-            s = s_lo + rng.uniform(50, 250)
-            while s < s_hi:
-                boxes.add(road, s, 6.5, 0.0, 0.25, 0.25, 3.5, POLE, "pole", (0.5, 0.5, 0.5))
-                boxes.add(road, s, 6.5, 3.5, 0.1, 4.0, 2.2, SIGN, "sign_big", (1, 1, 1), np.pi / 2)
-                s += rng.uniform(200, 400)
+            _highway_extras(rng, road, boxes, s_lo, s_hi)
 
     agents = _make_agents(motion, rng, land, cross, boxes, stops)
     raster, origin, res = _ground_raster(motion, cross, stops if land == "Downtown" else [])
