@@ -18,7 +18,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from dreyeve import data, paths
-from dreyeve.evaluation.protocol import Protocol
+from dreyeve.data.protocol import Protocol
 from dreyeve.preprocess import clips
 from dreyeve.preprocess.flow import FlowParams, flow_to_colour, mirror_flow
 
