@@ -238,6 +238,80 @@ def _luts():
 _MAT_COLOR, _MAT_CLASS, _MAT_FINE, _MAT_COARSE = _luts()
 
 
+def _render_ground(img, depth, lab, world: World, cam: Camera, look, tex, rays_all, az_all,
+                   dz_all, ground_all, rows_ground, fog_col, headlights: bool) -> None:
+    """Draw the ground plane (rows below the horizon) into ``img``, ``depth`` and ``lab``: the
+    world's material raster, fine and coarse textures, fog and, at night, the headlights' pool."""
+    h, w = cam.size
+    Rf = cam.R.astype(np.float32)
+    C = cam.C.astype(np.float32)
+    r0 = int(rows_ground[0])  # ground occupies rows r0..h-1 (rows below the horizon)
+    sl = slice(r0 * w, h * w)
+    rays_c, az_pix = rays_all[sl], az_all[r0:]
+    hh = h - r0
+    dz = dz_all[r0:]
+    ground = ground_all[r0:]
+    tg = -C[2] / np.minimum(dz, np.float32(-1e-3))  # z-depth of the ground hit (rays have z = 1)
+    gx = C[0] + tg * (rays_c @ Rf[:, 0]).reshape(hh, w)
+    gy = C[1] + tg * (rays_c @ Rf[:, 1]).reshape(hh, w)
+    dep = np.where(ground, tg, np.float32(1e4))
+    res = world.raster_res
+    rh_, rw_ = world.raster.shape
+    mx = np.clip((gx - np.float32(world.raster_origin[0])) * np.float32(1 / res), -10, rw_ + 10)
+    my = np.clip((np.float32(world.raster_origin[1]) - gy) * np.float32(1 / res), -10, rh_ + 10)
+    mat = cv2.remap(world.raster, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
+                    borderValue=int(world.default_material))
+    # Texture coordinates relative to a texture period near the camera, so that they stay
+    # within OpenCV's 16-bit remap range; BORDER_WRAP does the modulo.
+    ox = np.float32(np.floor(cam.C[0] / 20.48) * 20.48)
+    oy = np.float32(np.floor(cam.C[1] / 20.48) * 20.48)
+    lx = np.clip(np.where(ground, gx - ox, 0), -1200, 1200)
+    ly = np.clip(np.where(ground, gy - oy, 0), -1200, 1200)
+    fine = cv2.remap(tex["fine"], lx * np.float32(25.0), ly * np.float32(25.0), cv2.INTER_LINEAR,
+                     borderMode=cv2.BORDER_WRAP)
+    cox = np.float32(np.floor(cam.C[0] / 128.0) * 128.0) - ox
+    coy = np.float32(np.floor(cam.C[1] / 128.0) * 128.0) - oy
+    coarse = cv2.remap(tex["coarse"], (lx - cox) * np.float32(2.0), (ly - coy) * np.float32(2.0), cv2.INTER_LINEAR,
+                       borderMode=cv2.BORDER_WRAP)
+    # Fade the fine texture where a pixel covers more than its detail (footprint > ~5 cm).
+    fine_w = np.clip(1.5 - dep * np.float32(20.0 / cam.K[0, 0]), 0.0, 1.0)
+    lum = 1.0 + cv2.LUT(mat, _MAT_FINE) * fine * fine_w + cv2.LUT(mat, _MAT_COARSE) * coarse
+    np.clip(lum, 0.2, 2.0, out=lum)
+    fog_keep = np.exp(dep * np.float32(-1.0 / look.fog_m))
+    if look.night and headlights:
+        pool = 0.5 * np.exp(-dep / 18.0) * np.exp(-(az_pix / 0.45) ** 2) / max(look.ambient, 0.05)
+        lum *= 1.0 + pool.astype(np.float32)
+    part = cv2.LUT(cv2.merge([mat, mat, mat]), _MAT_COLOR) * (lum * fog_keep)[..., None]
+    part += fog_col * (1 - fog_keep)[..., None]
+    img[r0:] = part
+    depth[r0:] = dep
+    if lab is not None:
+        lab[r0:] = np.where(ground, cv2.LUT(mat, _MAT_CLASS), np.uint8(SKY))
+
+
+def _render_sky(img, cam: Camera, look, tex, norms_all, az_all, dz_all, ground_all,
+                rows_sky) -> None:
+    """Draw the sky (rows above the horizon, where no ground is) into ``img``: the gradient
+    from the horizon's colour to the zenith's, with clouds."""
+    h, w = cam.size
+    r1 = int(rows_sky[-1]) + 1  # sky occupies rows 0..r1-1
+    norms, az_pix = norms_all[: r1 * w], az_all[:r1]
+    dz = dz_all[:r1]
+    el = np.arcsin(np.clip(dz / norms.reshape(r1, w), -1, 1))
+    course = float(np.arctan2(cam.R[2, 0], cam.R[2, 1]))
+    g = np.clip(el / 0.6, 0, 1)
+    su = np.mod((az_pix + course) * (4096 / (2 * np.pi)), 1024).astype(np.float32)
+    sv = np.clip(el * 400, 0, 255).astype(np.float32)
+    cl = cv2.remap(tex["sky"], su, sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    cloud = (1 - look.cloud * 0.8) + look.cloud * 1.6 * cl
+    scale = (0.9 if not look.night else 2.0) / max(look.ambient, 0.3)
+    top = np.array(look.sky_top, np.float32) * scale
+    hor = np.array(look.sky_horizon, np.float32) * scale
+    sky_img = (hor + (top - hor) * g[..., None]) * cloud[..., None]
+    sky = ~ground_all[:r1]
+    np.copyto(img[:r1], sky_img, where=sky[..., None])
+
+
 def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, headlights: bool = True,
                 extra_quads: list | None = None, visible: list | None = None):
     """Render the world at time ``t`` (s) from ``cam``.
@@ -253,9 +327,7 @@ def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, hea
     tex = textures()
     look = look_of(world)
     rays_all, norms_all, az_all = Rays.get(cam.K, cam.size)
-    Rf = cam.R.astype(np.float32)
-    C = cam.C.astype(np.float32)
-    dz_all = (rays_all @ Rf[:, 2]).reshape(h, w)
+    dz_all = (rays_all @ cam.R.astype(np.float32)[:, 2]).reshape(h, w)
     ground_all = dz_all < -1e-3
     rows_ground = np.where(ground_all.any(1))[0]
     rows_sky = np.where((~ground_all).any(1))[0]
@@ -265,66 +337,10 @@ def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, hea
     fog_col = np.array(look.sky_horizon, np.float32) * (0.9 if not look.night else 1.0) / max(look.ambient, 0.3)
 
     if rows_ground.size:
-        r0 = int(rows_ground[0])  # ground occupies rows r0..h-1 (rows below the horizon)
-        sl = slice(r0 * w, h * w)
-        rays_c, az_pix = rays_all[sl], az_all[r0:]
-        hh = h - r0
-        dz = dz_all[r0:]
-        ground = ground_all[r0:]
-        tg = -C[2] / np.minimum(dz, np.float32(-1e-3))  # z-depth of the ground hit (rays have z = 1)
-        gx = C[0] + tg * (rays_c @ Rf[:, 0]).reshape(hh, w)
-        gy = C[1] + tg * (rays_c @ Rf[:, 1]).reshape(hh, w)
-        dep = np.where(ground, tg, np.float32(1e4))
-        res = world.raster_res
-        rh_, rw_ = world.raster.shape
-        mx = np.clip((gx - np.float32(world.raster_origin[0])) * np.float32(1 / res), -10, rw_ + 10)
-        my = np.clip((np.float32(world.raster_origin[1]) - gy) * np.float32(1 / res), -10, rh_ + 10)
-        mat = cv2.remap(world.raster, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
-                        borderValue=int(world.default_material))
-        # Texture coordinates relative to a texture period near the camera, so that they stay
-        # within OpenCV's 16-bit remap range; BORDER_WRAP does the modulo.
-        ox = np.float32(np.floor(cam.C[0] / 20.48) * 20.48)
-        oy = np.float32(np.floor(cam.C[1] / 20.48) * 20.48)
-        lx = np.clip(np.where(ground, gx - ox, 0), -1200, 1200)
-        ly = np.clip(np.where(ground, gy - oy, 0), -1200, 1200)
-        fine = cv2.remap(tex["fine"], lx * np.float32(25.0), ly * np.float32(25.0), cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_WRAP)
-        cox = np.float32(np.floor(cam.C[0] / 128.0) * 128.0) - ox
-        coy = np.float32(np.floor(cam.C[1] / 128.0) * 128.0) - oy
-        coarse = cv2.remap(tex["coarse"], (lx - cox) * np.float32(2.0), (ly - coy) * np.float32(2.0), cv2.INTER_LINEAR,
-                           borderMode=cv2.BORDER_WRAP)
-        # Fade the fine texture where a pixel covers more than its detail (footprint > ~5 cm).
-        fine_w = np.clip(1.5 - dep * np.float32(20.0 / cam.K[0, 0]), 0.0, 1.0)
-        lum = 1.0 + cv2.LUT(mat, _MAT_FINE) * fine * fine_w + cv2.LUT(mat, _MAT_COARSE) * coarse
-        np.clip(lum, 0.2, 2.0, out=lum)
-        fog_keep = np.exp(dep * np.float32(-1.0 / look.fog_m))
-        if look.night and headlights:
-            pool = 0.5 * np.exp(-dep / 18.0) * np.exp(-(az_pix / 0.45) ** 2) / max(look.ambient, 0.05)
-            lum *= 1.0 + pool.astype(np.float32)
-        part = cv2.LUT(cv2.merge([mat, mat, mat]), _MAT_COLOR) * (lum * fog_keep)[..., None]
-        part += fog_col * (1 - fog_keep)[..., None]
-        img[r0:] = part
-        depth[r0:] = dep
-        if lab is not None:
-            lab[r0:] = np.where(ground, cv2.LUT(mat, _MAT_CLASS), np.uint8(SKY))
-
+        _render_ground(img, depth, lab, world, cam, look, tex, rays_all, az_all, dz_all, ground_all,
+                       rows_ground, fog_col, headlights)
     if rows_sky.size:
-        r1 = int(rows_sky[-1]) + 1  # sky occupies rows 0..r1-1
-        rays_c, norms, az_pix = rays_all[: r1 * w], norms_all[: r1 * w], az_all[:r1]
-        dz = dz_all[:r1]
-        el = np.arcsin(np.clip(dz / norms.reshape(r1, w), -1, 1))
-        course = float(np.arctan2(cam.R[2, 0], cam.R[2, 1]))
-        g = np.clip(el / 0.6, 0, 1)
-        su = np.mod((az_pix + course) * (4096 / (2 * np.pi)), 1024).astype(np.float32)
-        sv = np.clip(el * 400, 0, 255).astype(np.float32)
-        cl = cv2.remap(tex["sky"], su, sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        cloud = (1 - look.cloud * 0.8) + look.cloud * 1.6 * cl
-        scale = (0.9 if not look.night else 2.0) / max(look.ambient, 0.3)
-        top = np.array(look.sky_top, np.float32) * scale
-        hor = np.array(look.sky_horizon, np.float32) * scale
-        sky_img = (hor + (top - hor) * g[..., None]) * cloud[..., None]
-        sky = ~ground_all[:r1]
-        np.copyto(img[:r1], sky_img, where=sky[..., None])
+        _render_sky(img, cam, look, tex, norms_all, az_all, dz_all, ground_all, rows_sky)
 
     boxes = _merge(world.boxes, world.agent_boxes(t))
     _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible)
