@@ -372,11 +372,13 @@ _FACES = np.array(((0, 1, 2, 3), (5, 4, 7, 6), (4, 0, 3, 7), (1, 5, 6, 2), (4, 5
 _SUN = np.array([0.4, -0.5, 0.77])
 
 
-def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
+def _boxes_in_view(cam, boxes, world):
+    """The boxes worth drawing from ``cam`` (in front, near enough, larger than 1.5 px, inside
+    the view cone), farthest first: (indices, distances m, camera z of the centres m, bounding
+    radii m), or None when there are none."""
     n = len(boxes["x"])
     if n == 0:
-        return
-    tex = textures()
+        return None
     rel = np.stack([boxes["x"] - cam.C[0], boxes["y"] - cam.C[1], boxes["z0"] + boxes["H"] / 2 - cam.C[2]], -1)
     pcen = rel @ cam.R.T
     dist = np.linalg.norm(rel, axis=1)
@@ -392,8 +394,41 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     keep &= np.abs(pcen[:, 1]) < (h / 2) / cam.K[1, 1] * zpos + radius * 1.5
     idx = np.where(keep)[0]
     if idx.size == 0:
+        return None
+    return idx[np.argsort(-dist[idx], kind="stable")], dist, zc, radius
+
+
+def _draw_silhouette(img, lab, depth, cam, boxes, i: int, uv: np.ndarray, z: float, dist: float,
+                     tex, world, t: float, look, visible) -> None:
+    """Box ``i`` as one flat convex silhouette of its 8 projected corners ``uv`` (8, 2) px, in
+    its texture's mean colour (lit at night for lights and signs), at camera depth ``z``."""
+    h, w = cam.size
+    name = boxes["tex"][i]
+    cls = int(boxes["cls"][i])
+    if name == "light":
+        name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
+    col = _mean_color(tex[name]) * boxes["color"][i] * 0.85
+    if look.night and (name.startswith("light") or name.startswith("sign")):
+        col = col * 4.0
+    hull = cv2.convexHull(np.round(uv * 16).astype(np.int32))
+    cv2.fillConvexPoly(img, hull, (float(col[0]), float(col[1]), float(col[2])), lineType=cv2.LINE_8, shift=4)
+    if lab is not None:
+        cv2.fillConvexPoly(lab, hull, cls, lineType=cv2.LINE_8, shift=4)
+    cv2.fillConvexPoly(depth, hull, z, lineType=cv2.LINE_8, shift=4)
+    if visible is not None and cls >= 5 and cls not in (8, 9):
+        lo, hi = np.clip(uv.min(0), 0, (w - 1, h - 1)), np.clip(uv.max(0), 0, (w - 1, h - 1))
+        if hi[0] > lo[0] and hi[1] > lo[1]:
+            visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), dist))
+
+
+def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
+    culled = _boxes_in_view(cam, boxes, world)
+    if culled is None:
         return
-    idx = idx[np.argsort(-dist[idx], kind="stable")]
+    idx, dist, zc, radius = culled
+    tex = textures()
+    f = cam.K[0, 0]
+    h, w = cam.size
     yaw = boxes["yaw"][idx]
     c, s_ = np.cos(yaw), np.sin(yaw)
     fwd = np.stack([s_, c, np.zeros_like(c)], -1)
@@ -426,21 +461,8 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
         name = boxes["tex"][i]
         if proj_r[j] < 6.0 and in_front[j]:
             # Small box: one flat silhouette instead of textured faces.
-            cls = int(boxes["cls"][i])
-            if name == "light":
-                name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
-            col = _mean_color(tex[name]) * boxes["color"][i] * 0.85
-            if look.night and (name.startswith("light") or name.startswith("sign")):
-                col = col * 4.0
-            hull = cv2.convexHull(np.round(uv_all[j] * 16).astype(np.int32))
-            cv2.fillConvexPoly(img, hull, (float(col[0]), float(col[1]), float(col[2])), lineType=cv2.LINE_8, shift=4)
-            if lab is not None:
-                cv2.fillConvexPoly(lab, hull, cls, lineType=cv2.LINE_8, shift=4)
-            cv2.fillConvexPoly(depth, hull, float(zc[i]), lineType=cv2.LINE_8, shift=4)
-            if visible is not None and cls >= 5 and cls not in (8, 9):
-                lo, hi = np.clip(uv_all[j].min(0), 0, (w - 1, h - 1)), np.clip(uv_all[j].max(0), 0, (w - 1, h - 1))
-                if hi[0] > lo[0] and hi[1] > lo[1]:
-                    visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), float(dist[i])))
+            _draw_silhouette(img, lab, depth, cam, boxes, i, uv_all[j], float(zc[i]), float(dist[i]),
+                             tex, world, t, look, visible)
             if look.night and int(boxes["cls"][i]) in (13, 14, 15) and proj_r[j] > 1.5:
                 for fi in np.where(facing[j])[0]:
                     if fi < 2:
