@@ -55,8 +55,8 @@ map_source: release                # fixation maps analysed: release (video_sali
 analysis_height: 135               # analysis resolution, rows (px); maps and labels are resized to it (04, 09)
 analysis_width: 240                # analysis resolution, columns (px)
 frame_step: 5                      # every n-th garmin frame of each run is analysed (frames)
-segmentation_source: synthetic     # semantic labels: synthetic (the world's truth), probability_maps (files) or none
-segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (real data); empty: none
+segmentation_source: oracle        # semantic labels: oracle (the world's truth), degraded, files or none
+segmentation_dir: ""               # probability maps <dir>/<run:02d>/<frame:06d>.npz (files only); empty: ROOT/segmentation
 example_run: 2                     # run of the single-run panel and the strip (thesis Fig. 3.6 uses 02; first run if absent)
 strip_rows: 5                      # frames shown in the Fig. 3.8 strip (count)
 strip_step: 30                     # garmin frames between strip rows (frames; thesis Fig. 3.8 uses 30)

@@ -25,7 +25,7 @@ registration_max_height: 540       # the original: half of 1080p, both cameras a
 transfer_runs: 0                   # the release's roof homographies are not known to compare against
 
 # 04_attention_analysis
-segmentation_source: probability_maps  # the release has no label truth: probability files under segmentation_dir
+segmentation_source: files         # the release has no label truth: probability files (segmentation_dir, default ROOT/segmentation)
 strip_rows: 8                      # the thesis's Fig. 3.8 strip
 
 # 05_model_inputs
