@@ -27,7 +27,8 @@ import platform
 import torch
 from timing import best_time
 
-from dreyeve.models import create_branch, create_multibranch, layers, rmdn
+from dreyeve.competitors import rmdn
+from dreyeve.models import create_branch, create_multibranch, layers
 
 WIDTH, STREAM, FULL, CLASSES = 0.125, 32, 64, 19
 INPUT_SCALE = 1 / 128

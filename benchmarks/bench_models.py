@@ -48,6 +48,7 @@ def measure(preset: str, model_kind: str, size: str, threads: int, train: bool) 
     import torch
 
     from dreyeve import models
+    from dreyeve.training import loop
 
     torch.set_num_threads(threads)
     torch.manual_seed(0)
@@ -58,7 +59,7 @@ def measure(preset: str, model_kind: str, size: str, threads: int, train: bool) 
                 "coarse_fine": {"builder": "coarse_fine", "mode": "coarse_fine"}}[model_kind]
     model = models.build_model(**settings, preset=preset, width=width, resolution=resolution)
     preset_sizes = dataclasses.replace(model.preset, full_size=full)
-    device = models.training.pick_device()
+    device = loop.pick_device()
     model = model.to(device)
 
     def batch(n: int) -> dict:

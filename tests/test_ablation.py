@@ -1,5 +1,5 @@
-"""The ablation of Table 3.9 (dreyeve.models.ablation) and the model analyses of notebook 09
-(dreyeve.models.analysis): the ablation rows are the model with branches disabled, gains and
+"""The ablation of Table 3.9 (dreyeve.experiments.ablation) and the model analyses of notebook 09
+(dreyeve.experiments.model_analysis): the ablation rows are the model with branches disabled, gains and
 statements follow their rules on hand-made tables, the action rule and the SVM on features with
 a known answer, the semantic bars, the per-driver check and the gap to the ceiling by hand."""
 
@@ -12,12 +12,12 @@ import pandas as pd
 import pytest
 import torch
 
-from dreyeve import data, models, thesis
+from dreyeve import data, experiments, models, thesis, training
 from dreyeve.analysis import attention
 from dreyeve.evaluation import protocol
-from dreyeve.models import ablation, analysis
-from dreyeve.models.store import TrainedModel
+from dreyeve.experiments import ablation, model_analysis
 from dreyeve.preprocess import clips
+from dreyeve.training.store import TrainedModel
 
 from conftest import private_data, tiny_world_with_private_data
 
@@ -91,7 +91,7 @@ def test_ablation_rows_are_the_model_with_branches_disabled(world):
         _, mean_map = protocol.baseline_predictors(ds, progress=False)
         tables = ablation.evaluate_ablation(ds, trained, baseline_map=mean_map, batch_size=8)
         assert list(tables) == list(ablation.ABLATION_ROWS)
-        full = models.ModelPredictor(name="multi_branch", model=model, dataset_root=ds.root,
+        full = training.ModelPredictor(name="multi_branch", model=model, dataset_root=ds.root,
                                      spec=spec, version="untrained-test")
         np.testing.assert_allclose(tables["I+F+S"]["cc"], protocol.evaluate(
             ds, full, baseline_map=mean_map, use_cache=False, progress=False)["cc"])
@@ -103,13 +103,13 @@ def test_ablation_rows_are_the_model_with_branches_disabled(world):
                                    tables["I+F+S"][["cc", "kld", "ig"]], rtol=1e-5, atol=1e-6)
         # the rows share one forward pass per branch: each equals the model run on its subset
         for combo in models.branch_combinations(models.BRANCHES)[:-1]:
-            subset = models.ModelPredictor(name="subset", model=model, dataset_root=ds.root,
+            subset = training.ModelPredictor(name="subset", model=model, dataset_root=ds.root,
                                            spec=spec, version="untrained-test", branches=combo)
             row = tables[models.combination_name(combo)]
             np.testing.assert_allclose(row[["cc", "kld", "ig"]], protocol.evaluate(
                 ds, subset, baseline_map=mean_map, use_cache=False,
                 progress=False)[["cc", "kld", "ig"]], rtol=1e-5, atol=1e-6)
-        image = models.ModelPredictor(name="I", model=model, dataset_root=ds.root, spec=spec,
+        image = training.ModelPredictor(name="I", model=model, dataset_root=ds.root, spec=spec,
                                       version="untrained-test", branches=("rgb",))
         frame = int(tables["I"]["frame"].iloc[0])
         sample = clips.ClipDataset(ds, "test", spec, augment=False)
@@ -130,32 +130,32 @@ def test_ablation_rows_are_the_model_with_branches_disabled(world):
 
 
 def test_the_action_rule():
-    assert analysis.clip_action(["still"] * 9 + ["straight"] * 7, 0.0) == "STILL"
-    assert analysis.clip_action(["curving"] * 10 + ["straight"] * 6, 12.0) == "RIGHT"
-    assert analysis.clip_action(["curving"] * 10 + ["straight"] * 6, -12.0) == "LEFT"
-    assert analysis.clip_action(["straight"] * 10 + ["curving"] * 6, 40.0) == "STRAIGHT"
+    assert model_analysis.clip_action(["still"] * 9 + ["straight"] * 7, 0.0) == "STILL"
+    assert model_analysis.clip_action(["curving"] * 10 + ["straight"] * 6, 12.0) == "RIGHT"
+    assert model_analysis.clip_action(["curving"] * 10 + ["straight"] * 6, -12.0) == "LEFT"
+    assert model_analysis.clip_action(["straight"] * 10 + ["curving"] * 6, 40.0) == "STRAIGHT"
 
 
 def _clips(n_per: int, runs: int) -> pd.DataFrame:
     rows = [{"run": r, "frame": 15 + 5 * i, "action": a}
-            for a in analysis.ACTIONS for r in range(runs) for i in range(n_per)]
+            for a in model_analysis.ACTIONS for r in range(runs) for i in range(n_per)]
     return pd.DataFrame(rows)
 
 
 def test_the_svm_reads_separable_actions_and_not_noise():
     rng = np.random.default_rng(0)
     clips_ = _clips(6, 4)
-    codes = clips_["action"].map({a: i for i, a in enumerate(analysis.ACTIONS)}).to_numpy()
+    codes = clips_["action"].map({a: i for i, a in enumerate(model_analysis.ACTIONS)}).to_numpy()
     features = np.eye(4)[codes] * 3 + rng.normal(0, 0.3, (len(clips_), 4))
     features = np.hstack([features, rng.normal(0, 1, (len(clips_), 20))])
-    good = analysis.action_svm(features, clips_, folds=4)
+    good = model_analysis.action_svm(features, clips_, folds=4)
     assert good.accuracy > 0.95 and good.binomial_p < 1e-6 and good.folds == 4
     np.testing.assert_allclose(good.confusion.sum(axis=1), 1.0)
-    assert list(good.confusion.index) == list(analysis.ACTIONS)
-    noise = analysis.action_svm(rng.normal(0, 1, features.shape), clips_, folds=4)
+    assert list(good.confusion.index) == list(model_analysis.ACTIONS)
+    noise = model_analysis.action_svm(rng.normal(0, 1, features.shape), clips_, folds=4)
     assert noise.accuracy < 0.5 and noise.binomial_p > 0.01
     assert noise.chance == pytest.approx(0.25)
-    one_run = analysis.action_svm(features, clips_.assign(run=0))
+    one_run = model_analysis.action_svm(features, clips_.assign(run=0))
     assert math.isnan(one_run.accuracy) and one_run.notes
 
 
@@ -163,9 +163,9 @@ def test_balanced_clips_keep_the_same_count_of_every_action():
     table = pd.concat([_clips(10, 1)[lambda t: t["action"] != "STILL"],
                        _clips(5, 1)[lambda t: t["action"] == "STILL"],
                        pd.DataFrame([{"run": 9, "frame": 15, "action": "LEFT"}])])
-    chosen = analysis.balanced_clips(table, max_per_action=100)
-    assert chosen["action"].value_counts().to_dict() == {a: 5 for a in analysis.ACTIONS}
-    few = analysis.balanced_clips(table[table["action"] != "STILL"].head(12), max_per_action=3,
+    chosen = model_analysis.balanced_clips(table, max_per_action=100)
+    assert chosen["action"].value_counts().to_dict() == {a: 5 for a in model_analysis.ACTIONS}
+    few = model_analysis.balanced_clips(table[table["action"] != "STILL"].head(12), max_per_action=3,
                                   min_per_action=3)  # 10 STRAIGHT, 2 LEFT: LEFT is left out
     assert few["action"].value_counts().to_dict() == {"STRAIGHT": 3}
 
@@ -181,9 +181,9 @@ def test_semantic_bars_average_the_thresholds_and_rank_by_kendall():
     gt[-1] = 0  # an empty level is left out of the mean
     pred = gt.copy()
     pred[:-1, 13], pred[:-1, 11] = 20, 20
-    sp = analysis.SemanticPass(pred, gt, np.bincount([0, 0, 0, 13, 13, 11], minlength=n),
+    sp = model_analysis.SemanticPass(pred, gt, np.bincount([0, 0, 0, 13, 13, 11], minlength=n),
                                pd.DataFrame(), frames=1)
-    bars, taus = analysis.semantic_histograms(sp)
+    bars, taus = model_analysis.semantic_histograms(sp)
     assert bars.at["road", "ground_truth"] == pytest.approx(0.6)
     assert bars.at["car", "prediction"] == pytest.approx(0.2)
     assert bars["true_gaze"].sum() == pytest.approx(1.0)
@@ -197,9 +197,9 @@ def test_driver_preferences_recover_a_known_ranking():
     for d, share in zip(("D1", "D2", "D3", "D4"), (0.1, 0.2, 0.3, 0.4), strict=True):
         for source, scale in (("true_gaze", 1.0), ("ground_truth", 0.9), ("prediction", 0.5)):
             rows.append({"driver": d, "source": source, "n": 10,
-                         **{g: share * scale for g in analysis.CLASS_GROUPS}})
-    sp = analysis.SemanticPass(None, None, None, pd.DataFrame(rows), frames=4)
-    wide, summary = analysis.driver_preferences(sp)
+                         **{g: share * scale for g in model_analysis.CLASS_GROUPS}})
+    sp = model_analysis.SemanticPass(None, None, None, pd.DataFrame(rows), frames=4)
+    wide, summary = model_analysis.driver_preferences(sp)
     assert summary.at["vehicles", "tau_prediction_vs_truth"] == pytest.approx(1.0)
     assert summary.at["vehicles", "sign_agreement"] == pytest.approx(1.0)
     assert wide.loc[("D1", "road"), "prediction_deviation"] == pytest.approx(0.05 - 0.125)
@@ -212,12 +212,12 @@ def test_driver_preferences_recover_a_known_ranking():
 def test_gap_to_ceiling_by_hand():
     t = pd.DataFrame({"cc": [0.5, 0.8, 0.6, 0.4], "kld": [2.0, 1.0, 1.5, 2.5]},
                      index=["mean_train_gt", "expected_map", "model", "worse"])
-    gap = analysis.gap_to_ceiling(t)
+    gap = model_analysis.gap_to_ceiling(t)
     assert gap.at["model", "cc_gap_share"] == pytest.approx(1 / 3)
     assert gap.at["model", "kld_gap_share"] == pytest.approx(0.5)
     assert gap.at["expected_map", "kld_gap_share"] == pytest.approx(1.0)
     assert gap.at["worse", "cc_gap_share"] < 0
-    flipped = analysis.gap_to_ceiling(t.rename(index={"worse": "expected_map",
+    flipped = model_analysis.gap_to_ceiling(t.rename(index={"worse": "expected_map",
                                                       "expected_map": "worse"}))
     assert flipped["cc_gap_share"].isna().all()  # the "ceiling" is below the baseline
 
@@ -229,10 +229,142 @@ def test_truth_statements_check_that_the_ceiling_is_one():
                             "tau_ground_truth_vs_truth": [0.4]}, index=["vehicles"])
     t = pd.DataFrame({"cc": [0.5, 0.8, 0.6], "kld": [2.0, 1.0, 1.5]},
                      index=["mean_train_gt", "expected_map", "multi_branch"])
-    rows = analysis.truth_statements(taus, drivers, analysis.gap_to_ceiling(t))
+    rows = model_analysis.truth_statements(taus, drivers, model_analysis.gap_to_ceiling(t))
     assert rows["holds"].tolist() == [True, True, True, True]
     assert "CC 33%, KLD 50%" in rows["ours"].iloc[-1]
     above = t.copy()
     above.loc["multi_branch", "cc"] = 0.9  # a model above the "ceiling": it is not one
-    rows = analysis.truth_statements(taus, drivers, analysis.gap_to_ceiling(above))
+    rows = model_analysis.truth_statements(taus, drivers, model_analysis.gap_to_ceiling(above))
     assert rows["holds"].tolist()[2] is False
+
+
+# --------------------------------------------------------------------------------------------
+# an earlier notebook's models, loaded by the notebook's name (dreyeve.experiments.notebook_models)
+
+#: Parameters the training cells pass that do not decide a model the loader serves: progress
+#: bars, and notebook 07's fast preset (its efficiency table only; not loaded by others).
+NOT_LOADED = {"progress", "fast_width"}
+#: The calls that train a notebook's models.
+TRAINING_CALLS = {"train_coarse_fine", "train_multibranch", "train_competitors"}
+
+
+class _Recording(dict):
+    """A mapping that remembers which keys were read."""
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self.read: set[str] = set()
+
+    def __getitem__(self, key):
+        self.read.add(key)
+        return super().__getitem__(key)
+
+
+def _trained_parameters(notebook: str) -> set[str]:
+    """The parameters of ``notebook`` its training reads: names in the arguments of its
+    training calls, and the keys its clip spec and configs read from ``globals()``."""
+    import ast
+
+    import nbformat
+
+    from dreyeve import paths
+    from dreyeve.experiments import notebook_models
+    from dreyeve.study import runner
+
+    path = paths.NOTEBOOKS_DIR / f"{notebook}.ipynb"
+    declared = runner.declared_parameters(path)
+    values = _Recording(notebook_models.notebook_parameters(notebook, "default"))
+    used: set[str] = set()
+    for cell in nbformat.read(path, as_version=4).cells:
+        if cell.cell_type != "code":
+            continue
+        for node in ast.walk(ast.parse(cell.source)):
+            if not isinstance(node, ast.Call) or not isinstance(node.func, ast.Attribute):
+                continue
+            if node.func.attr in TRAINING_CALLS:
+                used |= {n.id for arg in [*node.args, *(k.value for k in node.keywords)]
+                         for n in ast.walk(arg) if isinstance(n, ast.Name)}
+            elif node.func.attr == "clip_spec":
+                notebook_models.clip_spec(values)
+            elif node.func.attr == "train_config":
+                stage = [a.value for a in node.args[1:] if isinstance(a, ast.Constant)]
+                notebook_models.train_config(values, *stage)
+    return ((used | values.read) & set(declared)) - NOT_LOADED
+
+
+@pytest.mark.parametrize("notebook", ["06_coarse_fine", "07_multibranch",
+                                      "08_competitors_and_ablation"])
+def test_the_loader_carries_every_parameter_a_notebook_trains_with(notebook):
+    """A parameter a training notebook trains its models with (and so a part of their cache
+    key) that the loader did not carry would make a later notebook train a model of its own
+    instead of loading the notebook's: keras_weights once was such a key."""
+    trained = _trained_parameters(notebook)
+    assert trained, notebook
+    assert trained <= set(experiments.MODEL_KEYS[notebook]), trained - set(
+        experiments.MODEL_KEYS[notebook])
+    if notebook != "08_competitors_and_ablation":
+        assert "keras_weights" in trained
+
+
+def _perturbed(value):
+    alternatives = {"dis": "farneback", "medium": "fast", "degraded": "oracle", "paper": "fast",
+                    "": "c3d_sports1m.h5", "07_multibranch": "06_coarse_fine"}
+    if isinstance(value, str):
+        return alternatives[value]
+    return value * 2 if value else 1
+
+
+def test_every_carried_parameter_reaches_the_recipes(monkeypatch):
+    """Each key of notebook 07 the loader carries changes what the recipes are asked to train
+    (and so the cache key), keras_weights included; the same values give the same calls."""
+    from dreyeve.experiments import notebook_models
+    from dreyeve.training import recipes
+
+    calls: list[str] = []
+
+    def recorded(name, **kwargs):
+        kwargs.pop("progress", None)
+        init = kwargs.pop("init", None)
+        kwargs["init"] = sorted(init) if isinstance(init, dict) else init
+        calls.append(f"{name}: {sorted((k, repr(v)) for k, v in kwargs.items() if k != 'dataset')}")
+        return TrainedModel(name=name, model=None, key=str(len(calls)), history=None,
+                            summary={}, settings=kwargs["settings"], spec=kwargs["spec"],
+                            folder=None)
+
+    monkeypatch.setattr(recipes, "train_model", recorded)
+    base = notebook_models.notebook_parameters("07_multibranch", "ci")
+
+    def calls_for(params) -> list[str]:
+        calls.clear()
+        experiments.load_models("07_multibranch", profile="ci", dataset=None, params=params)
+        return list(calls)
+
+    reference = calls_for(base)
+    assert len(reference) == 5  # three branches, the multi-branch model, the Sec. 3.2 model
+    assert calls_for(dict(base)) == reference
+    for key in experiments.MODEL_KEYS["07_multibranch"]:
+        value = base["clip_stream_size"] if key == "clip_precrop_size" else _perturbed(base[key])
+        changed = calls_for({**base, key: value})  # sizes kept stream <= precrop <= full
+        assert changed != reference, f"{key} does not reach the recipes"
+    with_weights = calls_for({**base, "keras_weights": "c3d_sports1m.h5"})
+    assert sum("c3d_sports1m.h5" in c for c in with_weights) == 3  # RGB, flow, Sec. 3.2
+    with pytest.raises(KeyError, match="keras_weights"):
+        experiments.load_models("07_multibranch", profile="ci", dataset=None,
+                                params={k: v for k, v in base.items() if k != "keras_weights"})
+
+
+@pytest.mark.parametrize("profile", ["default", "ci"])
+def test_notebook_parameters_are_the_runner_s(profile):
+    """The loader resolves a notebook's parameters as the runner plans them (the profile and
+    its per-notebook overrides, restricted to what the notebook declares, defaults beside)."""
+    from dreyeve.experiments import notebook_models
+    from dreyeve.study import runner
+
+    notebooks = runner.discover_notebooks()
+    plans = {p.name: p for p in runner.plan_run(profile, notebooks, all_notebooks=notebooks)}
+    for notebook in notebook_models.RECIPES:
+        resolved = notebook_models.notebook_parameters(notebook, profile)
+        assert set(resolved) == set(plans[notebook].declared)
+        assert {k: resolved[k] for k in plans[notebook].parameters} == plans[notebook].parameters
+    with pytest.raises(KeyError, match="no recipe"):
+        experiments.load_models("09_model_analysis", profile=profile, dataset=None)

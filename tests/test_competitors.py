@@ -1,4 +1,4 @@
-"""The competitors of thesis Table 3.8 (dreyeve.models.mlnet, .rmdn, .bottom_up): shapes, what
+"""The competitors of thesis Table 3.8 (dreyeve.competitors.mlnet, .rmdn, .bottom_up): shapes, what
 each network may and may not see, the mixture density against its moments, the bottom-up cues
 on scenes with a known answer, the RMDN check against the mean map, and a cached training that
 is served again."""
@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 import torch
 
-from dreyeve import models
+from dreyeve import models, training
 from dreyeve.analysis import attention
+from dreyeve.competitors import bottom_up, mlnet, rmdn
 from dreyeve.evaluation import metrics, protocol
-from dreyeve.models import bottom_up, mlnet, rmdn
 from dreyeve.preprocess import clips
 
 from conftest import private_data, tiny_world_with_private_data
@@ -203,7 +203,7 @@ def test_kld_to_the_mean_is_the_harness_kld_with_the_mean_in_the_ground_truth_s_
 
 
 def test_competitors_train_cache_and_predict(world, monkeypatch):
-    config = models.TrainConfig(batch_size=2, steps_per_epoch=3, epochs=1, val_samples=4,
+    config = training.TrainConfig(batch_size=2, steps_per_epoch=3, epochs=1, val_samples=4,
                                val_batch_size=2, threads=1, checkpoint_every=2)
     ds = world["dataset"]
     with private_data(world["data_dir"]):
@@ -215,7 +215,7 @@ def test_competitors_train_cache_and_predict(world, monkeypatch):
         def no_training(*args, **kwargs):
             raise AssertionError("trained again although the weights are cached")
 
-        monkeypatch.setattr("dreyeve.models.mlnet.fit", no_training)
+        monkeypatch.setattr("dreyeve.training.store.fit", no_training)
         again = rmdn.train_rmdn(ds, SPEC, preset="paper", width=0.0625, config=config, steps=2,
                                 stride=5, input_scale=1 / 128, progress=False)
         assert again.key == first.key and again.key != net.key
@@ -226,14 +226,14 @@ def test_competitors_train_cache_and_predict(world, monkeypatch):
         test = clips.ClipDataset(ds, "test", again.spec, runs=[38], augment=False)
         sequences = rmdn.SequenceClips(test, steps=2, stride=5)
         for index in (0, len(sequences) - 1):
-            batch = models.training.collate(sequences, [index], torch.device("cpu"))
+            batch = training.loop.collate(sequences, [index], torch.device("cpu"))
             with torch.inference_mode():
                 direct = again.model.predict(batch)[0].numpy()
             np.testing.assert_allclose(cached[sequences.samples[index][1]], direct, atol=1e-6)
         run = ds.run(38)
         frame = clips.split_samples(ds, "test", SPEC)[0][1]
         for predictor in (rmdn.rmdn_predictor(again, ds, batch_size=4),
-                          models.ModelPredictor(name="mlnet", model=net.model, dataset_root=ds.root,
+                          training.ModelPredictor(name="mlnet", model=net.model, dataset_root=ds.root,
                                                spec=net.spec, version=net.key)):
             m = predictor.predict(run, frame)
             assert m.shape == (SPEC.full_size, SPEC.full_size)

@@ -1,7 +1,8 @@
 """The ceiling of notebook 09: the synthetic driver model's expected maps, drawn by
-dreyeve.synth.expected and served by dreyeve.models.analysis.ExpectedMapPredictor. Draw 0 is the
-release's own gaze; the mean of other draws is written once, redrawn when its settings or the
-world change, refused when stale, and scores through the harness as the writer measured it."""
+dreyeve.synth.expected, read by dreyeve.data.truth and served by
+dreyeve.experiments.model_analysis.ExpectedMapPredictor. Draw 0 is the release's own gaze; the
+mean of other draws is written once, redrawn when its settings or the world change, refused when
+stale, and scores through the harness as the writer measured it."""
 
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ import pytest
 from dreyeve import synth
 from dreyeve.data import truth
 from dreyeve.evaluation import protocol
-from dreyeve.models import analysis
+from dreyeve.experiments import model_analysis
 from dreyeve.synth.driver import gaze_stream
 
 from conftest import tiny_world_with_private_data
@@ -56,12 +57,12 @@ def test_expected_maps_are_drawn_once_and_redrawn_when_settings_change(world):
     single = synth.write_expected_maps(root, [RUN], draws=2, first_frame=15, step=5, workers=1,
                                        progress=False)
     assert single["computed"].tolist() == [True]
-    one_draw = analysis.load_expected_maps(root, RUN).convergence[0]  # draw 1 alone vs draw 0
+    one_draw = truth.load_expected_maps(root, RUN).convergence[0]  # draw 1 alone vs draw 0
     first = synth.write_expected_maps(root, [RUN], draws=8, first_frame=15, step=5, workers=1,
                                       progress=False)
     assert first["computed"].tolist() == [True]  # other settings: drawn again
-    path = analysis.expected_maps_path(root, RUN)
-    maps = analysis.load_expected_maps(root, RUN)
+    path = truth.expected_maps_path(root, RUN)
+    maps = truth.load_expected_maps(root, RUN)
     np.testing.assert_array_equal(maps.frames, np.arange(15, 40, 5))
     h, w = truth.load_meta(root, RUN)["roof_size"]
     assert maps.maps.shape == (5, round(h * 0.5), round(w * 0.5))
@@ -84,11 +85,11 @@ def test_the_predictor_scores_as_the_writer_measured_and_refuses_stale_maps(worl
     root, ds = world["root"], world["dataset"]
     synth.write_expected_maps(root, [RUN], draws=8, first_frame=15, step=5, workers=1,
                               progress=False)
-    predictor = analysis.ExpectedMapPredictor(str(root), (RUN,))
+    predictor = model_analysis.ExpectedMapPredictor(str(root), (RUN,))
     table = protocol.evaluate(ds, predictor, baseline_map=np.ones((8, 8)),
                               protocol=protocol.Protocol(runs=(RUN,)), metrics=("cc", "kld"),
                               use_cache=False, progress=False)
-    written = analysis.load_expected_maps(root, RUN).convergence[1]
+    written = truth.load_expected_maps(root, RUN).convergence[1]
     # The harness's ground truth is the release's 8-bit video at full size; the writer's the
     # exact draw 0 at the maps' size: close, not equal.
     assert table["cc"].mean() == pytest.approx(np.nanmean(written[0]), abs=0.05)
@@ -101,10 +102,10 @@ def test_the_predictor_scores_as_the_writer_measured_and_refuses_stale_maps(worl
     with pytest.raises(KeyError, match="no expected map"):
         predictor.predict(ds.run(RUN), 16)
     with pytest.raises(FileNotFoundError, match="02.npz"):
-        analysis.ExpectedMapPredictor(str(root), (2,))
+        model_analysis.ExpectedMapPredictor(str(root), (2,))
     gaze_file = truth.truth_dir(root, RUN) / "gaze.npz"
     gaze_file.write_bytes(gaze_file.read_bytes() + b"\0")  # the world changed since
     with pytest.raises(ValueError, match="another version"):
-        analysis.ExpectedMapPredictor(str(root), (RUN,))
+        model_analysis.ExpectedMapPredictor(str(root), (RUN,))
     assert synth.write_expected_maps(root, [RUN], draws=8, first_frame=15, step=5, workers=1,
                                      progress=False)["computed"].tolist() == [True]

@@ -14,6 +14,7 @@ from dreyeve.study import cache
 
 PACKAGE = paths.REPO_ROOT / "lib" / "dreyeve"
 ROOMS = ("study", "data", "fixmaps", "analysis", "evaluation", "preprocess", "foveation", "models",
+         "training", "competitors", "experiments",
          "perception", "synth")
 
 

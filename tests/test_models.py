@@ -17,9 +17,10 @@ import pytest
 import torch
 from scipy import signal as scipy_signal
 
-from dreyeve import data, models, synth
-from dreyeve.models import keras_weights, layers, training
+from dreyeve import data, models, synth, training
+from dreyeve.models import keras_weights, layers
 from dreyeve.preprocess import clips
+from dreyeve.training import loop, store
 
 from conftest import private_data
 
@@ -270,8 +271,8 @@ def _job(world, workdir: Path, *, steps: int, epochs: int, batch_size: int = 4,
 def _train_command(job: Path, processes: int = 0) -> list[str]:
     if processes:
         return [sys.executable, "-m", "torch.distributed.run", "--standalone",
-                f"--nproc_per_node={processes}", "-m", "dreyeve.models", str(job)]
-    return [sys.executable, "-m", "dreyeve.models", str(job)]
+                f"--nproc_per_node={processes}", "-m", "dreyeve.training", str(job)]
+    return [sys.executable, "-m", "dreyeve.training", str(job)]
 
 
 def _weights(workdir: Path) -> dict:
@@ -285,7 +286,7 @@ def test_a_training_killed_with_sigkill_resumes_to_the_same_weights(world, tmp_p
     killed = tmp_path / "killed"
     job = _job(world, killed, steps=steps, epochs=epochs)
     process = subprocess.Popen(_train_command(job))
-    checkpoint = killed / training.CHECKPOINT_FILE
+    checkpoint = killed / loop.CHECKPOINT_FILE
     deadline = time.monotonic() + 120
     while not checkpoint.exists() and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.02)
@@ -322,7 +323,7 @@ def test_two_ddp_processes_follow_one_process_and_resume(world, tmp_path):
     job = _job(world, resumed, steps=steps, epochs=epochs, stop_after_steps=5)
     subprocess.run(_train_command(job, 2), check=True)
     assert not (resumed / "weights.pt").exists()
-    assert torch.load(resumed / training.CHECKPOINT_FILE, weights_only=False)["step"] == 5
+    assert torch.load(resumed / loop.CHECKPOINT_FILE, weights_only=False)["step"] == 5
     spec = json.loads(job.read_text())
     spec.pop("stop_after_steps")
     job.write_text(json.dumps(spec))
@@ -338,23 +339,23 @@ def test_train_model_caches_the_weights_and_serves_them_again(world, monkeypatch
                                   val_batch_size=4, threads=1, checkpoint_every=2)
     settings = dict(TINY_BRANCH)
     with private_data(world["data_dir"]):  # the world's caches, a fresh model folder
-        first = models.train_model("tiny", dataset=world["dataset"], spec=CLIP_SPEC,
+        first = training.train_model("tiny", dataset=world["dataset"], spec=CLIP_SPEC,
                                    settings=settings, config=config, progress=False)
         assert (first.folder / "weights.pt").is_file()
 
         def no_training(*args, **kwargs):
             raise AssertionError("trained again although the weights are cached")
 
-        monkeypatch.setattr("dreyeve.models.store.fit", no_training)
-        again = models.train_model("tiny", dataset=world["dataset"], spec=CLIP_SPEC,
+        monkeypatch.setattr("dreyeve.training.store.fit", no_training)
+        again = training.train_model("tiny", dataset=world["dataset"], spec=CLIP_SPEC,
                                    settings=settings, config=config, progress=False)
         assert again.key == first.key
         for name, value in first.model.state_dict().items():
             assert torch.equal(value, again.model.state_dict()[name])
         other = training.TrainConfig(**{**config.as_dict(), "learning_rate": 2e-4})
-        assert models.store.model_key(world["dataset"], again.spec, settings, other,
+        assert store.model_key(world["dataset"], again.spec, settings, other,
                                       None) != first.key
-        predictor = models.ModelPredictor(name="tiny", model=again.model,
+        predictor = training.ModelPredictor(name="tiny", model=again.model,
                                           dataset_root=world["root"], spec=again.spec,
                                           version=again.key, batch_size=4)
         run = world["dataset"].run(38)
@@ -368,16 +369,16 @@ def test_a_run_s_predictions_are_cached_by_weights_and_served_again(world, monke
     torch.manual_seed(0)
     model = models.create_branch(modality="rgb", preset="paper", width=0.0625)
     calls = []
-    original = models.ModelPredictor.predict_samples
+    original = training.ModelPredictor.predict_samples
 
     def counting(self, clips_, indices):
         calls.append(len(indices))
         return original(self, clips_, indices)
 
-    monkeypatch.setattr(models.ModelPredictor, "predict_samples", counting)
+    monkeypatch.setattr(training.ModelPredictor, "predict_samples", counting)
 
     def predictor(version, cache_predictions=True):
-        return models.ModelPredictor(name="tiny", model=model, dataset_root=world["root"],
+        return training.ModelPredictor(name="tiny", model=model, dataset_root=world["root"],
                                      spec=CLIP_SPEC, version=version, batch_size=4,
                                      cache_predictions=cache_predictions)
 

@@ -440,14 +440,21 @@ def create_app(stimuli_dir: str | os.PathLike[str], database_url: str, *, admin_
 
 
 def profile_stimuli(profile: str, *, progress: bool = True) -> Path:
-    """The stimulus folder of a params profile (made when missing, as notebook 10 makes it)."""
-    from dreyeve import data
+    """The stimulus folder of a params profile (made when missing, as notebook 10 makes it:
+    notebook 10's parameters under ``profile``, its ``models_from`` notebook's model as the
+    prediction source when ``stimulus_prediction`` names it)."""
+    from dreyeve import data, experiments
     from dreyeve.foveation import stimuli
     from dreyeve.study import profiles
 
-    params = profiles.load_profile(profile)
+    params = experiments.notebook_parameters("10_perceptual_experiment", profile)
     dataset = data.open_dataset(profiles.dataset_root(params))
-    return stimuli.profile_stimulus_set(dataset, params, progress=progress).folder
+    model = None
+    if params["stimulus_prediction"] == stimuli.MODEL_PREDICTION:
+        model = experiments.load_models(params["models_from"], profile=profile, dataset=dataset,
+                                        progress=progress).predictor(
+            "multibranch", dataset, table_name=stimuli.MODEL_PREDICTION)
+    return stimuli.profile_stimulus_set(dataset, params, model=model, progress=progress).folder
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -8,6 +8,7 @@ the release files through :mod:`dreyeve.data` as it would real data. The format 
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -115,3 +116,88 @@ def load_run_truth(root, run: int) -> RunTruth:
                         roof_xy=g["roof_xy"].astype(np.float64), world=g["world"],
                         roof_K=f["roof_K"], roof_R=f["roof_R"], roof_C=f["roof_C"],
                         H_roof_next=f["H_roof_next"])
+
+
+# --------------------------------------------------------------------------------------------
+# the expected maps of the synthetic driver model (drawn by dreyeve.synth.write_expected_maps)
+
+#: Folder of the expected maps under the synthetic world's ``_truth/``: ``<run:02d>.npz`` each.
+EXPECTED_MAPS_DIR = "expected_maps"
+#: The truth files of a run whose bytes the expected maps were drawn from (world, cameras, gaze).
+EXPECTED_MAPS_SOURCES = ("meta.json", "frames.npz", "gaze.npz")
+
+
+def expected_maps_path(root, run: int) -> Path:
+    """``ROOT/_truth/expected_maps/<run:02d>.npz``."""
+    return Path(root) / TRUTH_DIR / EXPECTED_MAPS_DIR / f"{int(run):02d}.npz"
+
+
+def truth_source_digest(root, run: int) -> str:
+    """Hash of the bytes of the run's truth files the expected maps depend on
+    (:data:`EXPECTED_MAPS_SOURCES`): a regenerated world makes older expected maps stale."""
+    digest = hashlib.sha256()
+    for name in EXPECTED_MAPS_SOURCES:
+        digest.update(name.encode())
+        digest.update((truth_dir(root, run) / name).read_bytes())
+    return digest.hexdigest()[:20]
+
+
+@dataclass(frozen=True)
+class ExpectedMaps:
+    """The expected maps of one run, as :func:`dreyeve.synth.write_expected_maps` wrote them.
+
+    ``frames`` (F,) 0-based garmin frames; ``maps`` (F, h, w) float32, each the mean over the
+    draws of the frame's oracle map normalised to sum 1, then rescaled to maximum 1 (all zero
+    where no draw had a gaze point: ``counts`` 0); ``counts`` (F,) draws that contributed;
+    ``split_half_cc`` (F,) CC between the means of the odd and of the even draws (how settled
+    the Monte Carlo mean is); ``convergence`` (2, 2, F): rows the odd draws' mean and the full
+    mean, columns CC and KLD, against the release's own draw (draw 0) at the maps' size (NaN where
+    a draw had no gaze point); ``draws`` the draws made; ``map_scale`` the maps' size over the
+    roof video's; ``source_digest`` :func:`truth_source_digest` when they were drawn; ``path``
+    the file.
+    """
+
+    frames: np.ndarray
+    maps: np.ndarray
+    counts: np.ndarray
+    split_half_cc: np.ndarray
+    convergence: np.ndarray
+    draws: int
+    map_scale: float
+    source_digest: str
+    path: Path
+
+    def is_fresh(self, root) -> bool:
+        return self.source_digest == truth_source_digest(root, int(self.path.stem))
+
+    def map_of(self, frame: int) -> np.ndarray:
+        """(h, w) float32 expected map of ``frame`` (uniform where no draw had a gaze point)."""
+        hit = np.searchsorted(self.frames, int(frame))
+        if hit >= len(self.frames) or self.frames[hit] != int(frame):
+            raise KeyError(f"{self.path}: frame {frame} has no expected map (frames "
+                           f"{self.frames[0]}..{self.frames[-1]} every "
+                           f"{int(np.diff(self.frames[:2])[0]) if len(self.frames) > 1 else 1}); "
+                           "write them for the protocol's frames")
+        if self.counts[hit] == 0:
+            return np.full(self.maps.shape[1:], 1.0, np.float32)
+        return self.maps[hit]
+
+
+def load_expected_maps(root, run: int) -> ExpectedMaps:
+    """Read ``ROOT/_truth/expected_maps/<run:02d>.npz`` (:func:`expected_maps_path`).
+
+    Raises: FileNotFoundError naming the file when it is absent; ValueError naming it when it
+    lacks a field."""
+    path = expected_maps_path(root, run)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no expected maps; dreyeve.synth.write_expected_maps "
+                                "draws them (synthetic world only)")
+    with np.load(path, allow_pickle=False) as z:
+        fields = ("frames", "maps", "counts", "split_half_cc", "convergence", "draws",
+                  "map_scale", "source_digest")
+        absent = [f for f in fields if f not in z.files]
+        if absent:
+            raise ValueError(f"{path}: not an expected-maps file (missing {absent})")
+        return ExpectedMaps(z["frames"].astype(np.int64), z["maps"].astype(np.float32),
+                            z["counts"].astype(np.int64), z["split_half_cc"].astype(np.float64),
+                            z["convergence"].astype(np.float64), int(z["draws"]), float(z["map_scale"]), str(z["source_digest"]), path)

@@ -1,5 +1,6 @@
-"""The driver-attention models of thesis Secs. 3.2-3.3 in plain torch: builders, the original
-Keras weights, training (resumable, DDP) and a Predictor for the evaluation harness."""
+"""The driver-attention networks of thesis Secs. 3.2-3.3 in plain torch: layers, presets,
+keyword-only builders, losses and the original Keras weights. Training them (the fit loop, the
+cache-or-train store, the recipes) and predicting with them live in :mod:`dreyeve.training`."""
 
 from .builders import BUILDERS, build_model, parameter_count
 from .coarse_fine import COARSE_FINE_MODES, CoarseFine, create_coarse_fine
@@ -17,16 +18,12 @@ from .multibranch import (
     create_coarse,
     create_multibranch,
 )
-from .predictor import ModelPredictor
 from .presets import MODALITY_CHANNELS, PRESETS, Preset, get_preset
-from .store import TrainedModel, train_model
-from .training import TrainConfig, TrainResult, fit
 
 __all__ = [
     "BRANCHES", "BUILDERS", "COARSE_FINE_MODES", "MODALITY_CHANNELS", "PRESETS", "Branch",
-    "C3DEncoder", "Coarse", "CoarseFine", "ModelPredictor", "MultiBranch", "Preset", "Refine",
-    "TrainConfig", "TrainResult", "TrainedModel", "branch_combinations", "build_model",
-    "combination_name", "create_branch", "create_coarse", "create_coarse_fine",
-    "create_multibranch", "fit", "get_preset", "kld_loss", "load_keras_weights", "mse_loss",
-    "parameter_count", "train_model",
+    "C3DEncoder", "Coarse", "CoarseFine", "MultiBranch", "Preset", "Refine",
+    "branch_combinations", "build_model", "combination_name", "create_branch", "create_coarse",
+    "create_coarse_fine", "create_multibranch", "get_preset", "kld_loss", "load_keras_weights",
+    "mse_loss", "parameter_count",
 ]

@@ -27,9 +27,8 @@ import numpy as np
 import pandas as pd
 
 from ..data import GARMIN_FPS
-from ..data.truth import load_meta
+from ..data.truth import expected_maps_path, load_expected_maps, load_meta, truth_source_digest
 from ..evaluation import metrics
-from ..models.analysis import expected_maps_path, load_expected_maps, truth_source_digest
 from ..study.parallel import map_jobs
 from . import rig
 from .driver import eye_track, simulate_gaze

@@ -41,14 +41,13 @@ from torch.utils.data import Dataset as TorchDataset
 
 from .. import data
 from ..evaluation import protocol as protocol_module
+from ..models.layers import C3DEncoder, preset_frames, scaled_input
+from ..models.losses import kld_loss
+from ..models.presets import Preset, get_preset
 from ..preprocess.clips import ClipDataset, ClipSpec
-from .layers import C3DEncoder, preset_frames, scaled_input
-from .losses import kld_loss
-from .mlnet import train_cached
-from .predictor import ModelPredictor
-from .presets import Preset, get_preset
-from .store import TrainedModel
-from .training import TrainConfig, collate_samples
+from ..training.loop import TrainConfig, collate_samples
+from ..training.predictor import ModelPredictor
+from ..training.store import TrainedModel, train_model
 
 #: RMDN's sizes (Bazzani et al.): a 256-unit LSTM and a 20-component mixture.
 RMDN_HIDDEN = 256
@@ -227,7 +226,7 @@ def train_rmdn(dataset: data.Dataset, spec: ClipSpec, *, preset: str, width: flo
     settings = {"builder": "rmdn", "preset": preset, "width": width,
                 "full_size": spec.full_size, "components": components, "steps": steps,
                 "stride": stride, "input_scale": input_scale}
-    return train_cached(
+    return train_model(
         "rmdn", dataset=dataset, spec=spec, settings=settings, config=config,
         create=lambda: create_rmdn(preset=preset, width=width, full_size=spec.full_size,
                                    components=components, input_scale=input_scale),
@@ -237,7 +236,7 @@ def train_rmdn(dataset: data.Dataset, spec: ClipSpec, *, preset: str, width: flo
 
 @dataclass
 class SequencePredictor(ModelPredictor):
-    """:class:`~dreyeve.models.ModelPredictor` for the RMDN-like model, which reads sequences of
+    """:class:`~dreyeve.training.ModelPredictor` for the RMDN-like model, which reads sequences of
     clips (:class:`SequenceClips` of ``steps`` clips ``stride`` frames apart). Each distinct clip
     of a run is encoded once (:meth:`RMDN.clip_features`, in batches) and every sequence gathers
     its clips' features before the LSTM (:meth:`RMDN.sequence_maps`): the same maps as

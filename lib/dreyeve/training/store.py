@@ -11,26 +11,29 @@ the code of the models, of the training loop and of the clip loader (recursively
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
-import os
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import pandas as pd
 import torch
 from torch import nn
+from torch.utils.data import Dataset as TorchDataset
 
 from .. import data
+from ..models import builders
 from ..preprocess import clips as clips_module
 from ..preprocess.clips import ClipDataset, ClipSpec, build_caches
 from ..study import cache
-from . import builders, training
-from .training import TrainConfig, fit, save_checkpoint
+from ..study.atomic import file_sha256
+from . import loop
+from .loop import TrainConfig, fit, save_checkpoint
 
 #: Cache kind (folder under ``data/cache/``) of the trained models.
 MODEL_CACHE_KIND = "models"
@@ -63,25 +66,21 @@ def model_spec(spec: ClipSpec, model: nn.Module) -> ClipSpec:
 
 def model_key(dataset: data.Dataset, spec: ClipSpec, settings: dict[str, Any],
               config: TrainConfig, init: TrainedModel | dict[str, TrainedModel] | None,
-              keras_weights: str | None = None) -> str:
+              keras_weights: str | None = None, code: Sequence[ModuleType] = ()) -> str:
+    """The cache key of a trained model: the dataset's identity, the clip spec, the builder
+    ``settings``, the config, the initial weights' keys, torch's version, the Keras file's
+    SHA-256 and the code of the networks, the loop, the clip loader and ``code`` (a
+    competitor's module), recursively."""
     if isinstance(init, TrainedModel):
         init_key: Any = init.key
     elif isinstance(init, dict):
         init_key = {k: v.key for k, v in sorted(init.items())}
     else:
         init_key = None
-    return cache.make_key(code=(builders, training, clips_module), dataset=dataset.identity(),
+    return cache.make_key(code=(builders, loop, clips_module, *code), dataset=dataset.identity(),
                           clips=spec.as_dict(), model=settings, train=config.as_dict(),
                           init=init_key, torch=torch.__version__,
-                          keras=_file_sha256(keras_weights) if keras_weights else None)
-
-
-def _file_sha256(path: str | os.PathLike[str]) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for block in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
+                          keras=file_sha256(keras_weights) if keras_weights else None)
 
 
 def load_stored(path: Path) -> dict[str, Any] | None:
@@ -117,24 +116,39 @@ def initial_state(model: nn.Module, init: TrainedModel | dict[str, TrainedModel]
 
 def train_model(name: str, *, dataset: data.Dataset, spec: ClipSpec, settings: dict[str, Any],
                 config: TrainConfig, init: TrainedModel | dict[str, TrainedModel] | None = None,
-                keras_weights: str | None = None, processes: int = 1, workers: int | None = 1,
+                keras_weights: str | None = None, create: Callable[[], nn.Module] | None = None,
+                wrap: Callable[[ClipDataset], TorchDataset] | None = None,
+                code: Sequence[ModuleType] = (), processes: int = 1, workers: int | None = 1,
                 progress: bool = True) -> TrainedModel:
-    """The model ``builders.build_model(**settings)`` trained by ``config`` on ``dataset``'s
-    training split (validation: the val split), served from the cache when it was trained
-    before with the same key, resumed from its checkpoint when a previous training was cut off.
+    """The one cache-or-train path of every trained model (the networks of
+    :mod:`dreyeve.models` and the competitors): the model trained by ``config`` on
+    ``dataset``'s training split (validation: the val split), served from
+    ``data/cache/models/<name>-<key>/`` when trained before with the same key
+    (:func:`model_key`), resumed from its checkpoint when a previous training was cut off.
 
     Args:
+        settings: the model's settings, in the key; ``builders.build_model(**settings)`` builds
+            it unless ``create`` does.
         init: weights to start from (fine-tuning); a dict of branches for the multi-branch model.
         keras_weights: an original Keras 1 ``.h5`` file (the released DR(eye)VE weights or C3D
             Sports-1M) loaded over the initial weights (:func:`load_keras_weights`; its content
             enters the key).
-        processes: training processes (``torchrun``, DistributedDataParallel); 1 trains here.
+        create: builds the untrained model instead of the builders (a competitor); called after
+            ``torch.manual_seed(config.seed)``, as the builders are.
+        wrap: turns a split's :class:`ClipDataset` into the samples the model trains on
+            (default: the clips themselves; a competitor's sequences of clips).
+        code: modules whose source enters the key besides the networks, the loop and the
+            clip loader (a competitor's module).
+        processes: training processes (``torchrun``, DistributedDataParallel); 1 trains here
+            (only models of the builders train under torchrun).
         workers: processes that build missing clip caches.
     """
+    if processes > 1 and (create is not None or wrap is not None):
+        raise ValueError(f"{name}: only models of dreyeve.models.builders train under torchrun")
     torch.manual_seed(config.seed)  # the initial weights follow the seed too
-    model = builders.build_model(**settings)
+    model = create() if create is not None else builders.build_model(**settings)
     spec = model_spec(spec, model)
-    key = model_key(dataset, spec, settings, config, init, keras_weights)
+    key = model_key(dataset, spec, settings, config, init, keras_weights, code)
     folder = cache.cache_root() / MODEL_CACHE_KIND / f"{name}-{key}"
     weights = folder / WEIGHTS_FILE
     stored = load_stored(weights)
@@ -144,17 +158,19 @@ def train_model(name: str, *, dataset: data.Dataset, spec: ClipSpec, settings: d
                      workers=workers, progress=progress)
         initial_state(model, init)
         if keras_weights:
-            from .keras_weights import load_keras_weights
+            from ..models.keras_weights import load_keras_weights
 
             load_keras_weights(model, keras_weights)
         if processes > 1:
             stored = _train_under_torchrun(name, dataset, spec, settings, config, model,
                                            folder, processes)
         else:
-            train_set = ClipDataset(dataset, "train", spec, build=False)
-            val_set = ClipDataset(dataset, "val", spec, build=False)
-            result = fit(model, train_set, val_set if len(val_set) else None, config, folder,
-                         progress=progress, desc=f"training {name}")
+            wrap = wrap or (lambda clips: clips)
+            train_set = wrap(ClipDataset(dataset, "train", spec, build=False))
+            val_clips = ClipDataset(dataset, "val", spec, build=False)
+            val_set = wrap(val_clips) if len(val_clips) else None
+            result = fit(model, train_set, val_set, config, folder, progress=progress,
+                         desc=f"training {name}")
             stored = {"state_dict": result.state_dict,
                       "history": result.history.to_dict("list"), "summary": result.summary}
             save_checkpoint(weights, stored)
@@ -178,7 +194,7 @@ def _train_under_torchrun(name: str, dataset: data.Dataset, spec: ClipSpec,
     with tempfile.NamedTemporaryFile("w", suffix=".json", dir=folder, delete=False) as handle:
         json.dump(job, handle)
     command = [sys.executable, "-m", "torch.distributed.run", "--standalone",
-               f"--nproc_per_node={processes}", "-m", "dreyeve.models", handle.name]
+               f"--nproc_per_node={processes}", "-m", "dreyeve.training", handle.name]
     subprocess.run(command, check=True)
     Path(handle.name).unlink(missing_ok=True)
     stored = load_stored(folder / WEIGHTS_FILE)

@@ -18,8 +18,8 @@
   CUDA), so the loss curve matches a single process with the same global batch; rank 0 writes
   the checkpoints, every rank resumes from them. The GPU is used when one exists.
 
-Entry point: ``python -m dreyeve.models JOB.json`` (or ``torchrun --nproc_per_node N -m
-dreyeve.models JOB.json``) trains the job of :func:`job_from_json`.
+Entry point: ``python -m dreyeve.training JOB.json`` (or ``torchrun --nproc_per_node N -m
+dreyeve.training JOB.json``) trains the job of :func:`job_from_json`.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ import torch.distributed as dist
 from torch import nn
 from torch.utils.data import Dataset, default_collate
 
+from ..study.atomic import atomic_path, temporary_pid
 from ..study.progress import progress_bar
 
 #: File names inside a training directory.
@@ -180,21 +181,19 @@ def _set_rng_state(state: Mapping[str, Any]) -> None:
 
 
 def save_checkpoint(path: Path, state: Mapping[str, Any]) -> None:
-    """``torch.save`` to a temporary name in the same folder, fsync, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as handle:
+    """``torch.save`` to a temporary name in the same folder, fsync, then rename
+    (:func:`dreyeve.study.atomic.atomic_path`)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
         torch.save(dict(state), handle)
         handle.flush()
         os.fsync(handle.fileno())
-    os.replace(tmp, path)
 
 
 def load_checkpoint(path: Path) -> dict[str, Any] | None:
     """The checkpoint at ``path`` (None when absent); temporaries of dead writers removed."""
     for stale in path.parent.glob(f".{path.name}.*.tmp") if path.parent.is_dir() else ():
-        pid = stale.name.split(".")[-2]
-        if not pid.isdigit() or not _alive(int(pid)):
+        pid = temporary_pid(path, stale)
+        if pid is None or not _alive(pid):
             stale.unlink(missing_ok=True)
     if not path.is_file():
         return None
@@ -251,6 +250,116 @@ def _validate(model: nn.Module, loss_of: Callable, val_set: Dataset, indices: np
     return float(total[0] / max(total[1], 1))
 
 
+def _seed(seed: int) -> None:
+    """Seed torch, numpy's global generator and Python's ``random`` (a fit's first step)."""
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
+
+
+def _optimiser(model: nn.Module, config: TrainConfig
+               ) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.ReduceLROnPlateau]:
+    """Adam at ``config.learning_rate`` and the plateau schedule that halves it."""
+    optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        optimiser, mode="min", factor=config.plateau_factor, patience=config.plateau_patience)
+    return optimiser, scheduler
+
+
+def _local_batch(config: TrainConfig, world: World) -> int:
+    """Samples per process of each global batch (the global batch must divide evenly)."""
+    if config.batch_size % world.size:
+        raise ValueError(f"the global batch ({config.batch_size}) must divide among "
+                         f"{world.size} processes")
+    return config.batch_size // world.size
+
+
+def _fresh_state() -> dict[str, Any]:
+    """The loop's state before its first step (what a checkpoint stores besides the weights,
+    the optimiser, the scheduler and the RNGs)."""
+    return {"step": 0, "epoch_loss_sum": 0.0, "best_val": math.inf, "best_state": None,
+            "best_epoch": -1, "bad_epochs": 0, "history": [], "stopped_early": False,
+            "done": False}
+
+
+def _resume(ckpt_path: Path, model: nn.Module, optimiser: torch.optim.Optimizer,
+            scheduler: Any, state: dict[str, Any]) -> None:
+    """Load the checkpoint at ``ckpt_path`` (when there is one) into the model, the optimiser,
+    the scheduler, the RNGs and ``state``."""
+    stored = load_checkpoint(ckpt_path)
+    if stored is None:
+        return
+    _unwrap(model).load_state_dict(stored["model"])
+    optimiser.load_state_dict(stored["optimiser"])
+    scheduler.load_state_dict(stored["scheduler"])
+    _set_rng_state(stored["rng"])
+    state.update({k: stored[k] for k in state})
+
+
+def _train_step(model: nn.Module, loss_of: Callable, optimiser: torch.optim.Optimizer,
+                train_set: Dataset, config: TrainConfig, world: World, local_batch: int,
+                state: dict[str, Any], desc: str) -> dict[str, Any]:
+    """One optimiser step on this process's share of the global batch of ``state["step"]``
+    (module docstring: batches are a pure function of seed, epoch and position); returns the
+    step's history row (``val_loss`` NaN until :func:`_end_epoch`)."""
+    epoch, position = divmod(state["step"], config.steps_per_epoch)
+    train_set.set_epoch(epoch)
+    order = epoch_order(len(train_set), config.steps_per_epoch * config.batch_size,
+                        config.seed, epoch)
+    global_batch = order[position * config.batch_size:(position + 1) * config.batch_size]
+    mine = global_batch[world.rank::world.size][:local_batch]
+    batch = collate(train_set, mine, world.device)
+    optimiser.zero_grad(set_to_none=True)
+    outputs = model(batch, crop=True)
+    value = loss_of(outputs, batch)
+    if not torch.isfinite(value):
+        raise FloatingPointError(f"{desc}: the loss is {float(value)} at step {state['step']}")
+    value.backward()
+    optimiser.step()
+    reported = value.detach().to("cpu", torch.float64)
+    if world.distributed:
+        dist.all_reduce(reported)
+        reported /= world.size
+    state["step"] += 1
+    state["epoch_loss_sum"] += float(reported)
+    return {"step": state["step"], "epoch": epoch, "loss": float(reported),
+            "lr": optimiser.param_groups[0]["lr"], "val_loss": float("nan")}
+
+
+def _end_epoch(model: nn.Module, loss_of: Callable, scheduler: Any, val_set: Dataset | None,
+               val_indices: np.ndarray | None, config: TrainConfig, world: World,
+               state: dict[str, Any], row: dict[str, Any]) -> None:
+    """An epoch's end: the validation loss (the epoch's mean training loss without a
+    validation set) into ``row``, the plateau schedule, the best weights so far and early
+    stopping."""
+    train_mean = state["epoch_loss_sum"] / config.steps_per_epoch
+    signal = (_validate(model, loss_of, val_set, val_indices, config, world)
+              if val_set is not None else train_mean)
+    row["val_loss"] = signal
+    scheduler.step(signal)
+    state["epoch_loss_sum"] = 0.0
+    if signal < state["best_val"]:
+        state.update(best_val=signal, best_epoch=row["epoch"], bad_epochs=0,
+                     best_state=_cpu_state(_unwrap(model)))
+    else:
+        state["bad_epochs"] += 1
+        if state["bad_epochs"] >= config.early_stopping_patience:
+            state.update(stopped_early=True, done=True)
+
+
+def _result(model: nn.Module, state: dict[str, Any], world: World, threads: int,
+            steps_run: int, elapsed: float) -> TrainResult:
+    """The best weights (the last ones when no epoch finished), the history and the summary."""
+    final = state["best_state"] if state["best_state"] is not None else _cpu_state(_unwrap(model))
+    summary = {"steps": state["step"], "best_epoch": state["best_epoch"],
+               "best_val_loss": state["best_val"], "stopped_early": state["stopped_early"],
+               "finished": bool(state["done"]), "world_size": world.size,
+               "device": str(world.device), "threads": threads,
+               "steps_per_s_this_call": steps_run / elapsed if elapsed > 0 else float("nan")}
+    history = pd.DataFrame(state["history"], columns=["step", "epoch", "loss", "lr", "val_loss"])
+    return TrainResult(state_dict=final, history=history, summary=summary)
+
+
 def fit(model: nn.Module, train_set: Dataset, val_set: Dataset | None, config: TrainConfig,
         workdir: str | os.PathLike[str], *, loss: Callable | None = None,
         progress: bool = True, desc: str = "training",
@@ -272,31 +381,15 @@ def fit(model: nn.Module, train_set: Dataset, val_set: Dataset | None, config: T
     """
     world = init_world()
     threads = set_threads(config, world)
-    workdir = Path(workdir)
-    ckpt_path = workdir / CHECKPOINT_FILE
-    torch.manual_seed(config.seed)
-    np.random.seed(config.seed % 2**32)
-    random.seed(config.seed)
+    ckpt_path = Path(workdir) / CHECKPOINT_FILE
+    _seed(config.seed)
     model = model.to(world.device)
     loss_of = loss or _unwrap(model).loss
-    optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
-    scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
-        optimiser, mode="min", factor=config.plateau_factor, patience=config.plateau_patience)
-    if config.batch_size % world.size:
-        raise ValueError(f"the global batch ({config.batch_size}) must divide among "
-                         f"{world.size} processes")
-    local_batch = config.batch_size // world.size
+    optimiser, scheduler = _optimiser(model, config)
+    local_batch = _local_batch(config, world)
     total_steps = config.steps_per_epoch * config.epochs
-    state = {"step": 0, "epoch_loss_sum": 0.0, "best_val": math.inf, "best_state": None,
-             "best_epoch": -1, "bad_epochs": 0, "history": [], "stopped_early": False,
-             "done": False}
-    stored = load_checkpoint(ckpt_path)
-    if stored is not None:
-        _unwrap(model).load_state_dict(stored["model"])
-        optimiser.load_state_dict(stored["optimiser"])
-        scheduler.load_state_dict(stored["scheduler"])
-        _set_rng_state(stored["rng"])
-        state.update({k: stored[k] for k in state})
+    state = _fresh_state()
+    _resume(ckpt_path, model, optimiser, scheduler, state)
     resumed_at = state["step"]
     if world.distributed:
         model = nn.parallel.DistributedDataParallel(model)
@@ -319,51 +412,20 @@ def fit(model: nn.Module, train_set: Dataset, val_set: Dataset | None, config: T
     started = time.perf_counter()
     try:
         while not state["done"] and state["step"] < total_steps:
-            epoch, position = divmod(state["step"], config.steps_per_epoch)
-            train_set.set_epoch(epoch)
-            order = epoch_order(len(train_set), config.steps_per_epoch * config.batch_size,
-                                config.seed, epoch)
-            global_batch = order[position * config.batch_size:(position + 1) * config.batch_size]
-            mine = global_batch[world.rank::world.size][:local_batch]
-            batch = collate(train_set, mine, world.device)
-            optimiser.zero_grad(set_to_none=True)
-            outputs = model(batch, crop=True)
-            value = loss_of(outputs, batch)
-            if not torch.isfinite(value):
-                raise FloatingPointError(f"{desc}: the loss is {float(value)} at step "
-                                         f"{state['step']}")
-            value.backward()
-            optimiser.step()
-            reported = value.detach().to("cpu", torch.float64)
-            if world.distributed:
-                dist.all_reduce(reported)
-                reported /= world.size
-            state["step"] += 1
-            state["epoch_loss_sum"] += float(reported)
-            row = {"step": state["step"], "epoch": epoch, "loss": float(reported),
-                   "lr": optimiser.param_groups[0]["lr"], "val_loss": float("nan")}
+            row = _train_step(model, loss_of, optimiser, train_set, config, world, local_batch,
+                              state, desc)
             epoch_end = state["step"] % config.steps_per_epoch == 0
             if epoch_end:
-                train_mean = state["epoch_loss_sum"] / config.steps_per_epoch
-                signal = (_validate(model, loss_of, val_set, val_indices, config, world)
-                          if val_set is not None else train_mean)
-                row["val_loss"] = signal
-                scheduler.step(signal)
-                state["epoch_loss_sum"] = 0.0
-                if signal < state["best_val"]:
-                    state.update(best_val=signal, best_epoch=epoch, bad_epochs=0,
-                                 best_state=_cpu_state(_unwrap(model)))
-                else:
-                    state["bad_epochs"] += 1
-                    if state["bad_epochs"] >= config.early_stopping_patience:
-                        state.update(stopped_early=True, done=True)
+                _end_epoch(model, loss_of, scheduler, val_set, val_indices, config, world,
+                           state, row)
             state["history"].append(row)
             bar.update()
             bar.set_postfix(loss=f"{row['loss']:.4f}", lr=f"{row['lr']:.1e}", refresh=False)
-            if epoch_end or state["step"] % config.checkpoint_every == 0:
+            on_schedule = epoch_end or state["step"] % config.checkpoint_every == 0
+            if on_schedule:
                 checkpoint()
             if stop_after_steps is not None and state["step"] >= stop_after_steps:
-                if not (epoch_end or state["step"] % config.checkpoint_every == 0):
+                if not on_schedule:
                     checkpoint()
                 break
         else:
@@ -371,18 +433,8 @@ def fit(model: nn.Module, train_set: Dataset, val_set: Dataset | None, config: T
             checkpoint()
     finally:
         bar.close()
-    elapsed = time.perf_counter() - started
-    steps_run = state["step"] - resumed_at
-    final = state["best_state"] if state["best_state"] is not None else _cpu_state(_unwrap(model))
-    summary = {"steps": state["step"], "best_epoch": state["best_epoch"],
-               "best_val_loss": state["best_val"], "stopped_early": state["stopped_early"],
-               "finished": bool(state["done"]), "world_size": world.size,
-               "device": str(world.device), "threads": threads,
-               "steps_per_s_this_call": steps_run / elapsed if elapsed > 0 else float("nan")}
-    return TrainResult(state_dict=final, history=pd.DataFrame(state["history"],
-                                                              columns=["step", "epoch", "loss",
-                                                                       "lr", "val_loss"]),
-                       summary=summary)
+    return _result(model, state, world, threads, state["step"] - resumed_at,
+                   time.perf_counter() - started)
 
 
 # --------------------------------------------------------------------------------------------
@@ -400,9 +452,9 @@ def job_from_json(path: str | os.PathLike[str]) -> dict[str, Any]:
 def run_job(job: Mapping[str, Any], *, progress: bool = True) -> TrainResult:
     """Train the model a job describes; rank 0 writes ``job["output"]`` (state dict, history
     and summary, atomically) when training finishes."""
+    from ..models.builders import build_model
     from ..preprocess.clips import ClipDataset, ClipSpec
     from ..preprocess.flow import FlowParams
-    from .builders import build_model
 
     clips = dict(job["clips"])
     if "flow" in clips and isinstance(clips["flow"], dict):
@@ -434,7 +486,7 @@ def run_job(job: Mapping[str, Any], *, progress: bool = True) -> TrainResult:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if len(argv) != 1:
-        print("usage: python -m dreyeve.models JOB.json", file=sys.stderr)
+        print("usage: python -m dreyeve.training JOB.json", file=sys.stderr)
         return 2
     run_job(job_from_json(argv[0]), progress=sys.stderr.isatty())
     if dist.is_initialized():

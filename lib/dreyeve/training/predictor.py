@@ -15,7 +15,7 @@ from torch import nn
 from .. import data
 from ..preprocess.clips import ClipDataset, ClipSpec
 from ..study import cache
-from .training import collate, collate_samples, pick_device
+from .loop import collate, collate_samples, pick_device
 
 
 @dataclass

@@ -1,7 +1,6 @@
 """An MLNet-like competitor (thesis Table 3.8, "MLNet [37]"): image saliency on single frames
 with multi-level features and a learned prior map, after the idea of Cornia et al.'s Multi-Level
-Network, at a size that trains here. Beside it, the cached training both re-implemented
-competitors (this one and :mod:`.rmdn`) use.
+Network, at a size that trains here (cached by :func:`dreyeve.training.train_model`).
 
 The network (:func:`create_mlnet`), on the clip's last RGB frame only (``rgb_last``, (B, 3, 1,
 F, F), F = the loader's ``full_size``; the other frames are not seen, as MLNet discards time):
@@ -31,24 +30,18 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from collections.abc import Mapping, Sequence
 
-import pandas as pd
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torch.utils.data import Dataset as TorchDataset
 
 from .. import data
-from ..preprocess import clips as clips_module
-from ..preprocess.clips import ClipDataset, ClipSpec, build_caches
-from ..study import cache
-from . import training
-from .layers import last_frame, upsample_to
-from .losses import kld_loss, max_normalised
-from .store import MODEL_CACHE_KIND, WEIGHTS_FILE, TrainedModel, load_stored
-from .training import TrainConfig, fit, save_checkpoint
+from ..models.layers import last_frame, upsample_to
+from ..models.losses import kld_loss, max_normalised
+from ..preprocess.clips import ClipSpec
+from ..training.loop import TrainConfig
+from ..training.store import TrainedModel, train_model
 
 #: Channels of the four encoder stages before the ``width`` multiplier (VGG-16's conv2..conv5).
 MLNET_WIDTHS = (64, 128, 256, 512)
@@ -167,52 +160,7 @@ def create_mlnet(*, width: float = 1.0, prior_size: int = 6, input_scale: float 
 
 
 # --------------------------------------------------------------------------------------------
-# cached training of the competitors (this module's MLNet and rmdn's RMDN)
-
-
-def train_cached(name: str, *, dataset: data.Dataset, spec: ClipSpec, settings: dict[str, Any],
-                 config: TrainConfig, create: Callable[[], nn.Module],
-                 wrap: Callable[[ClipDataset], TorchDataset] | None = None,
-                 code: Sequence[Any] = (), workers: int | None = 1,
-                 progress: bool = True) -> TrainedModel:
-    """A competitor trained by ``config`` on the training split (validation: the val split),
-    served from ``data/cache/models/<name>-<key>/`` when trained before with the same key,
-    resumed from its checkpoint when a training was cut off.
-
-    The key covers the dataset's identity, the clip spec, ``settings`` (what ``create`` builds),
-    the config, torch's version and the code of this module, of ``code`` (the model's module),
-    of the training loop and of the clip loader (recursively).
-
-    Args:
-        create: builds the untrained model (called after ``torch.manual_seed(config.seed)``).
-        wrap: turns a split's :class:`ClipDataset` into the samples the model trains on
-            (default: the clips themselves).
-    """
-    torch.manual_seed(config.seed)
-    model = create()
-    key = cache.make_key(code=(sys.modules[__name__], training, clips_module, *code),
-                         dataset=dataset.identity(), clips=spec.as_dict(), model=settings,
-                         train=config.as_dict(), torch=torch.__version__)
-    folder = cache.cache_root() / MODEL_CACHE_KIND / f"{name}-{key}"
-    weights = folder / WEIGHTS_FILE
-    stored = load_stored(weights)
-    if stored is None:
-        build_caches(dataset, spec, [n for n in dataset.runs
-                                     if dataset.run(n).design.split == "train"],
-                     workers=workers, progress=progress)
-        wrap = wrap or (lambda clips: clips)
-        train_set = wrap(ClipDataset(dataset, "train", spec, build=False))
-        val_clips = ClipDataset(dataset, "val", spec, build=False)
-        val_set = wrap(val_clips) if len(val_clips) else None
-        result = fit(model, train_set, val_set, config, folder, progress=progress,
-                     desc=f"training {name}")
-        stored = {"state_dict": result.state_dict, "history": result.history.to_dict("list"),
-                  "summary": result.summary}
-        save_checkpoint(weights, stored)
-    model.load_state_dict(stored["state_dict"])
-    model.eval()
-    return TrainedModel(name=name, model=model, key=key, history=pd.DataFrame(stored["history"]),
-                        summary=stored["summary"], settings=settings, spec=spec, folder=folder)
+# training (cached, by dreyeve.training.train_model)
 
 
 def mlnet_spec(spec: ClipSpec) -> ClipSpec:
@@ -227,12 +175,12 @@ def train_mlnet(dataset: data.Dataset, spec: ClipSpec, *, width: float, config: 
     """The MLNet-like network trained on the training runs' last frames (cached)."""
     settings = {"builder": "mlnet", "width": width, "prior_size": prior_size,
                 "input_scale": input_scale, "loss": loss}
-    return train_cached("mlnet", dataset=dataset, spec=mlnet_spec(spec), settings=settings,
-                        config=config,
-                        create=lambda: create_mlnet(width=width, prior_size=prior_size,
-                                                    input_scale=input_scale, loss=loss),
-                        workers=workers, progress=progress)
+    return train_model("mlnet", dataset=dataset, spec=mlnet_spec(spec), settings=settings,
+                       config=config,
+                       create=lambda: create_mlnet(width=width, prior_size=prior_size,
+                                                   input_scale=input_scale, loss=loss),
+                       code=(sys.modules[__name__],), workers=workers, progress=progress)
 
 
 __all__ = ["MLNET_ALPHA", "MLNET_LOSSES", "MLNET_PRIOR_WEIGHT", "MLNET_WIDTHS", "MLNet", "create_mlnet",
-           "mlnet_loss", "mlnet_spec", "train_cached", "train_mlnet"]
+           "mlnet_loss", "mlnet_spec", "train_mlnet"]

@@ -1,12 +1,9 @@
-"""The recipes of notebooks 06 (Sec. 3.2) and 07 (Sec. 3.3): which models are trained with
-which settings, how they are evaluated, and the numbers behind Tables 3.6 / 3.8 and Figs. 3.14 /
-3.22. The notebooks call these; the models, the loop and the cache live beside them.
-
-* Sec. 3.2: COARSE alone and COARSE+FINE (:func:`train_sec_3_2`), MSE losses.
-* Alg. 1: each branch trained alone on its modality, then the multi-branch model initialised from
-  the three and fine-tuned end to end at the fine-tuning rate and batch (:func:`train_alg_1`).
-* Evaluation: every model through :func:`dreyeve.evaluation.protocol.evaluate`, by a
-  :class:`~dreyeve.models.ModelPredictor`.
+"""What notebooks 06-08 report about the trained models (Secs. 3.2-3.3): learning curves and
+training summaries, the numbers behind Tables 3.6 / 3.8 and Figs. 3.13-3.14 / 3.20 / 3.22, and
+the inference rate. The models come from :mod:`dreyeve.training` (the recipes
+:func:`~dreyeve.training.train_coarse_fine` and :func:`~dreyeve.training.train_multibranch`),
+each evaluated through :func:`dreyeve.evaluation.protocol.evaluate` by a
+:class:`~dreyeve.training.ModelPredictor`.
 """
 
 from __future__ import annotations
@@ -24,81 +21,18 @@ from .. import data
 from ..analysis import attention
 from ..analysis.trajectory import run_trajectories
 from ..evaluation import protocol as protocol_module
-from ..preprocess.clips import ClipDataset, ClipSpec, build_caches, split_samples
-from .builders import parameter_count
-from .coarse_fine import COARSE_FINE_MODES
-from .multibranch import BRANCHES
-from .predictor import ModelPredictor
-from .presets import MODALITY_CHANNELS
-from .store import TrainedModel, train_model
-from .training import TrainConfig, collate
+from ..models.builders import parameter_count
+from ..preprocess.clips import ClipDataset, ClipSpec
+from ..training.loop import collate
+from ..training.predictor import ModelPredictor
+from ..training.store import TrainedModel
 
 #: Errors of Figs. 3.14 / 3.22: pixels whose max-normalised values differ by more than this.
 SPEED_ERROR_THRESHOLD = 0.10
 
 
 # --------------------------------------------------------------------------------------------
-# training recipes
-
-
-def train_sec_3_2(dataset: data.Dataset, spec: ClipSpec, *, preset: str, width: float,
-                  config: TrainConfig, input_scale: float = 1.0,
-                  modes: Sequence[str] = COARSE_FINE_MODES,
-                  keras_weights: str | None = None, processes: int = 1,
-                  workers: int | None = None, progress: bool = True) -> dict[str, TrainedModel]:
-    """COARSE and COARSE+FINE (Sec. 3.2) trained on RGB clips; name -> trained model.
-    ``keras_weights``: a C3D Sports-1M ``.h5`` for the encoder (the thesis's initialisation)."""
-    return {mode: train_model(mode, dataset=dataset, spec=spec,
-                              settings={"builder": "coarse_fine", "mode": mode,
-                                        "preset": preset, "width": width,
-                                        "input_scale": input_scale},
-                              config=config, keras_weights=keras_weights, processes=processes,
-                              workers=workers, progress=progress)
-            for mode in modes}
-
-
-def train_alg_1(dataset: data.Dataset, spec: ClipSpec, *, preset: str, width: float,
-                branch_config: TrainConfig, finetune_config: TrainConfig,
-                input_scale: float = 1.0,
-                modalities: Sequence[str] = BRANCHES, keras_weights: str | None = None,
-                processes: int = 1, workers: int | None = None, progress: bool = True
-                ) -> tuple[dict[str, TrainedModel], TrainedModel]:
-    """Thesis Alg. 1: every branch trained alone (``branch_config``), then the multi-branch
-    model built from them and fine-tuned end to end (``finetune_config``).
-
-    ``keras_weights``: a C3D Sports-1M ``.h5`` loaded into the encoders of the branches with
-    3-channel inputs (RGB and flow; the 19-channel segmentation branch starts from scratch).
-
-    Returns: modality -> trained branch, and the fine-tuned multi-branch model.
-    """
-    branches = {m: train_model(f"branch_{m}", dataset=dataset, spec=spec,
-                               settings={"builder": "branch", "modality": m, "preset": preset,
-                                         "width": width, "input_scale": input_scale},
-                               config=branch_config,
-                               keras_weights=keras_weights if MODALITY_CHANNELS[m] == 3 else None,
-                               processes=processes, workers=workers, progress=progress)
-                for m in modalities}
-    multi = train_model("multibranch", dataset=dataset, spec=spec,
-                        settings={"builder": "multibranch", "preset": preset, "width": width,
-                                  "modalities": list(modalities), "input_scale": input_scale},
-                        config=finetune_config, init=branches, processes=processes,
-                        workers=workers, progress=progress)
-    return branches, multi
-
-
-def predictor_for(trained: TrainedModel, dataset: data.Dataset, *, batch_size: int = 16,
-                  branches: Sequence[str] | None = None, name: str | None = None,
-                  threads: int = 0, workers: int | None = None) -> ModelPredictor:
-    """A trained model as the evaluation harness's predictor (test split, batched).
-
-    The clip caches of the test runs are built first when missing, in ``workers`` processes
-    (None: one per core); otherwise the predictor would build them run by run in this process.
-    """
-    test_runs = sorted({number for number, _ in split_samples(dataset, "test", trained.spec)})
-    build_caches(dataset, trained.spec, test_runs, workers=workers)
-    return ModelPredictor(name=name or trained.name, model=trained.model,
-                          dataset_root=dataset.root, spec=trained.spec, version=trained.key,
-                          batch_size=batch_size, branches=branches, threads=threads)
+# training
 
 
 def learning_curves(trained: Mapping[str, TrainedModel]) -> pd.DataFrame:
@@ -225,7 +159,7 @@ def example_test_frames(dataset: data.Dataset, n: int, *, prefer_acting: bool = 
 
 def example_rows(dataset: data.Dataset, frames: Sequence[tuple[int, int]],
                  predictors: Mapping[str, Any], *, size: tuple[int, int]) -> list[dict]:
-    """Rows of :func:`dreyeve.models.plots.prediction_grid`: per (run, frame) the roof frame,
+    """Rows of :func:`dreyeve.experiments.plots.prediction_grid`: per (run, frame) the roof frame,
     the ground truth and each predictor's map, all at ``size`` (height, width)."""
     rows = []
     for number, frame in frames:
@@ -343,53 +277,3 @@ def efficiency_row(name: str, trained: TrainedModel, per_frame: pd.DataFrame,
             "params": parameter_count(trained.model), "clips_per_s": clips_per_s,
             "cc": protocol_module.test_set_mean(per_frame, "cc"),
             "kld": protocol_module.test_set_mean(per_frame, "kld")}
-
-
-# --------------------------------------------------------------------------------------------
-# the multi-branch model of a params profile (other notebooks: stimuli, competitors)
-
-#: Profile keys that decide notebook 07's multi-branch model (and so its cache key).
-MULTIBRANCH_PROFILE_KEYS = (
-    "seed", "clip_full_size", "clip_precrop_size", "clip_stream_size", "flow_method",
-    "dis_preset", "segmentation_kind", "model_preset", "model_width", "model_input_scale",
-    "train_batch_size", "train_learning_rate", "train_steps_per_epoch", "train_epochs",
-    "train_val_samples", "early_stopping_patience", "finetune_batch_size",
-    "finetune_learning_rate", "finetune_steps_per_epoch", "finetune_epochs",
-    "train_processes", "eval_batch_size")
-
-
-def multibranch_from_params(dataset: data.Dataset, params: Mapping[str, Any], *,
-                            progress: bool = False) -> tuple[TrainedModel, ModelPredictor]:
-    """Notebook 07's multi-branch model for the profile values ``params`` (the keys of
-    :data:`MULTIBRANCH_PROFILE_KEYS`): loaded from the cache when 07 trained it, trained by
-    Alg. 1 otherwise; and its predictor on the test frames."""
-    from ..preprocess.flow import FlowParams
-
-    missing = [k for k in MULTIBRANCH_PROFILE_KEYS if k not in params]
-    if missing:
-        raise KeyError(f"the multi-branch model needs the profile keys {', '.join(missing)}")
-    seed = int(params["seed"])
-    spec = ClipSpec(full_size=int(params["clip_full_size"]),
-                    precrop_size=int(params["clip_precrop_size"]),
-                    stream_size=int(params["clip_stream_size"]),
-                    flow=FlowParams(method=str(params["flow_method"]),
-                                    dis_preset=str(params["dis_preset"])),
-                    segmentation_source=str(params["segmentation_kind"]), seed=seed)
-
-    def config(prefix: str, batch: str) -> TrainConfig:
-        return TrainConfig(batch_size=int(params[batch]),
-                           learning_rate=float(params[f"{prefix}_learning_rate"]),
-                           steps_per_epoch=int(params[f"{prefix}_steps_per_epoch"]),
-                           epochs=int(params[f"{prefix}_epochs"]),
-                           val_samples=int(params["train_val_samples"]),
-                           early_stopping_patience=int(params["early_stopping_patience"]),
-                           seed=seed)
-
-    _, multi = train_alg_1(dataset, spec, preset=str(params["model_preset"]),
-                           width=float(params["model_width"]),
-                           input_scale=float(params["model_input_scale"]),
-                           branch_config=config("train", "train_batch_size"),
-                           finetune_config=config("finetune", "finetune_batch_size"),
-                           processes=int(params["train_processes"]), progress=progress)
-    return multi, predictor_for(multi, dataset, name="multi_branch",
-                                batch_size=int(params["eval_batch_size"]))

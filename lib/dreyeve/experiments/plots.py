@@ -1,4 +1,4 @@
-"""Figures of the models room (notebooks 06 to 09); every function returns its matplotlib
+"""Figures of the experiments room (notebooks 06 to 09); every function returns its matplotlib
 figure and draws what the room's modules computed. Maps are (H, W) arrays, frames (H, W, 3)
 uint8 RGB."""
 
@@ -18,7 +18,7 @@ from ..viz import CITYSCAPES_RGB, heat
 def learning_curves(curves: pd.DataFrame, *, smooth: int = 10):
     """Training loss (running mean over ``smooth`` steps) and validation loss (dots, epoch
     ends) per model, one panel per model; ``curves`` as
-    :func:`dreyeve.models.experiment.learning_curves` returns it."""
+    :func:`dreyeve.experiments.summaries.learning_curves` returns it."""
     import matplotlib.pyplot as plt
 
     names = list(dict.fromkeys(curves["model"]))
@@ -155,7 +155,7 @@ CONDITION_ORDER = (("landscape", ("Downtown", "Countryside", "Highway")),
 def kld_by_condition(table: pd.DataFrame, *, models: Sequence[str], baseline: str):
     """Thesis Fig. 3.21: the mean KLD of each of ``models`` per landscape, time of day and
     weather (grouped bars, lower is better); right, the mean baseline's per weather beside the
-    thesis's values. ``table`` as :func:`dreyeve.models.analysis.kld_by_condition`."""
+    thesis's values. ``table`` as :func:`dreyeve.experiments.model_analysis.kld_by_condition`."""
     import matplotlib.pyplot as plt
 
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 3.2), gridspec_kw={"width_ratios": [3, 1]})
@@ -245,7 +245,7 @@ def action_confusion(confusion: pd.DataFrame, *, accuracy: float, chance: float,
 def gap_to_ceiling(gap: pd.DataFrame):
     """Each model's share of the gap between the mean baseline and the ceiling (the synthetic
     driver model's expected map) it closes, for CC and KLD (1: the ceiling, 0: the baseline);
-    ``gap`` as :func:`dreyeve.models.analysis.gap_to_ceiling`."""
+    ``gap`` as :func:`dreyeve.experiments.model_analysis.gap_to_ceiling`."""
     import matplotlib.pyplot as plt
 
     names = list(gap.index)

@@ -25,13 +25,13 @@ import torch
 
 from .. import data, thesis
 from ..evaluation import protocol as protocol_module
+from ..models.layers import normalise_maps
+from ..models.multibranch import BRANCHES, branch_combinations, combination_name
 from ..preprocess.clips import ClipDataset, ClipSpec
-from .experiment import predictor_for
-from .layers import normalise_maps
-from .multibranch import BRANCHES, branch_combinations, combination_name
-from .predictor import ModelPredictor
-from .store import TrainedModel, train_model
-from .training import TrainConfig, collate
+from ..training.loop import TrainConfig, collate
+from ..training.predictor import ModelPredictor
+from ..training.recipes import predictor_for
+from ..training.store import TrainedModel, train_model
 
 #: Table 3.9's rows, in its order.
 ABLATION_ROWS = tuple(combination_name(c) for c in branch_combinations(BRANCHES))
@@ -57,7 +57,7 @@ def evaluate_ablation(dataset: data.Dataset, multibranch: TrainedModel, *,
     ``I+F+S``) of ``multibranch``.
 
     The full combination is evaluated as the predictor ``full_name`` (default: the trained
-    model's name, as :func:`dreyeve.models.experiment.predictor_for` names it, so notebook 07's
+    model's name, as :func:`dreyeve.training.predictor_for` names it, so notebook 07's
     evaluation of the model is served from the cache): all branches, the model's own
     prediction; the others as ``<prefix><row>``; every table comes from
     :func:`dreyeve.evaluation.protocol.evaluate_many` (cached; the rows not cached scored in one
