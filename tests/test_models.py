@@ -4,7 +4,9 @@ resumes after SIGKILL (and under two DDP processes) exactly where it stopped."""
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -20,6 +22,7 @@ from scipy import signal as scipy_signal
 from dreyeve import data, models, synth, training
 from dreyeve.models import keras_weights, layers
 from dreyeve.preprocess import clips
+from dreyeve.study import atomic
 from dreyeve.training import loop, store
 
 from conftest import private_data
@@ -398,3 +401,25 @@ def test_a_run_s_predictions_are_cached_by_weights_and_served_again(world, monke
         assert len(calls) == 3
         some = sorted(first)[:2]
         assert sorted(predictor("v1").predict_run(38, frames=some)) == some
+
+
+def test_checkpoints_are_atomic_and_dead_writers_temporaries_removed(tmp_path):
+    """A checkpoint is written through study.atomic (a failed write leaves the old one); a
+    later load removes the temporaries of writers that died, never a live writer's."""
+    path = tmp_path / "run" / loop.CHECKPOINT_FILE
+    loop.save_checkpoint(path, {"step": 3})
+    with pytest.raises(RuntimeError), atomic.atomic_path(path) as tmp:
+        tmp.write_bytes(b"half a checkpoint")
+        raise RuntimeError("killed mid-write")
+    assert loop.load_checkpoint(path)["step"] == 3
+    ended = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                           capture_output=True, text=True, check=True)
+    dead = path.with_name(f"{atomic.temporary_prefix(path, int(ended.stdout))}x1.tmp")
+    live = path.with_name(f"{atomic.temporary_prefix(path)}x2.tmp")
+    foreign = path.with_name(f".{path.name}.not-a-pid.tmp")
+    for leftover in (dead, live, foreign):
+        leftover.write_bytes(b"")
+    assert atomic.temporary_pid(path, live) == os.getpid()
+    assert loop.load_checkpoint(path)["step"] == 3
+    assert live.exists() and not dead.exists() and not foreign.exists()
+    assert atomic.file_sha256(path) == hashlib.sha256(path.read_bytes()).hexdigest()
