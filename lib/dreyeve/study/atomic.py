@@ -38,6 +38,35 @@ def temporary_pid(path: str | os.PathLike[str], temporary: str | os.PathLike[str
     return int(pid) if pid.isdigit() else None
 
 
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (one owned by another user counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_dead_temporaries(path: str | os.PathLike[str], *, suffix: str = ".tmp"
+                            ) -> list[Path]:
+    """Delete the temporaries of ``path`` (names ``.<name>.*<suffix>``) whose writer is gone or
+    whose name holds no process id (:func:`temporary_pid`); a live writer's stay. Returns the
+    removed paths."""
+    path = Path(path)
+    removed: list[Path] = []
+    if not path.parent.is_dir():
+        return removed
+    for tmp in path.parent.glob(f".{path.name}.*{suffix}"):
+        pid = temporary_pid(path, tmp)
+        if pid is not None and process_alive(pid):
+            continue
+        tmp.unlink(missing_ok=True)
+        removed.append(tmp)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], *, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary file name in ``path``'s folder for any writer that takes a name (a video

@@ -42,7 +42,7 @@ import torch.distributed as dist
 from torch import nn
 from torch.utils.data import Dataset, default_collate
 
-from ..study.atomic import atomic_path, temporary_pid
+from ..study.atomic import atomic_path, remove_dead_temporaries
 from ..study.progress import progress_bar
 
 #: File names inside a training directory.
@@ -191,23 +191,10 @@ def save_checkpoint(path: Path, state: Mapping[str, Any]) -> None:
 
 def load_checkpoint(path: Path) -> dict[str, Any] | None:
     """The checkpoint at ``path`` (None when absent); temporaries of dead writers removed."""
-    for stale in path.parent.glob(f".{path.name}.*.tmp") if path.parent.is_dir() else ():
-        pid = temporary_pid(path, stale)
-        if pid is None or not _alive(pid):
-            stale.unlink(missing_ok=True)
+    remove_dead_temporaries(path)
     if not path.is_file():
         return None
     return torch.load(path, map_location="cpu", weights_only=False)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def _cpu_state(module: nn.Module) -> dict[str, torch.Tensor]:
