@@ -46,14 +46,6 @@ ORDER: dict[str, tuple[tuple[str, ...], ...]] = {
     ),
 }
 
-#: Rooms of the order that other work packages are creating (models/ split in three); tolerated
-#: while absent, enforced like the others once they exist.
-PENDING_ROOMS = {"dreyeve": {"training", "competitors", "experiments"}}
-
-#: Imports against the order that another work package is removing (file -> module imported):
-#: tolerated until then, and an entry that no longer occurs fails (delete it when the fix lands).
-BEING_FIXED = {"dreyeve/foveation/stimuli.py": "dreyeve.models.experiment"}
-
 #: What a package may import of the other packages (room prefixes); anything else is refused.
 FOREIGN = {"dreyeve": (), "vehicles": ("dreyeve.paths", "dreyeve.study", "dreyeve.viz")}
 
@@ -154,7 +146,7 @@ def test_every_room_is_in_the_order(package):
     listed = set(_tier_of(package))
     rooms = _package_rooms(LIB / package)
     assert not rooms - listed, f"rooms of {package} missing from ORDER: {sorted(rooms - listed)}"
-    absent = listed - rooms - PENDING_ROOMS.get(package, set())
+    absent = listed - rooms
     if package == "dreyeve":
         assert not absent, f"rooms of ORDER that {package} lacks: {sorted(absent)}"
 
@@ -167,11 +159,6 @@ def test_imports_go_with_the_grain(package):
     if not (LIB / package / "__init__.py").is_file():
         pytest.skip(f"lib/{package} does not exist yet (its work package creates it)")
     violations = order_violations(LIB, package)
-    known = [f"{where} (room " for where in BEING_FIXED if where.startswith(package + "/")]
-    stale = [w for w in known if not any(v.startswith(w) for v in violations)]
-    assert not stale, f"BEING_FIXED entries that no longer occur (delete them): {stale}"
-    violations = [v for v in violations if not any(
-        v.startswith(w) and f" imports {BEING_FIXED[w.split(' (')[0]]}:" in v for w in known)]
     assert not violations, "imports against the rooms' order:\n" + "\n".join(violations)
 
 

@@ -1,12 +1,14 @@
 """Writes that never leave a half-written file: a temporary name in the same folder, then a rename.
 
-Every product of the project (reports, cache entries, registrations, the synthetic world's files)
-is written through these.
+Every product of the project (reports, cache entries, registrations, the synthetic world's files,
+checkpoints, videos) is written through these; :func:`file_sha256` is the one hash of a file's
+content.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import tempfile
 from collections.abc import Iterable, Iterator
@@ -36,6 +38,35 @@ def temporary_pid(path: str | os.PathLike[str], temporary: str | os.PathLike[str
     return int(pid) if pid.isdigit() else None
 
 
+def process_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists (one owned by another user counts as alive)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def remove_dead_temporaries(path: str | os.PathLike[str], *, suffix: str = ".tmp"
+                            ) -> list[Path]:
+    """Delete the temporaries of ``path`` (names ``.<name>.*<suffix>``) whose writer is gone or
+    whose name holds no process id (:func:`temporary_pid`); a live writer's stay. Returns the
+    removed paths."""
+    path = Path(path)
+    removed: list[Path] = []
+    if not path.parent.is_dir():
+        return removed
+    for tmp in path.parent.glob(f".{path.name}.*{suffix}"):
+        pid = temporary_pid(path, tmp)
+        if pid is not None and process_alive(pid):
+            continue
+        tmp.unlink(missing_ok=True)
+        removed.append(tmp)
+    return removed
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | os.PathLike[str], *, suffix: str = ".tmp") -> Iterator[Path]:
     """A temporary file name in ``path``'s folder for any writer that takes a name (a video
@@ -61,21 +92,18 @@ def atomic_path(path: str | os.PathLike[str], *, suffix: str = ".tmp") -> Iterat
         raise
 
 
-def atomic_write_parts(path: str | os.PathLike[str], parts: Iterable[Buffer]) -> Path:
+def atomic_write_parts(path: str | os.PathLike[str], parts: Iterable[Buffer], *,
+                       fsync: bool = False) -> Path:
     """Write the concatenation of ``parts`` to ``path`` through a temporary file in the same
-    folder, then rename. On any error the temporary file is removed and ``path`` is untouched."""
+    folder, then rename (``fsync``: flushed to the disk first). On any error the temporary file
+    is removed and ``path`` is untouched."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            for part in parts:
-                fh.write(part)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        for part in parts:
+            fh.write(part)
+        if fsync:
+            fh.flush()
+            os.fsync(fh.fileno())
     return path
 
 
@@ -87,3 +115,12 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: Buffer) -> Path:
 def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
     """Text version of :func:`atomic_write_bytes` (UTF-8)."""
     return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def file_sha256(path: str | os.PathLike[str], *, block: int = 1 << 20) -> str:
+    """SHA-256 (hex) of a file's content, read ``block`` bytes at a time."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(block), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
