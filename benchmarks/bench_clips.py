@@ -15,7 +15,7 @@ demand).
    workers; the memory-mapped cache pages it touched count in it).
 3. Steps per second of one training step (forward, backward, Adam step; batch 8) of a COARSE
    stream at the same sizes, on the GPU when there is one: ``dreyeve.models`` does not exist
-   yet, so the COARSE module of the shared reference (section 5) is built here with torch
+   yet, so the COARSE module of dreyeve-dataset-and-protocol.md (section 5) is built here with torch
    layers: 3x3x3 convolutions of 64, pool (1,2,2), 128, pool (2,2,2), 256, 256, pool (2,2,2),
    512, 512, a pool collapsing time, bilinear upsampling x8 and a 3x3 convolution to one
    channel (ReLU), channel widths multiplied by ``--width``. One such branch per modality the
@@ -64,7 +64,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def coarse_module(width: float, in_channels: int = 3):
-    """The COARSE stream (shared reference, section 5), channel widths times ``width``:
+    """The COARSE stream (dreyeve-dataset-and-protocol.md, section 5), channel widths times ``width``:
     (B, in_channels, T, S, S) clips -> (B, 1, S, S) maps; T a multiple of 4, S of 8."""
     import torch
     from torch import nn
@@ -98,7 +98,7 @@ def coarse_module(width: float, in_channels: int = 3):
 
 
 def kld(prediction, target, eps: float = 1e-7):
-    """Mean over the batch of the original's KLD (shared reference, section 4)."""
+    """Mean over the batch of the original's KLD (dreyeve-dataset-and-protocol.md, section 4)."""
     p = prediction.flatten(1)
     q = target.flatten(1)
     p = p / (eps + p.sum(dim=1, keepdim=True))

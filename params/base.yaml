@@ -125,6 +125,6 @@ stimulus_map_step: 1               # a map every n frames, held in between (1: e
 stimulus_prediction: multi_branch  # source of the prediction clips: multi_branch (notebook 07's model) or a stand-in: mean_train_gt, gaussian
 answers_export: ""                 # CSV export of real participants' answers; empty: simulated participants
 simulated_participants: 200        # simulated participants answering the server (thesis 50 people)
-simulation_concurrency: 8          # simulated participants answering at once
+simulation_concurrency: 50         # simulated participants watching and answering at once (each waits out its clips)
 speed_frames: 8                    # 540x960 frames of the foveation speed measurement (count)
 kept_pairs_step: 5                 # every n-th frame of each clip in the paired kept-resolution comparison (frames)

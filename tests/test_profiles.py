@@ -136,12 +136,12 @@ def test_a_delta_key_not_in_base_is_an_error_naming_file_and_line(tmp_path):
 
 
 def test_the_profiles_own_dataset_keys_are_set_in_deltas_only(tmp_path):
-    """DATASET_KEYS need not be in base.yaml (each profile says its own) and may not be."""
+    """PROFILE_OWN_KEYS need not be in base.yaml (each profile says its own) and may not be."""
     own = "dataset_source: fixture\ndataset_root: x\nskip_notebooks: [01_a]\nsynthetic_runs: all\n"
     params = write_params(tmp_path, "seed: 0\n", small=own)
     assert profiles.load_profile("small", params)["skip_notebooks"] == ["01_a"]
     assert {"dataset_source", "dataset_root", "skip_notebooks",
-            "synthetic_runs"} <= profiles.DATASET_KEYS
+            "synthetic_runs"} <= profiles.PROFILE_OWN_KEYS
     (params / "base.yaml").write_text("seed: 0\ndataset_root: data/x\n")
     with pytest.raises(profiles.ProfileError,
                        match=r"base\.yaml, line 2: 'dataset_root' is each profile's own"):
@@ -221,7 +221,7 @@ def test_base_holds_every_key_once_in_notebook_order_each_commented():
     positions = [order.index(section) for _, _, section, _ in layout]
     assert positions == sorted(positions)
     every_key = {k for p in profiles.available_profiles() for k in profiles.load_profile(p)}
-    assert every_key - {"profile"} - profiles.DATASET_KEYS == {k for k, *_ in layout}
+    assert every_key - {"profile"} - profiles.PROFILE_OWN_KEYS == {k for k, *_ in layout}
 
 
 @pytest.mark.parametrize("profile", profiles.available_profiles())

@@ -42,7 +42,7 @@ from .trajectory import run_trajectories
 #: [70, inf). Five ranges, as the five panels (a)-(e) of thesis Fig. 3.7.
 SPEED_EDGES_KMH: tuple[float, ...] = (0.0, 10.0, 30.0, 50.0, 70.0, math.inf)
 
-#: The nine thresholds of thesis Fig. 3.9 (shared reference, section 6).
+#: The nine thresholds of thesis Fig. 3.9 (dreyeve-dataset-and-protocol.md, section 6).
 THRESHOLDS: tuple[float, ...] = (0.00, 0.12, 0.25, 0.37, 0.50, 0.62, 0.75, 0.87, 1.00)
 
 #: Tolerance of the thresholding: mask = map >= level - THRESHOLD_TOL, so the 1.00 level keeps

@@ -15,7 +15,7 @@ import pandas as pd
 from .. import data, thesis
 from ..study.progress import progress_bar
 
-#: Nominal per-run counts of the release (shared reference, section 1).
+#: Nominal per-run counts of the release (dreyeve-dataset-and-protocol.md, section 1).
 NOMINAL_SAMPLES_PER_GARMIN_FRAME = data.GAZE_HZ / data.GARMIN_FPS  # 2.4
 
 

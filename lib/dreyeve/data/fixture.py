@@ -1,6 +1,6 @@
 """A tiny dataset in the public-release layout, written independently of the reader.
 
-This writer knows the layout only from the shared reference (section 1) and writes every file
+This writer knows the layout only from dreyeve-dataset-and-protocol.md (section 1) and writes every file
 with plain string formatting and ``cv2.VideoWriter``; it never imports the reader (only the release's
 constants of :mod:`dreyeve.data.layout`), so the reader's tests check the reader against an independent account of the format. It is what the
 reader's tests and the ``ci`` profile (until the synthetic world replaces it) read.

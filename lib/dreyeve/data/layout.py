@@ -1,6 +1,6 @@
 """Facts of the public DR(eye)VE release: file names, rates, sizes, value sets.
 
-Every module of the project takes these from here (shared reference, section 1). Sizes are
+Every module of the project takes these from here (dreyeve-dataset-and-protocol.md, section 1). Sizes are
 (height, width) in pixels.
 """
 
@@ -60,7 +60,7 @@ SET_NAMES = {split: name for name, split in SPLITS.items()}
 SUBSEQUENCE_TYPES = ("k", "i", "u", "e")
 SUBSEQUENCE_NAMES = {"k": "acting", "i": "inattentive", "u": "uninteresting", "e": "error"}
 GAZE_EVENTS = ("Fixation", "Saccade", "Blink", "-")
-#: The 19 Cityscapes classes in train-id order (segmentation labels, shared reference sec. 5).
+#: The 19 Cityscapes classes in train-id order (segmentation labels, dreyeve-dataset-and-protocol.md sec. 5).
 CITYSCAPES_CLASSES = (
     "road", "sidewalk", "building", "wall", "fence", "pole", "traffic light", "traffic sign",
     "vegetation", "terrain", "sky", "person", "rider", "car", "truck", "bus", "train",

@@ -1,4 +1,4 @@
-"""The thesis's evaluation protocol (Secs. 3.2.3, 3.3.3; shared reference, section 4).
+"""The thesis's evaluation protocol (Secs. 3.2.3, 3.3.3; dreyeve-dataset-and-protocol.md, section 4).
 
 * Test runs (split ``test``: 38-74), every 5th frame starting at 15 (15, 20, ..., the last
   frame): the prediction for the 16-frame clip ending at frame ``t`` is compared with the ground

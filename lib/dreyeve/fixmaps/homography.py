@@ -1,6 +1,6 @@
 """Homographies between views by SIFT, ratio-test matching and RANSAC (OpenCV).
 
-Defaults are the original pipeline's (shared reference, section 3): SIFT on frames at half the
+Defaults are the original pipeline's (dreyeve-dataset-and-protocol.md, section 3): SIFT on frames at half the
 full 1080p resolution (at most 540 rows: a smaller video is used as it is), matches kept when
 the best descriptor distance is below 1/1.5 of the second best (VLFeat's ratio 1.5), RANSAC on
 Hartley-normalised coordinates with a 0.05 threshold in normalised units, p = 0.99, at most 1000

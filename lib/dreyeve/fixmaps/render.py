@@ -2,7 +2,7 @@
 
     F_t(x, y) = max_{i in -k/2..k/2} N((x, y) | H_{t+i}^t p_{t+i}, Sigma)
 
-normalised to maximum 1, values below 1e-4 set to 0 (shared reference, section 3).
+normalised to maximum 1, values below 1e-4 set to 0 (dreyeve-dataset-and-protocol.md, section 3).
 
 **Sigma.** The thesis states a spatial variance sigma_s^2 = 200 px (sigma ~ 14.1 px); the original
 code evaluated the Gaussians on a 1/5-scale grid with variance 40, i.e. sigma = sqrt(40) ~ 6.32 px

@@ -1,4 +1,4 @@
-"""The multi-branch network of thesis Sec. 3.3 (Figs. 3.17-3.19, Alg. 1; shared reference,
+"""The multi-branch network of thesis Sec. 3.3 (Figs. 3.17-3.19, Alg. 1; dreyeve-dataset-and-protocol.md,
 section 5), in plain torch.
 
 * COARSE (:func:`create_coarse`): the C3D encoder (512 x 14 x 14 at a 112 x 112 input), bilinear

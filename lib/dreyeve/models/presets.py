@@ -1,6 +1,6 @@
 """Named architecture presets of the driver-attention models (thesis Secs. 3.2-3.3).
 
-``paper`` is exactly the thesis's network (shared reference, section 5): C3D widths 64, 128, 256,
+``paper`` is exactly the thesis's network (dreyeve-dataset-and-protocol.md, section 5): C3D widths 64, 128, 256,
 256, 512, 512, a REFINE stack of 32, 16, 8 and 1 channels, 16-frame clips, 112x112 streams and a
 448x448 refined output. ``fast`` is this project's cheaper variant (beyond the thesis): the same
 C3D encoder on every second frame of the clip (8 of 16), half its convolution work.

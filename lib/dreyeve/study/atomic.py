@@ -49,18 +49,19 @@ def process_alive(pid: int) -> bool:
     return True
 
 
-def remove_dead_temporaries(path: str | os.PathLike[str], *, suffix: str = ".tmp"
-                            ) -> list[Path]:
+def remove_dead_temporaries(path: str | os.PathLike[str], *, suffix: str = ".tmp",
+                            include_own: bool = False) -> list[Path]:
     """Delete the temporaries of ``path`` (names ``.<name>.*<suffix>``) whose writer is gone or
-    whose name holds no process id (:func:`temporary_pid`); a live writer's stay. Returns the
-    removed paths."""
+    whose name holds no process id (:func:`temporary_pid`); a live writer's stay, and with
+    ``include_own`` this process's own go too (a build of this process that failed earlier).
+    Returns the removed paths."""
     path = Path(path)
     removed: list[Path] = []
     if not path.parent.is_dir():
         return removed
     for tmp in path.parent.glob(f".{path.name}.*{suffix}"):
         pid = temporary_pid(path, tmp)
-        if pid is not None and process_alive(pid):
+        if pid is not None and process_alive(pid) and not (include_own and pid == os.getpid()):
             continue
         tmp.unlink(missing_ok=True)
         removed.append(tmp)

@@ -44,7 +44,7 @@ import numpy as np
 import pandas as pd
 
 from .. import paths
-from .atomic import Buffer, atomic_write_parts
+from .atomic import Buffer, atomic_write_parts, file_sha256
 
 PACKAGE = "dreyeve"
 PACKAGE_DIR = Path(__file__).resolve().parents[1]
@@ -131,7 +131,7 @@ def dependency_files(modules: Iterable[ModuleType | str],
 
 @lru_cache(maxsize=256)
 def _file_digest(path: Path, mtime_ns: int, size: int) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+    return file_sha256(path)
 
 
 def code_version(*modules: ModuleType | str, package_dir: Path = PACKAGE_DIR) -> str:

@@ -13,7 +13,7 @@ papermill merges its ``-f`` files:
 
 Each notebook receives the keys its ``parameters`` cell declares (:func:`notebook_parameters`).
 A delta may only set keys ``base.yaml`` lists, with one exception by design: the profile's own
-dataset, :data:`DATASET_KEYS` (``dataset_source``, ``dataset_root``, ``synthetic_*``,
+dataset, :data:`PROFILE_OWN_KEYS` (``dataset_source``, ``dataset_root``, ``synthetic_*``,
 ``skip_notebooks``), which has no meaningful common value and is set in each delta only
 (``base.yaml`` setting one is an error too). So adding a parameter is one line in ``base.yaml``
 (plus one in each delta whose value differs) and removing one is deleting its line there: a
@@ -68,7 +68,7 @@ DATASET_SOURCES = ("external", "synthetic", "fixture")
 #: Stem of the layer every profile starts from (``params/base.yaml``); not a profile itself.
 BASE = "base"
 #: Keys each profile sets in its own delta and ``base.yaml`` never does: the profile's dataset.
-DATASET_KEYS: frozenset[str] = frozenset({
+PROFILE_OWN_KEYS: frozenset[str] = frozenset({
     "dataset_source",
     "dataset_root",
     "skip_notebooks",
@@ -190,8 +190,8 @@ def read_profile(profile: str, params_dir: Path = paths.PARAMS_DIR) -> Profile:
 
     Raises:
         ProfileError: naming the file (and line): no such profile or no base; a delta key
-            ``base.yaml`` does not list (other than :data:`DATASET_KEYS`); ``base.yaml``
-            setting a :data:`DATASET_KEYS` key or ``profile``; a delta's ``profile`` other than
+            ``base.yaml`` does not list (other than :data:`PROFILE_OWN_KEYS`); ``base.yaml``
+            setting a :data:`PROFILE_OWN_KEYS` key or ``profile``; a delta's ``profile`` other than
             its name; an unknown ``dataset_source``; and what :func:`_read_flat_yaml` refuses.
     """
     base_path = params_dir / f"{BASE}.yaml"
@@ -206,15 +206,15 @@ def read_profile(profile: str, params_dir: Path = paths.PARAMS_DIR) -> Profile:
         raise ProfileError(f"{base_path}: missing; a profile is base.yaml, then its delta "
                            f"{path.name} (see dreyeve.study.profiles)")
     base, base_lines = _read_flat_yaml(base_path)
-    misplaced = sorted((DATASET_KEYS | {"profile"}) & set(base), key=base_lines.__getitem__)
+    misplaced = sorted((PROFILE_OWN_KEYS | {"profile"}) & set(base), key=base_lines.__getitem__)
     if misplaced:
         key = misplaced[0]
         raise ProfileError(
             f"{base_path}, line {base_lines[key]}: {key!r} is each profile's own "
-            f"(profiles.DATASET_KEYS): set it in every params/<profile>.yaml, not in base.yaml")
+            f"(profiles.PROFILE_OWN_KEYS): set it in every params/<profile>.yaml, not in base.yaml")
     delta, delta_lines = _read_flat_yaml(path)
     for key in delta:
-        if key not in base and key not in DATASET_KEYS and key != "profile":
+        if key not in base and key not in PROFILE_OWN_KEYS and key != "profile":
             raise ProfileError(
                 f"{path}, line {delta_lines[key]}: parameter {key!r} is not in {base_path}; "
                 f"a delta only changes base.yaml's values: add it there first (in the section "

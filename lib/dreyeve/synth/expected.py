@@ -12,8 +12,8 @@ the generator but not which gaze was drawn. How settled it is: ``split_half_cc``
 draws' mean against the even draws'), and ``convergence``, the CC and KLD against draw 0 of the
 odd draws' mean and of the full mean (a ceiling still rising from half to all draws wants more).
 
-Files: ``ROOT/_truth/expected_maps/<run:02d>.npz`` (:func:`dreyeve.models.analysis.
-expected_maps_path`; fields read by :func:`dreyeve.models.analysis.load_expected_maps`). A file
+Files: ``ROOT/_truth/expected_maps/<run:02d>.npz`` (:func:`dreyeve.data.truth.
+expected_maps_path`; fields read by :func:`dreyeve.data.truth.load_expected_maps`). A file
 is drawn again when its settings or the run's truth files (their digest) differ.
 """
 
@@ -66,7 +66,7 @@ def expected_maps_of_run(root, run: int, *, draws: int, first_frame: int, step: 
         first_frame, step: the frames ``first_frame, first_frame + step, ...`` of the run.
         map_scale: the stored maps' size over the roof video's (area-averaged).
     Returns: {run, draws, frames, split_half_cc, cc_half_draws, cc_all_draws, kld_half_draws,
-    kld_all_draws (means over the frames; see :class:`dreyeve.models.analysis.ExpectedMaps`),
+    kld_all_draws (means over the frames; see :class:`dreyeve.data.truth.ExpectedMaps`),
     computed (False: the file was up to date), seconds}.
     """
     if draws < 2:

@@ -1,4 +1,4 @@
-"""The stimuli of the perceptual experiment (thesis Sec. 3.4.1; shared reference, section 7):
+"""The stimuli of the perceptual experiment (thesis Sec. 3.4.1; dreyeve-dataset-and-protocol.md, section 7):
 foveated clips of the test runs, each foveated with one map source, encoded as WebM, with a
 manifest.
 

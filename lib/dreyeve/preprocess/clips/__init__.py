@@ -1,5 +1,5 @@
 """The 16-frame clips of the multi-branch model, served from per-run memory-mapped caches
-(thesis Secs. 3.2.2 and 3.3.2, Alg. 1; shared reference, sections 2 and 5).
+(thesis Secs. 3.2.2 and 3.3.2, Alg. 1; dreyeve-dataset-and-protocol.md, sections 2 and 5).
 
 A sample is the clip of ``clip_length`` (16) consecutive roof (garmin) frames named by its LAST
 frame ``(run, frame)``; its target is the fixation map of that frame (``video_saliency.avi``).

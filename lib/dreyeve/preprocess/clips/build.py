@@ -17,7 +17,7 @@ from ...data import (
     CITYSCAPES_CLASSES,
     GARMIN_VIDEO,
 )
-from ...study.atomic import atomic_path, temporary_pid
+from ...study.atomic import atomic_path, remove_dead_temporaries
 from ...study.parallel import map_jobs
 from ...study.progress import progress_bar
 from ..flow import flow_to_colour, run_flow
@@ -28,28 +28,11 @@ from .spec import BUILD_CHUNK_BYTES, ClipSpec
 from .splits import _as_dataset
 
 
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def remove_stale_temporaries(path: Path) -> list[Path]:
-    """Delete the temporary files of ``path`` left by builds whose process is gone (named by
-    :func:`dreyeve.study.atomic.atomic_path`, which records the writer's process id); returns
-    them."""
-    removed = []
-    for tmp in path.parent.glob(f".{path.name}.*.tmp"):
-        pid = temporary_pid(path, tmp)
-        if pid is not None and pid != os.getpid() and _pid_alive(pid):
-            continue
-        tmp.unlink(missing_ok=True)
-        removed.append(tmp)
-    return removed
+    """Delete the temporary files of ``path`` left by builds whose process is gone or by an
+    earlier build of this process (named by :func:`dreyeve.study.atomic.atomic_path`, which
+    records the writer's process id); returns them."""
+    return remove_dead_temporaries(path, include_own=True)
 
 
 def _write_group(entries: Mapping[str, ArrayEntry], n_frames: int, chunk_frames: int,

@@ -40,7 +40,7 @@ BUILD_CHUNK_BYTES = 1 << 27
 
 @dataclass(frozen=True)
 class ClipSpec:
-    """Sizes and settings of the clips; the defaults are the paper's (shared reference, sec. 5).
+    """Sizes and settings of the clips; the defaults are the paper's (dreyeve-dataset-and-protocol.md, sec. 5).
 
     Sizes are the sides (px) of square images (height = width; the aspect ratio is not kept);
     ``stream_size <= precrop_size <= full_size``.

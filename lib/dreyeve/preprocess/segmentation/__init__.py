@@ -2,7 +2,7 @@
 
 The multi-branch model takes, per frame, 19 Cityscapes class probability maps in train-id order
 (:data:`dreyeve.data.CITYSCAPES_CLASSES`); the original computed them with the Dilation-10
-network, stored as 19x270x480 probabilities (shared reference, section 5). No network weights are
+network, stored as 19x270x480 probabilities (dreyeve-dataset-and-protocol.md, section 5). No network weights are
 available here, so every source follows one protocol, :class:`ProbabilitySource`, and
 :func:`segmentation_source` picks one by name:
 

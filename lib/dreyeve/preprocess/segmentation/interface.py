@@ -16,7 +16,7 @@ from ...data import CITYSCAPES_CLASSES
 
 #: Folder of the per-frame probability files under the dataset root (``files`` source).
 SEGMENTATION_DIR = "segmentation"
-#: Size (height, width) of the original's stored probability maps (Dilation-10, shared reference
+#: Size (height, width) of the original's stored probability maps (Dilation-10, dreyeve-dataset-and-protocol.md
 #: section 5); the degradation's lengths are given in pixels of a frame this high.
 DILATION10_SIZE = (270, 480)
 #: Class pairs a real Cityscapes network confuses (train-id names); ``degraded`` swaps them.
