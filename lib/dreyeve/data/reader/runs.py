@@ -46,6 +46,18 @@ from .text_files import (
 from .videos import VideoReader, _index_integer, resize
 
 
+def _refuse_first(path: Path, bad: np.ndarray, values: np.ndarray, *, header_lines: int,
+                  message: str) -> None:
+    """Raise :class:`DatasetFormatError` naming the file line of the first row where ``bad``
+    holds (rows are ``path``'s data lines after ``header_lines``); ``message`` says why, its
+    ``{value}`` filled with that row's entry of ``values``."""
+    rows = np.flatnonzero(bad)
+    if rows.size:
+        row = int(rows[0])
+        line = _data_line_numbers(_read_lines(path), header_lines)[row]
+        raise DatasetFormatError(path, message.format(value=values[row]), line)
+
+
 class Run:
     """One run folder ``NN/`` of the release."""
 
@@ -109,13 +121,9 @@ class Run:
         for column, name, n_frames in (("frame_gar", GARMIN_VIDEO, self.n_frames),
                                        ("frame_etg", ETG_VIDEO, self.n_etg_frames)):
             values = table[column].to_numpy()
-            beyond = np.flatnonzero(values >= n_frames)
-            if beyond.size:
-                row = int(beyond[0])
-                line = _data_line_numbers(_read_lines(path), 1)[row]
-                raise DatasetFormatError(
-                    path, f"{column} {values[row]} is past the end of {name} ({n_frames} "
-                    f"frames)", line)
+            _refuse_first(path, values >= n_frames, values, header_lines=1,
+                          message=f"{column} {{value}} is past the end of {name} ({n_frames} "
+                                  f"frames)")
         return table
 
     def subsequences(self) -> pd.DataFrame:
@@ -288,13 +296,9 @@ class Dataset:
         values = table[column].to_numpy()
         for number in np.intersect1d(np.unique(runs), self.runs):
             n_frames = self.run(int(number)).n_frames
-            beyond = np.flatnonzero((runs == number) & (values >= n_frames))
-            if beyond.size:
-                row = int(beyond[0])
-                line = _data_line_numbers(_read_lines(path), 0)[row]
-                raise DatasetFormatError(
-                    path, f"{column} frame {values[row]} of run {int(number)} is past the end of "
-                    f"its {GARMIN_VIDEO} ({n_frames} frames; 0-based)", line)
+            _refuse_first(path, (runs == number) & (values >= n_frames), values, header_lines=0,
+                          message=f"{column} frame {{value}} of run {int(number)} is past the "
+                                  f"end of its {GARMIN_VIDEO} ({n_frames} frames; 0-based)")
 
     def design_table(self) -> pd.DataFrame:
         """The design of the runs present, one row per run (thesis Tables 3.3/3.4)."""
