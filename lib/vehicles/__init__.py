@@ -1,0 +1,43 @@
+"""Chapter 4's synthetic vehicle world (thesis Secs. 4.1-4.4), a sibling package of ``dreyeve``.
+
+Rooms, lowest first; a room imports only rooms to its left (and ``dreyeve.paths``,
+``dreyeve.study``, ``dreyeve.viz``); ``dreyeve`` never imports ``vehicles``:
+
+* :mod:`vehicles.meshes`: procedural vehicle models (sedan, SUV, cargo) with their semantic
+  annotations (12 keypoints, planar faces, symmetry, family, colour), the closedness and
+  orientation checks, PLY and keypoint files.
+* :mod:`vehicles.scenes`: cameras and rigs, off-screen rendering through pyvista (RGB and
+  aligned truth images), the family medoids, the dataset writers and readers, and the world
+  builder with its cache.
+
+Conventions shared by every room: metres; the vehicle frame has x forward (the front of the
+vehicle at +x), y to the vehicle's left, z up, the wheels on the ground z = 0 and the body
+centred on x = y = 0.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+
+#: Rooms in import order (lowest first).
+ROOMS: tuple[str, ...] = ("meshes", "scenes")
+
+
+def code_version(room: str) -> str:
+    """Short hash of the source of ``room`` and of every room below it (and of this file).
+
+    Used in cache keys: an edit anywhere a room may depend on gives a new key.
+    """
+    if room not in ROOMS:
+        raise ValueError(f"unknown room {room!r}; rooms are {ROOMS}")
+    digest = hashlib.sha256()
+    files = [PACKAGE_DIR / "__init__.py"]
+    for name in ROOMS[: ROOMS.index(room) + 1]:
+        files.extend(sorted((PACKAGE_DIR / name).rglob("*.py")))
+    for path in files:
+        digest.update(str(path.relative_to(PACKAGE_DIR)).encode())
+        digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()[:16]
