@@ -2,8 +2,16 @@
 
 from .build import Tessellation, build_model, mirror_model, plane_deviation, standardised
 from .families import FAMILY_RANGES, sample_params
-from .model import (FAMILIES, KEYPOINT_MIRROR, KEYPOINT_NAMES, PARTS, PLANE_MIRROR, PLANES,
-                    VehicleModel, plane_indices)
+from .model import (
+                    FAMILIES,
+                    KEYPOINT_MIRROR,
+                    KEYPOINT_NAMES,
+                    PARTS,
+                    PLANE_MIRROR,
+                    PLANES,
+                    VehicleModel,
+                    plane_indices,
+)
 from .topology import edge_report, point_triangle_distance, signed_volume
 from .world import ModelSettings, make_models
 

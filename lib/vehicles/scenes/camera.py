@@ -61,8 +61,12 @@ class Intrinsics:
         return float(np.degrees(2 * np.arctan(self.height / 2 / self.fy)))
 
 
-def look_at(position: np.ndarray, target: np.ndarray,
-            up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
+Z_UP = (0.0, 0.0, 1.0)
+ORIGIN = (0.0, 0.0, 0.0)
+
+
+def look_at(position: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = Z_UP
+            ) -> np.ndarray:
     """The (4, 4) Blender-convention pose of a camera at ``position`` looking at ``target``."""
     position = np.asarray(position, dtype=np.float64)
     forward = np.asarray(target, dtype=np.float64) - position
@@ -96,14 +100,16 @@ def project(points: np.ndarray, pose: np.ndarray, intr: Intrinsics
 
 
 def viewpoint_pose(azimuth_deg: float, elevation_deg: float, distance: float,
-                   target: np.ndarray = np.zeros(3)) -> np.ndarray:
+                   target: np.ndarray | tuple[float, float, float] = ORIGIN
+                   ) -> np.ndarray:
     """Pose of a camera on a sphere around ``target`` (Pascal convention, module docstring)."""
     a, e = np.radians(azimuth_deg), np.radians(elevation_deg)
     offset = distance * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)])
     return look_at(np.asarray(target, dtype=np.float64) + offset, target)
 
 
-def viewpoint_of(pose: np.ndarray, target: np.ndarray = np.zeros(3)) -> tuple[float, float, float]:
+def viewpoint_of(pose: np.ndarray, target: np.ndarray | tuple[float, float, float] = ORIGIN
+                 ) -> tuple[float, float, float]:
     """(azimuth deg in [0, 360), elevation deg, distance) of a camera pose around ``target``."""
     offset = np.asarray(pose)[:3, 3] - np.asarray(target, dtype=np.float64)
     distance = float(np.linalg.norm(offset))
