@@ -45,8 +45,8 @@ class Tessellation:
         wheel_segments: segments around each wheel.
     """
 
-    stations: tuple[int, int] = (60, 90)
-    arch_stations: int = 28
+    stations: tuple[int, int] = (16, 40)
+    arch_stations: int = 40
     roof_segments: int = 8
     lower_rows: int = 4
     upper_rows: int = 2
@@ -238,7 +238,12 @@ def _body(p: dict[str, float], tess: Tessellation, n_even: int, textured: bool, 
         for k in range(m):
             a, b = i * m + k, i * m + (k + 1) % m
             c, d = (i + 1) * m + (k + 1) % m, (i + 1) * m + k
-            faces += [(a, b, c), (a, c, d)]
+            # split each quad along the diagonal that mirrors its twin's across y = 0, so that
+            # the triangulation (not only the vertex set) is left-right symmetric
+            if vertices[a, 1] + vertices[b, 1] < 0:
+                faces += [(a, b, d), (b, c, d)]
+            else:
+                faces += [(a, b, c), (a, c, d)]
             part = body
             if region[k] == "roof":
                 if windshield[0] < xm < windshield[1] or \

@@ -147,7 +147,7 @@ def write_keypoints_yaml(path: str | Path, model: VehicleModel) -> Path:
                        for n, p in zip(KEYPOINT_NAMES, model.keypoints, strict=True)},
         "planes": {name: list(points) for name, points in PLANES.items()},
     }
-    return atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False))
+    return atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
 def _yaml_document(path: Path) -> tuple[Any, yaml.Node]:
@@ -313,7 +313,7 @@ def write_view_meta(path: str | Path, *, kpoints_2d: dict[str, tuple[float, floa
         "focal_px": float(focal_px),
         "cad_idx": int(cad_idx),
     }
-    return atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False))
+    return atomic_write_text(path, yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
 
 
 def read_view_meta(path: str | Path) -> dict[str, Any]:
