@@ -392,3 +392,42 @@ def settings_from_dict(d: dict[str, Any]) -> WorldSettings:
                             for k, v in d["turntable"].items()})
     return WorldSettings(models=models, grid=grid, turntable=table,
                          standard_size=d["standard_size"], split_shares=tuple(d["split_shares"]))
+
+
+def statistics(world: World) -> pd.DataFrame:
+    """One row per family (and ``all``): models per split, triangles, size (metres), textured
+    share, medoid, images per rig, the share of each image the vehicle covers, and the share of
+    keypoints the z-buffer sees."""
+    models = world.models
+    pose = world.pose_views.merge(models[["model_id", "family"]], on="model_id")
+    table = world.turntable_views.merge(models[["model_id", "family"]], on="model_id")
+    kp = world.keypoints.copy()
+    kp["model_id"] = kp["image"].str.slice(0, 3).astype(int)
+    kp = kp.merge(models[["model_id", "family"]], on="model_id")
+    grid_area = world.settings.grid.image_size ** 2
+    table_area = world.settings.turntable.image_size ** 2
+    rows = []
+    for family in (*FAMILIES, "all"):
+        def pick(frame: pd.DataFrame, family: str = family) -> pd.DataFrame:
+            return frame if family == "all" else frame[frame["family"] == family]
+
+        m = pick(models)
+        row: dict[str, Any] = {"family": family, "models": len(m)}
+        for split in ("train", "val", "test"):
+            row[f"models_{split}"] = int((m["split"] == split).sum())
+        row["medoid"] = (world.medoids[family] if family != "all" else -1)
+        row["triangles_mean"] = m["triangles"].mean()
+        row["triangles_min"] = int(m["triangles"].min())
+        row["triangles_max"] = int(m["triangles"].max())
+        for dim in ("length_m", "width_m", "height_m"):
+            row[f"{dim[:-2]}_mean_m"] = m[dim].mean()
+            row[f"{dim[:-2]}_sd_m"] = m[dim].std(ddof=0)
+        row["textured_share"] = m["textured"].mean()
+        row["pose_images"] = len(pick(pose))
+        row["pose_mask_share"] = pick(pose)["mask_pixels"].mean() / grid_area
+        row["turntable_images"] = len(pick(table))
+        row["turntable_mask_share"] = pick(table)["mask_pixels"].mean() / table_area
+        for rig in ("pose", "novelview"):
+            row[f"{rig}_keypoints_visible"] = pick(kp[kp["rig"] == rig])["visible"].mean()
+        rows.append(row)
+    return pd.DataFrame(rows).set_index("family")
