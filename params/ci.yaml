@@ -111,3 +111,13 @@ expected_map_draws: 6              # 09: other gaze draws averaged into each fra
 registration_features: 500         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)
 registration_max_height: 190       # as default (same 480x270 / 240x180 videos)
 projection_frames: 2              # garmin frames timed per stage at the release resolution (release_projection table)
+
+# 11_vehicle_world (Chapter 4's synthetic vehicle world; ~150 renders at 64 px)
+vehicle_models_per_family: 4       # models per family: a medoid + one each for train, val, test
+vehicle_grid_views: 3              # Sec. 4.3.3 rig: (camera, target) pairs per model
+vehicle_grid_image_px: 64          # pose rig image side (default 128)
+vehicle_turntable_elevations: [10.0]  # degrees, 12 azimuths each
+vehicle_turntable_distances: [3.0] # multiples of the model's length
+vehicle_turntable_image_px: 64     # turntable image side (default 128)
+vehicle_workers: 1                 # in the notebook: a cluster would cost more than it saves
+vehicle_gallery_per_family: 3      # models per family in the gallery

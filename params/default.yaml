@@ -111,3 +111,13 @@ expected_map_draws: 32             # 09: other gaze draws averaged into each fra
 registration_features: 500         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)
 registration_max_height: 190       # SIFT on frames at most this many rows: the 270-row roof near the 180-row glasses (the original: 540, both cameras at one height); see 02
 projection_frames: 6              # garmin frames timed per stage at the release resolution (release_projection table)
+
+# 11_vehicle_world (Chapter 4's synthetic vehicle world)
+vehicle_models_per_family: 40      # models per family (issue 25: at least 40)
+vehicle_grid_views: 16             # Sec. 4.3.3 rig: (camera, target) pairs per model
+vehicle_grid_image_px: 128         # pose rig image side (the original renderer's 128)
+vehicle_turntable_elevations: [10.0, 30.0]  # degrees, 12 azimuths each
+vehicle_turntable_distances: [3.0] # multiples of the model's length
+vehicle_turntable_image_px: 128    # turntable image side (thesis Sec. 4.4: 128)
+vehicle_workers: 0                 # 0: one process per CPU core
+vehicle_gallery_per_family: 6      # models per family in the gallery

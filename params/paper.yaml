@@ -3,7 +3,7 @@
 # or leave it empty and export DREYEVE_ROOT=/path/to/DREYEVE_DATA.
 
 dataset_source: external           # never written by this project
-skip_notebooks: [01_synthetic_world]  # documents the synthetic world only
+skip_notebooks: [01_synthetic_world, 11_vehicle_world]  # document the synthetic worlds only
 dataset_root: ""
 seed: 0
 dask_scheduler: ""                 # address of an existing dask cluster (tcp://host:8786) for the per-run stages; empty: a local cluster, one process per core
@@ -107,3 +107,14 @@ expected_map_draws: 32             # 09: unused on the real data (the ceiling ne
 registration_features: 0         # SIFT keypoints kept per frame, strongest first; 0: all (the original pipeline)
 registration_max_height: 540       # SIFT on frames at most this many rows (the original: half of 1080p)
 projection_frames: 6              # garmin frames timed per stage at the release resolution (release_projection table)
+
+# 11_vehicle_world: skipped on paper (see skip_notebooks); the vehicle world is synthetic on
+# every profile, so these are the default profile's sizes
+vehicle_models_per_family: 40      # models per family (issue 25: at least 40)
+vehicle_grid_views: 16             # Sec. 4.3.3 rig: (camera, target) pairs per model
+vehicle_grid_image_px: 128         # pose rig image side (the original renderer's 128)
+vehicle_turntable_elevations: [10.0, 30.0]  # degrees, 12 azimuths each
+vehicle_turntable_distances: [3.0] # multiples of the model's length
+vehicle_turntable_image_px: 128    # turntable image side (thesis Sec. 4.4: 128)
+vehicle_workers: 0                 # 0: one process per CPU core
+vehicle_gallery_per_family: 6      # models per family in the gallery

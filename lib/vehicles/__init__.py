@@ -27,7 +27,8 @@ ROOMS: tuple[str, ...] = ("meshes", "scenes")
 
 
 def code_version(room: str) -> str:
-    """Short hash of the source of ``room`` and of every room below it (and of this file).
+    """Short hash of the source of ``room`` and of every room below it (and of this file),
+    figures (``plots.py``) excepted.
 
     Used in cache keys: an edit anywhere a room may depend on gives a new key.
     """
@@ -36,7 +37,8 @@ def code_version(room: str) -> str:
     digest = hashlib.sha256()
     files = [PACKAGE_DIR / "__init__.py"]
     for name in ROOMS[: ROOMS.index(room) + 1]:
-        files.extend(sorted((PACKAGE_DIR / name).rglob("*.py")))
+        files.extend(p for p in sorted((PACKAGE_DIR / name).rglob("*.py"))
+                     if p.name != "plots.py")  # figures never change what a room computes
     for path in files:
         digest.update(str(path.relative_to(PACKAGE_DIR)).encode())
         digest.update(hashlib.sha256(path.read_bytes()).digest())

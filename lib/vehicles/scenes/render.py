@@ -44,6 +44,21 @@ def configure_headless() -> None:
 configure_headless()
 
 
+def import_pyvista():
+    """pyvista, imported without the ``TqdmWarning`` its download helper (pooch, through
+    ``tqdm.auto``) prints in a kernel that has no ipywidgets."""
+    import warnings
+
+    with warnings.catch_warnings():
+        try:
+            from tqdm import TqdmWarning
+        except ImportError:  # pragma: no cover - tqdm is locked
+            TqdmWarning = Warning  # noqa: N806
+        warnings.simplefilter("ignore", TqdmWarning)
+        import pyvista
+    return pyvista
+
+
 @dataclass(frozen=True)
 class Lighting:
     """Light of one RGB sample.
@@ -124,8 +139,7 @@ class Renderer:
 
     def __init__(self, width: int, height: int, *, background: tuple[float, float, float]
                  = (1.0, 1.0, 1.0)):
-        import pyvista as pv
-
+        pv = import_pyvista()
         self.width, self.height = int(width), int(height)
         self.background = background
         self._pv = pv

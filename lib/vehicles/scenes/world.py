@@ -431,3 +431,55 @@ def statistics(world: World) -> pd.DataFrame:
             row[f"{rig}_keypoints_visible"] = pick(kp[kp["rig"] == rig])["visible"].mean()
         rows.append(row)
     return pd.DataFrame(rows).set_index("family")
+
+
+#: The caveat every report on this world shows.
+WORLD_DISCLAIMER = (
+    "These results were computed on the synthetic vehicle world, whose truth is known by "
+    "construction. They check the code, not the science: thesis numbers are shown beside ours "
+    "as references only."
+)
+
+
+def check_world(world: World, *, max_images: int = 200) -> pd.DataFrame:
+    """The properties the four systems rely on, measured on the built world.
+
+    Returns:
+        one row per check: ``check``, ``ours`` (the measured value), ``bound`` (what it must
+        stay within) and ``holds``.
+    """
+    import cv2
+
+    from ..meshes.build import mirror_model
+    from ..meshes.topology import edge_report, point_triangle_distance
+
+    models = [world.model(int(i)) for i in world.models["model_id"]]
+    closed = np.mean([edge_report(m.faces).closed_and_oriented for m in models])
+    on_surface = max(float(point_triangle_distance(m.keypoints, m.vertices, m.faces).max())
+                     for m in models)
+    mirror = max(float(np.abs(mirror_model(m)[1] - m.keypoints).max()) for m in models)
+    major = max(abs(float(np.ptp(standardised(m)[0], axis=0).max()) - 6.0) for m in models)
+    medoid_splits = set(world.models.loc[world.models["medoid"], "split"])
+    kp = world.keypoints[(world.keypoints["rig"] == "pose") & world.keypoints["visible"]]
+    names = kp["image"].drop_duplicates().head(max_images)
+    on_mask = []
+    for name in names:
+        mask = cv2.imread(str(world.root / "pose" / "masks" / f"{name}.png"),
+                          cv2.IMREAD_GRAYSCALE) > 0
+        mask = cv2.dilate(mask.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+        for u, v in kp.loc[kp["image"] == name, ["u", "v"]].to_numpy():
+            on_mask.append(bool(mask[int(v), int(u)]))
+    rows = [
+        ("share of meshes closed and consistently oriented", closed, "= 1", closed == 1.0),
+        ("largest keypoint distance from the surface (m)", on_surface, "< 1e-6",
+         on_surface < 1e-6),
+        ("largest keypoint error under the left-right mirror (m)", mirror, "< 1e-9",
+         mirror < 1e-9),
+        ("largest deviation of the pose meshes' major dimension from 6", major, "< 1e-6",
+         major < 1e-6),
+        ("medoids outside every split", float(medoid_splits == {"medoid"}), "= 1",
+         medoid_splits == {"medoid"}),
+        ("share of visible pose keypoints on their mask", float(np.mean(on_mask)), "= 1",
+         bool(np.all(on_mask))),
+    ]
+    return pd.DataFrame(rows, columns=["check", "ours", "bound", "holds"])
