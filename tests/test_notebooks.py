@@ -195,6 +195,10 @@ NAMED_TABLES = {
     "truth_driver_preferences": ["driver", "group", "ground_truth", "prediction", "true_gaze"],
     "truth_driver_summary": ["group", "drivers", "tau_prediction_vs_truth", "sign_agreement"],
     "model_analysis_statements": ["claim", "thesis", "ours", "holds"],
+    "vehicle_world_statistics": ["family", "models", "models_train", "models_val", "models_test",
+                                 "triangles_min", "pose_images", "turntable_images",
+                                 "pose_keypoints_visible"],
+    "vehicle_world_checks": ["check", "ours", "bound", "holds"],
 }
 
 
@@ -239,6 +243,8 @@ REQUIRED_VALUES = {
     "tab_gap_to_ceiling": ["cc", "kld"],
     "truth_driver_preferences": ["ground_truth", "prediction", "true_gaze"],
     "model_analysis_statements": ["claim", "ours", "holds"],
+    "vehicle_world_statistics": ["models", "triangles_min", "pose_images", "turntable_images"],
+    "vehicle_world_checks": ["ours", "holds"],
 }
 
 
