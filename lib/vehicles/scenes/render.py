@@ -147,6 +147,8 @@ class Renderer:
                                   lighting="none")
         self.plotter.disable_anti_aliasing()
         self._actors: list[dict[str, object]] = []
+        self._hidden = set()
+        self._moved = set()
         import vtk
 
         self._window = self.plotter.ren_win
@@ -176,6 +178,8 @@ class Renderer:
             for actor in actors.values():
                 self.plotter.remove_actor(actor)
         self._actors = []
+        self._hidden: set[int] = set()
+        self._moved: set[int] = set()
         for inst in instances:
             faces = np.asarray(inst.faces, dtype=np.int64)
             cells = np.column_stack([np.full(len(faces), 3), faces]).ravel()
@@ -200,10 +204,23 @@ class Renderer:
                 actors[name] = actor
             self._actors.append(actors)
 
+    def place(self, index: int, translation: tuple[float, float, float], yaw_deg: float) -> None:
+        """Move instance ``index`` of the scene rigidly: its vertices rotated by ``yaw_deg``
+        about z, then translated (metres). Cheaper than a new scene for moving vehicles; the
+        normal pass then refuses to run (its colours hold the unmoved normals)."""
+        for actor in self._actors[index].values():
+            actor.SetOrientation(0.0, 0.0, float(yaw_deg))
+            actor.SetPosition(*map(float, translation))
+        self._moved.add(index)
+
+    def hide(self, indices: set[int] | list[int]) -> None:
+        """Leave the instances ``indices`` out of every pass until the next call."""
+        self._hidden = set(indices)
+
     def _show(self, name: str) -> None:
-        for actors in self._actors:
+        for i, actors in enumerate(self._actors):
             for key, actor in actors.items():
-                actor.SetVisibility(key == name)
+                actor.SetVisibility(key == name and i not in self._hidden)
 
     def _camera(self, pose: np.ndarray, intr: Intrinsics, near: float, far: float) -> None:
         if (intr.width, intr.height) != (self.width, self.height):
@@ -242,8 +259,12 @@ class Renderer:
         return depth.astype(np.float32)
 
     def render(self, pose: np.ndarray, intr: Intrinsics, lighting: Lighting = Lighting(), *,
-               near: float = 0.05, far: float = 500.0) -> RenderOutput:
-        """The scene from a camera (Blender-convention pose, :mod:`.camera`)."""
+               near: float = 0.05, far: float = 500.0, normals: bool = True) -> RenderOutput:
+        """The scene from a camera (Blender-convention pose, :mod:`.camera`).
+
+        Args:
+            normals: run the normal pass (else ``normals`` is all zero).
+        """
         pose = np.asarray(pose, dtype=np.float64)
         self._camera(pose, intr, near, far)
         # RGB pass
@@ -265,6 +286,11 @@ class Renderer:
         instance = (coded[..., 0] << 16) | (coded[..., 1] << 8) | coded[..., 2]
         depth = self._depth(near, far)
         depth[instance == 0] = np.nan
+        if not normals:
+            return RenderOutput(rgb=rgb, instance=instance.astype(np.int32), depth=depth,
+                                normals=np.zeros((*instance.shape, 3), dtype=np.float32))
+        if self._moved:
+            raise ValueError("the normal pass needs unmoved instances (see place())")
         # normals pass
         self._show("normals")
         coded = self._grab().astype(np.float32)
