@@ -114,10 +114,17 @@ projection_frames: 2              # garmin frames timed per stage at the release
 
 # 11_vehicle_world (Chapter 4's synthetic vehicle world; ~150 renders at 64 px)
 vehicle_models_per_family: 4       # models per family: a medoid + one each for train, val, test
-vehicle_grid_views: 3              # Sec. 4.3.3 rig: (camera, target) pairs per model
+vehicle_grid_views: 2              # Sec. 4.3.3 rig: (camera, target) pairs per model
 vehicle_grid_image_px: 64          # pose rig image side (default 128)
 vehicle_turntable_elevations: [10.0]  # degrees, 12 azimuths each
 vehicle_turntable_distances: [3.0] # multiples of the model's length
 vehicle_turntable_image_px: 64     # turntable image side (default 128)
 vehicle_workers: 1                 # in the notebook: a cluster would cost more than it saves
-vehicle_gallery_per_family: 3      # models per family in the gallery
+vehicle_gallery_per_family: 2      # models per family in the gallery
+vehicle_traffic_locations: 2       # Sec. 4.1 traffic cameras: locations (default 4)
+vehicle_traffic_cameras: 1         # static cameras per location
+vehicle_traffic_fleet: 2           # identities through every location
+vehicle_traffic_frames: 4          # frames per camera at 10 fps
+vehicle_sva_runs: 1                # Sec. 4.2 pairs: runs
+vehicle_sva_frames: 4              # frame pairs per run
+vehicle_rig_width_px: 128          # traffic and pair frame width (16:9)

@@ -118,3 +118,10 @@ vehicle_turntable_distances: [3.0] # multiples of the model's length
 vehicle_turntable_image_px: 128    # turntable image side (thesis Sec. 4.4: 128)
 vehicle_workers: 0                 # 0: one process per CPU core
 vehicle_gallery_per_family: 6      # models per family in the gallery
+vehicle_traffic_locations: 4       # Sec. 4.1 traffic cameras: locations (thesis 4)
+vehicle_traffic_cameras: 2         # static cameras per location
+vehicle_traffic_fleet: 6           # identities through every location
+vehicle_traffic_frames: 40         # frames per camera at 10 fps
+vehicle_sva_runs: 4                # Sec. 4.2 pairs: runs (thesis 300)
+vehicle_sva_frames: 10             # frame pairs per run
+vehicle_rig_width_px: 320          # traffic and pair frame width (16:9; thesis 1920)

@@ -199,6 +199,7 @@ NAMED_TABLES = {
                                  "triangles_min", "pose_images", "turntable_images",
                                  "pose_keypoints_visible"],
     "vehicle_world_checks": ["check", "ours", "bound", "holds"],
+    "tab_4_1_sva_statistics": ["statistic", "ours", "thesis"],
 }
 
 
@@ -245,6 +246,7 @@ REQUIRED_VALUES = {
     "model_analysis_statements": ["claim", "ours", "holds"],
     "vehicle_world_statistics": ["models", "triangles_min", "pose_images", "turntable_images"],
     "vehicle_world_checks": ["ours", "holds"],
+    "tab_4_1_sva_statistics": ["ours"],
 }
 
 

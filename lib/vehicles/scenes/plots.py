@@ -198,3 +198,62 @@ def truth_samples(world, rig: str, count: int = 3):
             ax.axis("off")
     fig.tight_layout()
     return fig
+
+
+def sva_distributions(entities):
+    """Fig. 4.9: yaw (a) and distance (b) of the entities seen in both views."""
+    both = entities[entities["in_both"]]
+    fig, axes = plt.subplots(1, 2, figsize=(8, 2.8))
+    axes[0].hist(both["yaw"], bins=36, range=(0, 360))
+    axes[0].set(xlabel="yaw relative to the ego (degrees)", ylabel="boxes")
+    axes[1].hist(both["distance"], bins=25, range=(5, 30))
+    axes[1].set(xlabel="distance (m)", ylabel="boxes")
+    fig.tight_layout()
+    return fig
+
+
+def sva_pair(root, entities, *, run: int = 0, frame: int = 0):
+    """One dashboard frame and its bird's-eye frame with the boxes of the entities seen in
+    both views (green) and of the filter's rejects (red: occluded or truncated)."""
+    fig, axes = plt.subplots(1, 2, figsize=(9, 2.8))
+    rows = entities[(entities["run"] == run) & (entities["frame"] == frame) & entities["in_both"]]
+    for ax, view, name in ((axes[0], "f", "frontal"), (axes[1], "b", "birdeye")):
+        image = cv2.imread(str(root / "sva" / "frames" / f"{run:03d}_{frame:04d}_{view}.jpg"))
+        h, w = image.shape[:2]
+        ax.imshow(image[..., ::-1])
+        for _, r in rows.iterrows():
+            bad = r["occluded"] or r["truncated"]
+            x0, y0 = r[f"{name}_x_min"] * w, r[f"{name}_y_min"] * h
+            x1, y1 = r[f"{name}_x_max"] * w, r[f"{name}_y_max"] * h
+            ax.add_patch(plt.Rectangle((x0 - 0.5, y0 - 0.5), x1 - x0, y1 - y0, fill=False,
+                                       color="red" if bad else "lime", linewidth=1))
+        ax.set_title("dashboard" if view == "f" else "bird's-eye", fontsize=8)
+        ax.axis("off")
+    fig.tight_layout()
+    return fig
+
+
+def traffic_frames(root, sequences, *, frame: int = 1):
+    """A frame of each traffic sequence with its truth boxes (identity numbers) and the
+    region of interest's outline."""
+    from .traffic import read_mot
+
+    fig, axes = plt.subplots(1, len(sequences), figsize=(3.2 * len(sequences), 2.2),
+                             squeeze=False)
+    for ax, seq in zip(axes[0], sequences, strict=True):
+        image = cv2.imread(str(root / "traffic" / seq / "img1" / f"{frame:06d}.jpg"))[..., ::-1]
+        roi = cv2.imread(str(root / "traffic" / seq / "roi.png"), cv2.IMREAD_GRAYSCALE)
+        ax.imshow(image)
+        contours, _ = cv2.findContours((roi > 0).astype(np.uint8), cv2.RETR_EXTERNAL,
+                                       cv2.CHAIN_APPROX_NONE)
+        for c in contours:
+            ax.plot(c[:, 0, 0], c[:, 0, 1], color="cyan", linewidth=0.8)
+        gt = read_mot(root / "_truth" / "traffic" / seq / "gt" / "gt.txt")
+        for _, r in gt[gt["frame"] == frame].iterrows():
+            ax.add_patch(plt.Rectangle((r["left"] - 1.5, r["top"] - 1.5), r["width"],
+                                       r["height"], fill=False, color="lime", linewidth=0.8))
+            ax.text(r["left"] - 1, r["top"] - 2, str(int(r["id"])), color="yellow", fontsize=6)
+        ax.set_title(seq, fontsize=8)
+        ax.axis("off")
+    fig.tight_layout()
+    return fig

@@ -483,3 +483,49 @@ def check_world(world: World, *, max_images: int = 200) -> pd.DataFrame:
          bool(np.all(on_mask))),
     ]
     return pd.DataFrame(rows, columns=["check", "ours", "bound", "holds"])
+
+
+def _cached_rig(kind: str, settings: Any, build: Any) -> tuple[Path, pd.DataFrame]:
+    """``build(settings, root)`` once per settings and code version under
+    ``data/vehicles/<kind>-<key>/`` (complete when ``done.csv``, its returned table, exists)."""
+    code = f"{code_version('scenes')}-{dreyeve_code_version('dreyeve.study.atomic')}"
+    root = paths.DATA_DIR / "vehicles" / f"{kind}-{make_key(code=code, kind=kind, settings=dataclasses.asdict(settings))}"
+    done = root / "done.csv"
+    if not done.is_file():
+        table = build(settings, root)
+        atomic_write_text(done, table.to_csv(index=False, lineterminator="\n"))
+    return root, pd.read_csv(done)
+
+
+def traffic_world(settings: Any) -> tuple[Path, pd.DataFrame]:
+    """Sec. 4.1's sequences (:mod:`.traffic`), cached; returns the root and the identities."""
+    from .traffic import build_traffic
+
+    return _cached_rig("traffic", settings, build_traffic)
+
+
+def sva_world(settings: Any) -> tuple[Path, pd.DataFrame]:
+    """Sec. 4.2's pairs (:mod:`.sva`), cached; returns the root and the entities' truth."""
+    from .sva import build_sva
+
+    return _cached_rig("sva", settings, build_sva)
+
+
+#: Table 4.1 (SVA statistics), the thesis's values.
+TABLE_4_1_THESIS: dict[str, int] = {"runs": 300, "bounding boxes": 1125187,
+                                    "unique entity IDs": 56454, "unique entity models": 198}
+
+
+def sva_statistics(entities: pd.DataFrame) -> pd.DataFrame:
+    """Table 4.1's analogue: runs, boxes (entities seen in both views, before and after the
+    filter of occluded and truncated ones), unique entity ids and models, with the thesis's
+    values beside."""
+    kept = entities[entities["in_both"] & ~entities["occluded"] & ~entities["truncated"]]
+    both = entities[entities["in_both"]]
+    rows = [("runs", entities["run"].nunique()), ("bounding boxes", len(both)),
+            ("bounding boxes kept by the filter", len(kept)),
+            ("unique entity IDs", both["entity_id"].nunique()),
+            ("unique entity models", both["model_id"].nunique())]
+    return pd.DataFrame([{"statistic": name, "ours": value,
+                          "thesis": TABLE_4_1_THESIS.get(name)} for name, value in rows]
+                        ).astype({"thesis": "Int64"}).set_index("statistic")
