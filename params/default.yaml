@@ -114,7 +114,7 @@ projection_frames: 6              # garmin frames timed per stage at the release
 
 # 11_vehicle_world (Chapter 4's synthetic vehicle world)
 vehicle_models_per_family: 40      # models per family (issue 25: at least 40)
-vehicle_grid_views: 16             # Sec. 4.3.3 rig: (camera, target) pairs per model
+vehicle_grid_views: 12             # Sec. 4.3.3 rig: (camera, target) pairs per model
 vehicle_grid_image_px: 128         # pose rig image side (the original renderer's 128)
 vehicle_turntable_elevations: [10.0, 30.0]  # degrees, 12 azimuths each
 vehicle_turntable_distances: [3.0] # multiples of the model's length

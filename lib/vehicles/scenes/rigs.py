@@ -49,7 +49,7 @@ class GridRig:
     target_spacing: float = 1.0
     image_size: int = 128
     focal_px: float = 140.0
-    views_per_model: int = 16
+    views_per_model: int = 12
 
     @property
     def intrinsics(self) -> Intrinsics:

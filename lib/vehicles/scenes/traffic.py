@@ -304,17 +304,24 @@ def render_sequence(settings: TrafficSettings, location: int, camera: int, root:
     return {"sequence": seq, "boxes": len(gt), "identities": sorted({g[1] for g in gt})}
 
 
-def build_traffic(settings: TrafficSettings, root: Path) -> pd.DataFrame:
-    """Every sequence of every location under ``root`` (one process; each sequence's files are
-    written atomically). Returns the identities with the locations each was seen at."""
+def build_traffic(settings: TrafficSettings, root: Path, *, workers: int | None = 1
+                  ) -> pd.DataFrame:
+    """Every sequence of every location under ``root``, one job per sequence on the parallel
+    backend (``workers``: None or 0 one per core, 1 this process); each sequence's files are
+    written atomically. Returns the identities with the locations each was seen at."""
+    from dreyeve.study.parallel import map_jobs
+
     ids = identities(settings)
     crossings = schedule(settings, ids)
     seen: dict[int, set[int]] = {int(i): set() for i in ids["id"]}
-    for location in range(settings.locations):
-        for camera in range(settings.cameras_per_location):
-            info = render_sequence(settings, location, camera, root, ids, crossings)
-            for ident in info["identities"]:
-                seen[ident].add(location + 1)
+    jobs = [(settings, location, camera, root, ids, crossings)
+            for location in range(settings.locations)
+            for camera in range(settings.cameras_per_location)]
+    for info in map_jobs(render_sequence, jobs, workers=workers, desc="traffic sequences",
+                         progress=False):
+        location = int(info["sequence"].split("_")[0][1:]) - 1
+        for ident in info["identities"]:
+            seen[ident].add(location + 1)
     table = ids.copy()
     table["colour"] = table["colour"].map(lambda c: "#" + "".join(f"{round(v * 255):02x}"
                                                                   for v in c))

@@ -497,11 +497,16 @@ def _cached_rig(kind: str, settings: Any, build: Any) -> tuple[Path, pd.DataFram
     return root, pd.read_csv(done)
 
 
-def traffic_world(settings: Any) -> tuple[Path, pd.DataFrame]:
-    """Sec. 4.1's sequences (:mod:`.traffic`), cached; returns the root and the identities."""
+def traffic_world(settings: Any, *, workers: int | None = None) -> tuple[Path, pd.DataFrame]:
+    """Sec. 4.1's sequences (:mod:`.traffic`), cached; returns the root and the identities.
+
+    Args:
+        workers: processes rendering the sequences (None or 0: one per core; 1: this one).
+    """
     from .traffic import build_traffic
 
-    return _cached_rig("traffic", settings, build_traffic)
+    return _cached_rig("traffic", settings,
+                       lambda s, root: build_traffic(s, root, workers=workers))
 
 
 def sva_world(settings: Any) -> tuple[Path, pd.DataFrame]:
