@@ -14,7 +14,7 @@
 # Rules, checked before anything runs:
 #   - a key here must be declared by some notebook's parameters cell, or read by the runner;
 #   - a delta may only set keys listed here, except the profile's own dataset (dataset_source,
-#     dataset_root, synthetic_*, skip_notebooks: profiles.PROFILE_KEYS), which only deltas set;
+#     dataset_root, synthetic_*, skip_notebooks: profiles.PROFILE_OWN_KEYS), which only deltas set;
 #   - an override may only set keys its notebook declares; no file sets a key twice; no nesting.
 #
 # Order: by notebook, each key in the section of the first notebook that declares it; a section
@@ -128,3 +128,20 @@ simulated_participants: 200        # simulated participants answering the server
 simulation_concurrency: 50         # simulated participants watching and answering at once (each waits out its clips)
 speed_frames: 8                    # 540x960 frames of the foveation speed measurement (count)
 kept_pairs_step: 5                 # every n-th frame of each clip in the paired kept-resolution comparison (frames)
+
+# 11_vehicle_world: Chapter 4's synthetic vehicle world (meshes, rigs, renders; vehicles.scenes)
+vehicle_models_per_family: 40      # procedural models per family (sedan, SUV, cargo)
+vehicle_grid_views: 12             # Sec. 4.3.3 rig: (camera, target) pairs rendered per model
+vehicle_grid_image_px: 128         # pose rig image side (px; the original renderer's 128)
+vehicle_turntable_elevations: [10.0, 30.0]  # turntable elevations (degrees), 12 azimuths each
+vehicle_turntable_distances: [3.0] # turntable camera distances (multiples of the model's length)
+vehicle_turntable_image_px: 128    # turntable image side (px; thesis Sec. 4.4: 128)
+vehicle_workers: 0                 # world-building processes; 0: one per CPU core
+vehicle_gallery_per_family: 6      # models per family drawn in the gallery
+vehicle_traffic_locations: 4       # Sec. 4.1 traffic cameras: locations (thesis 4)
+vehicle_traffic_cameras: 2         # static cameras per location
+vehicle_traffic_fleet: 6           # vehicle identities driving through every location
+vehicle_traffic_frames: 40         # frames per camera (10 fps)
+vehicle_sva_runs: 4                # Sec. 4.2 dashboard / bird's-eye pairs: runs (thesis 300)
+vehicle_sva_frames: 10             # frame pairs per run
+vehicle_rig_width_px: 320          # traffic and pair frame width (px, 16:9; thesis 1920)

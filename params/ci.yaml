@@ -65,3 +65,19 @@ stimulus_clip_frames: 24           # the ci runs hold acting-free windows of 24 
 simulated_participants: 50         # the thesis's 50 people: enough answers for the tables
 speed_frames: 4                    # timing only
 kept_pairs_step: 4                 # the short clips need a denser sampling for enough pairs
+
+# 11_vehicle_world
+vehicle_models_per_family: 4       # a medoid plus one model each for train, val and test
+vehicle_grid_views: 2              # a couple of rig views per model: the rig is only exercised
+vehicle_grid_image_px: 64          # small renders, seconds in all
+vehicle_turntable_elevations: [10.0]  # one elevation is enough for a smoke run
+vehicle_turntable_image_px: 64     # small renders
+vehicle_workers: 1                 # in the notebook's process: a cluster would cost more than it saves
+vehicle_gallery_per_family: 2      # a short gallery
+vehicle_traffic_locations: 2       # two locations still exercise matching across locations
+vehicle_traffic_cameras: 1         # one camera per location
+vehicle_traffic_fleet: 2           # two identities
+vehicle_traffic_frames: 4          # a few frames per camera
+vehicle_sva_runs: 1                # one run of pairs
+vehicle_sva_frames: 4              # a few pairs
+vehicle_rig_width_px: 128          # small frames

@@ -12,7 +12,7 @@
 # runner: the dataset (dreyeve.study.profiles)
 dataset_source: external           # a real download, never written by this project
 dataset_root: ""                   # empty: $DREYEVE_ROOT
-skip_notebooks: [01_synthetic_world]  # documents the synthetic world only
+skip_notebooks: [01_synthetic_world, 11_vehicle_world]  # they document the synthetic worlds only
 
 # 00_dataset_overview
 sample_runs: 6                     # the release's 74 runs: a larger grid
