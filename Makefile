@@ -42,7 +42,7 @@ $(ENV_STAMP): environment.lock pyproject.toml
 
 ## reproduce: run every notebook on PROFILE (default: default) into reports/PROFILE/ (NOTEBOOK=... for one)
 # front-end: notebook 10's simulated participants answer the questionnaire server, which serves it.
-reproduce: env front-end
+reproduce: env front-end render-libs
 	$(PY) -m dreyeve.study.runner --profile $(PROFILE) $(if $(NOTEBOOK),--notebook $(NOTEBOOK))
 
 ## data: make PROFILE's dataset if it is missing (the synthetic world, for ci and default)
@@ -50,7 +50,7 @@ data: env
 	$(PY) -m dreyeve.study.runner --profile $(PROFILE) --data-only
 
 ## test: build the environment, the questionnaire's front end and Debian's chromium, then run the tests (they execute every notebook on the ci profile)
-test: env web-env
+test: env web-env render-libs
 	$(PY) -m pytest
 
 ## lint: ruff on the library, tests, benchmarks and notebooks
@@ -97,7 +97,7 @@ clean-data:
 distclean: clean clean-data
 	rm -rf $(VENV)
 
-.PHONY: questionnaire web-env front-end browser
+.PHONY: questionnaire web-env front-end browser render-libs
 
 ## questionnaire: serve the perceptual questionnaire with PROFILE's stimuli (made when missing); HOST=, PORT= (8000)
 questionnaire: env front-end
@@ -112,6 +112,12 @@ front-end:
 	@cd apps/questionnaire && if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modules/.package-lock.json ]; then \
 	  command -v npm >/dev/null || { echo "npm is missing: install Node.js (Debian: apt-get install npm)"; exit 1; }; \
 	  echo ">> npm ci in apps/questionnaire"; npm ci --no-audit --no-fund; fi
+
+## render-libs: Mesa's EGL from Debian, for the vehicle world's off-screen renders (VTK without a display; apt-get, as root)
+render-libs:
+	@if ldconfig -p | grep -q 'libEGL_mesa.so.0'; then :; \
+	elif [ "$$(id -u)" = 0 ]; then echo ">> installing Debian's Mesa EGL"; apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends libegl1 libegl-mesa0; \
+	else echo "Mesa's EGL is missing (the vehicle world renders off screen with it): run 'sudo apt-get install libegl1 libegl-mesa0' or 'make render-libs' as root"; fi
 
 ## browser: Debian's chromium, for the questionnaire's browser test (apt-get, as root)
 browser:

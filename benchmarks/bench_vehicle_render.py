@@ -20,6 +20,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from timing import best_time  # noqa: E402
+
 from vehicles.meshes import ModelSettings, make_models  # noqa: E402
 from vehicles.scenes.camera import Intrinsics, viewpoint_pose  # noqa: E402
 from vehicles.scenes.render import Instance, Lighting, Renderer  # noqa: E402

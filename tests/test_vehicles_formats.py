@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from vehicles.meshes import KEYPOINT_NAMES, ModelSettings, make_models
 from vehicles.scenes import formats
 from vehicles.scenes.camera import look_at

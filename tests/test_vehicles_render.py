@@ -9,6 +9,8 @@ import sys
 
 import numpy as np
 import pytest
+
+from dreyeve import paths
 from vehicles.meshes import KEYPOINT_NAMES, ModelSettings, make_models
 from vehicles.scenes.camera import (
     Intrinsics,
@@ -20,8 +22,6 @@ from vehicles.scenes.camera import (
 )
 from vehicles.scenes.medoid import hog, medoid_index
 from vehicles.scenes.render import Instance, Lighting, Renderer, keypoint_visibility
-
-from dreyeve import paths
 
 
 def rasterise(uv: np.ndarray, faces: np.ndarray, h: int, w: int) -> np.ndarray:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+
 from vehicles.meshes import ModelSettings
 from vehicles.scenes.formats import FormatError
 from vehicles.scenes.sva import SvaSettings, build_sva, read_sva, write_sva

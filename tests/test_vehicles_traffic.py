@@ -6,6 +6,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+
 from vehicles.meshes import FAMILIES, ModelSettings
 from vehicles.meshes.world import make_model
 from vehicles.scenes.camera import Intrinsics, project

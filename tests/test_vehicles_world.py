@@ -6,6 +6,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
+
+from dreyeve import paths
 from vehicles.meshes import FAMILIES, KEYPOINT_NAMES, ModelSettings
 from vehicles.scenes import formats
 from vehicles.scenes.camera import Intrinsics, project
@@ -17,8 +19,6 @@ from vehicles.scenes.world import (
     world_key,
     world_root,
 )
-
-from dreyeve import paths
 
 SETTINGS = WorldSettings(models=ModelSettings(per_family=4, seed=1),
                          grid=GridRig(views_per_model=2, image_size=64, focal_px=70.0),
