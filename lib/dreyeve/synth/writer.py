@@ -25,7 +25,7 @@ from ..data import (
     TRUTH_DIR,
 )
 from ..fixmaps.render import render_maps
-from ..study.atomic import atomic_write_bytes, atomic_write_text
+from ..study.atomic import atomic_write_bytes, atomic_write_text, file_sha256
 from ..study.parallel import map_jobs
 from . import rig
 from .design import DESIGN, design_of, design_text
@@ -495,10 +495,7 @@ def _marker(root: Path, run: int) -> Path:
 
 def _file_record(folder: Path) -> dict[str, list]:
     """``{name: [size, sha256]}`` of every file in a run's folder (the marker itself aside)."""
-    import hashlib
-
-    return {p.relative_to(folder).as_posix(): [p.stat().st_size,
-                                               hashlib.sha256(p.read_bytes()).hexdigest()]
+    return {p.relative_to(folder).as_posix(): [p.stat().st_size, file_sha256(p)]
             for p in sorted(folder.rglob("*")) if p.is_file() and p.name != ".complete"}
 
 

@@ -16,6 +16,7 @@ import numpy as np
 from ... import data
 from ...data import truth
 from ...data.layout import TRUTH_DIR
+from ...study.atomic import file_sha256
 from ...study.cache import code_version
 from .arrays import (
     _check_size,
@@ -272,7 +273,7 @@ class ModelSource(_Source):
     @cached_property
     def version(self) -> str:
         if self._path is not None:
-            identity = "torch-" + hashlib.sha256(self._path.read_bytes()).hexdigest()[:16]
+            identity = "torch-" + file_sha256(self._path)[:16]
         elif self._module is not None:
             identity = f"{self.described}-{_state_digest(self._module)}"
         else:
