@@ -165,6 +165,13 @@ def _yaml_document(path: Path) -> tuple[Any, yaml.Node]:
     return data, node
 
 
+def _require_keys(path: Path, data: dict, keys: tuple[str, ...]) -> None:
+    """Raise naming ``path`` (line 1: the document) for the first of ``keys`` it lacks."""
+    for key in keys:
+        if key not in data:
+            raise FormatError(path, 1, f"no '{key}' key")
+
+
 def _key_lines(node: yaml.Node) -> dict[str, int]:
     """1-based line of each key of a mapping node (and of the keys nested one level below,
     as ``outer.inner``)."""
@@ -200,9 +207,7 @@ def read_keypoints_yaml(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     data, node = _yaml_document(path)
     lines = _key_lines(node)
-    for key in ("model_id", "family", "kpoints_3d"):
-        if key not in data:
-            raise FormatError(path, 1, f"no '{key}' key")
+    _require_keys(path, data, ("model_id", "family", "kpoints_3d"))
     kp = data["kpoints_3d"]
     if not isinstance(kp, dict):
         raise FormatError(path, lines["kpoints_3d"], "kpoints_3d must map names to [x, y, z]")
@@ -328,9 +333,7 @@ def read_view_meta(path: str | Path) -> dict[str, Any]:
     path = Path(path)
     data, node = _yaml_document(path)
     lines = _key_lines(node)
-    for key in ("kpoints_2d", "vpoint", "cad_idx"):
-        if key not in data:
-            raise FormatError(path, 1, f"no '{key}' key")
+    _require_keys(path, data, ("kpoints_2d", "vpoint", "cad_idx"))
     kp = data["kpoints_2d"] or {}
     if not isinstance(kp, dict):
         raise FormatError(path, lines["kpoints_2d"], "kpoints_2d must map names to [u, v]")
