@@ -66,3 +66,13 @@ def tiny_world_with_private_data(pristine: Path, base: Path):
     with private_data(base / "data"):
         yield {"root": root, "dataset": data.open_dataset(root), "data_dir": base / "data"}
 
+
+
+@pytest.fixture(scope="session")
+def ci_reports():
+    """`make reproduce PROFILE=ci`, through the same runner entry point, once per session
+    for every test file that reads the ci tables; yields ``(reports folder, manifest)``."""
+    from dreyeve.study import runner
+
+    manifest = runner.run("ci", progress=False)
+    return paths.reports_dir("ci"), manifest

@@ -67,13 +67,6 @@ def test_every_profile_plans_every_notebook(profile):
     assert all(not isinstance(v, dict) for v in raw.values())
 
 
-@pytest.fixture(scope="module")
-def ci_reports():
-    """`make reproduce PROFILE=ci`, through the same runner entry point."""
-    manifest = runner.run("ci", progress=False)
-    return paths.reports_dir("ci"), manifest
-
-
 @pytest.mark.notebooks
 def test_every_notebook_runs_on_the_ci_profile(ci_reports):
     out, manifest = ci_reports
@@ -98,8 +91,7 @@ def test_overview_products(ci_reports):
         assert (out / "figures" / f"{name}.png").stat().st_size > 10_000, name
 
 
-@pytest.mark.notebooks
-def test_every_notebook_marks_result_cells(ci_reports):
+def test_every_notebook_marks_result_cells():
     """Each notebook has cells whose output nbval compares on replay (its tables)."""
     for path in NOTEBOOKS:
         nb = nbformat.read(path, as_version=4)
