@@ -240,6 +240,63 @@ def test_keras_weights_of_the_wrong_shape_name_the_file_and_layer(tmp_path):
         models.load_keras_weights(paper, tmp_path / "broken.h5")
 
 
+def test_every_tensor_of_a_three_branch_keras_file_lands_in_its_own_module(tmp_path):
+    """A three-branch file laid out as the original's (each branch's C3D in a nested
+    ``<branch>_coarse_model``, its crop head and refine layers named after the branch, its
+    coarse head an unnamed ``convolution2d_N`` at the root, N counting up in build order image,
+    optical_flow, segmentation): every tensor holds its own constant, and every parameter of
+    the model must hold the constant of the tensor the layout names for it. Pins the coarse
+    head versus the crop head, the order of the numbered heads (9 < 10 < 11 numerically, not as
+    strings) and the branch of each layer; constants make the check independent of the kernel
+    flip, which the test above pins."""
+    model = models.create_multibranch(preset="paper", width=0.0625)
+    keras_names = {"rgb": "image", "flow": "optical_flow", "seg": "segmentation"}
+    head_numbers = {"image": 9, "optical_flow": 10, "segmentation": 11}
+    params = dict(model.named_parameters())
+    layers_: dict[str, dict[str, np.ndarray]] = {}
+    expected: dict[str, float] = {}  # torch parameter -> the constant its file tensor holds
+    tag = iter(range(1, 10_000))
+
+    def tensor(torch_name: str) -> np.ndarray:
+        value = float(next(tag))
+        expected[torch_name] = value
+        return np.full(tuple(params[torch_name].shape), value, np.float32)
+
+    def layer(torch_module: str, keras_layer: str) -> dict[str, np.ndarray]:
+        return {f"{keras_layer}_W": tensor(f"{torch_module}.weight"),
+                f"{keras_layer}_b": tensor(f"{torch_module}.bias")}
+
+    heads = {}
+    for modality in ("rgb", "flow", "seg"):
+        keras, own = keras_names[modality], f"branches.{modality}"
+        coarse: dict[str, np.ndarray] = {}
+        for name in layers.C3D_LAYER_NAMES:
+            coarse.update(layer(f"{own}.coarse.encoder.{name}", name))
+        layers_[f"{keras}_coarse_model"] = coarse
+        number = head_numbers[keras]
+        heads[f"convolution2d_{number}"] = layer(f"{own}.coarse.head", f"convolution2d_{number}")
+        layers_[f"{keras}_crop_final_conv"] = layer(f"{own}.crop_head", f"{keras}_crop_final_conv")
+        for i, torch_module in enumerate(("refine.body.0", "refine.body.2", "refine.body.4",
+                                          "refine.out"), start=1):
+            layers_[f"{keras}_refine_conv{i}"] = layer(f"{own}.{torch_module}",
+                                                       f"{keras}_refine_conv{i}")
+    # the numbered heads listed out of order, as a file's layer list need not sort them
+    for name in ("convolution2d_11", "convolution2d_9", "convolution2d_10"):
+        layers_[name] = heads[name]
+    layers_["merge_1"] = {}
+    assert set(expected) == set(params)  # the layout above names every parameter once
+    path = tmp_path / "dreyeve_multibranch.h5"
+    _write_keras_h5(path, layers_)
+
+    report = models.load_keras_weights(model, path, strict=True)
+    assert not report.missing and not report.unused
+    assert len(report.loaded) == len(params) == 3 * 2 * (6 + 2 + 4)
+    wrong = {name: sorted(set(p.detach().flatten().tolist()))
+             for name, p in model.named_parameters()
+             if not torch.all(p.detach() == expected[name])}
+    assert wrong == {}, f"parameters holding another tensor's values: {wrong}"
+
+
 # --------------------------------------------------------------------------------------------
 # training: resumable, deterministic, distributed
 
