@@ -49,6 +49,85 @@ def test_sift_runs_at_most_at_max_height_and_reports_input_pixels():
     assert len(half.points) > 50
 
 
+#: The profiles' registration settings (params/base.yaml, which ci keeps): CLAHE, 500 SIFT
+#: features, SIFT on at most 190 rows (the 270-row roof video is shrunk by 190 / 270).
+PROFILE_REGISTRATION = homography.RegistrationParams(equalise=True, sift_features=500,
+                                                     max_height=190)
+
+
+def blobs(size=(270, 480), spacing=40, sigma=3.0, seed=0) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian blobs on a dark ground, one per ``spacing`` px cell at a random sub-pixel
+    centre: the image (RGB uint8) and the (N, 2) centres (x, y) in the pixel-centre convention
+    (pixel i's value is the blob at coordinate i)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:size[0], 0:size[1]].astype(np.float64)
+    centres = np.array([(x + rng.uniform(-4, 4), y + rng.uniform(-4, 4))
+                        for y in range(spacing // 2 + 10, size[0] - 20, spacing)
+                        for x in range(spacing // 2 + 10, size[1] - 20, spacing)])
+    image = sum(np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * sigma**2)) for cx, cy in centres)
+    grey = np.clip(40 + 200 * image, 0, 255).astype(np.uint8)
+    return cv2.cvtColor(grey, cv2.COLOR_GRAY2RGB), centres
+
+
+def offsets_to_nearest(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """(M, 2) offset of the nearest point from each centre that has one within 1.5 px."""
+    out = []
+    for c in centres:
+        d = points - c
+        j = np.argmin(np.hypot(d[:, 0], d[:, 1]))
+        if np.hypot(*d[j]) < 1.5:
+            out.append(d[j])
+    return np.array(out)
+
+
+@pytest.mark.parametrize("scale, params", [
+    (1, homography.RegistrationParams()),  # 270 rows: nothing shrunk
+    (1, PROFILE_REGISTRATION),  # 270 rows shrunk to 190: the profiles' roof video
+    (2, PROFILE_REGISTRATION),  # 540 rows shrunk to 190: any back-mapping bias 4.4 times larger
+], ids=["270-rows-as-is", "270-to-190-rows", "540-to-190-rows"])
+def test_keypoints_sit_on_known_blob_centres(scale, params):
+    """Gaussian blobs at known sub-pixel centres: SIFT's keypoint on each is at the centre, in
+    the input image's pixels, whatever the detection height. Pins the back-mapping from the
+    shrunk frame (``points / scale`` instead of the pixel-centre rule puts every point
+    0.5 / scale - 0.5 px up and left: 0.21 px at 190 of 270 rows, 0.92 px at 190 of 540) and
+    SIFT's own offset (OpenCV reports points 0.25 px right of and below the centre)."""
+    image, centres = blobs((270 * scale, 480 * scale), spacing=40 * scale, sigma=3.0 * scale)
+    found = offsets_to_nearest(homography.detect(image, params).points, centres)
+    assert len(found) >= 0.9 * len(centres)  # 55 blobs
+    median = np.median(found, axis=0)
+    assert np.abs(median).max() < 0.07, f"keypoints off the blob centres by {median} px"
+
+
+def test_sift_reports_points_a_quarter_pixel_off_the_centre():
+    """OpenCV's SIFT itself, on the blobs at known centres, reports them 0.25 px right of and
+    below the centre (:data:`homography.SIFT_POSITION_OFFSET`, which detect removes): an OpenCV
+    that changes its convention fails here rather than shifting every registered point."""
+    image, centres = blobs(seed=1)
+    keypoints = cv2.SIFT_create().detect(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), None)
+    found = offsets_to_nearest(cv2.KeyPoint_convert(keypoints).reshape(-1, 2), centres)
+    median = np.median(found, axis=0)
+    np.testing.assert_allclose(median, homography.SIFT_POSITION_OFFSET, atol=0.05)
+
+
+def test_shrunk_and_full_resolution_keypoints_coincide():
+    """Over hundreds of textured keypoints, the points SIFT finds on the frame shrunk to the
+    profiles' 190 rows and those it finds on the frame itself match at the same input pixels:
+    the median displacement of the matches, and the translation of the homography between the
+    two sets (the identity, as both are the same image), stay under 0.05 px (measured 0.006 and
+    0.006). Mapping back as ``points / scale`` displaces them by 0.21 px."""
+    image = textured(seed=4)
+    small = homography.detect(image, PROFILE_REGISTRATION)
+    full = homography.detect(image, homography.RegistrationParams(equalise=True))
+    src, dst = homography.match(small, full, homography.RegistrationParams().ratio)
+    moved = src - dst
+    close = np.hypot(moved[:, 0], moved[:, 1]) < 1.5
+    assert close.sum() > 200
+    assert np.abs(np.median(moved[close], axis=0)).max() < 0.05
+    est = homography.register(small, full)
+    centre = np.array([[240.0, 135.0]])
+    assert est.ok and np.abs(homography.apply(est.H, centre) - centre).max() < 0.05
+
+
 def test_matching_by_product_equals_the_brute_force_matcher():
     """match_many keeps exactly OpenCV's knnMatch(k=2) + ratio-test matches, in the same order,
     for each query set of one call; a single-query call is the same; descriptors that are not
@@ -414,6 +493,43 @@ def test_registration_error_against_the_truth(world_ds, validation):
     # a registered sample has a finite error, an unregistered one none
     assert np.isfinite(errors.loc[errors["registered"], "error_px"]).all()
     assert np.isnan(errors.loc[~errors["registered"], "error_px"]).all()
+
+
+#: :data:`REGISTRATION_BOUNDS` at the profiles' settings (:data:`PROFILE_REGISTRATION`: the
+#: roof video shrunk to 190 rows, CLAHE, 500 features). Measured on this world: Highway median
+#: 1.52, p95 21.3, no failed frame, 96 samples; Night downtown median 11.55, p95 17.1, no
+#: failed frame (CLAHE registers the 7 night frames the original's settings lose), 96 samples;
+#: overall median 9.26, p95 20.5.
+PROFILE_REGISTRATION_BOUNDS = {
+    "landscape=Highway": (2.0, 24.0, 0.0, 96),
+    "time_of_day=Morning": (2.0, 24.0, 0.0, 96),
+    "landscape=Downtown": (13.0, 19.5, 0.0, 96),
+    "time_of_day=Night": (13.0, 19.5, 0.0, 96),
+    "overall": (10.5, 23.0, 0.0, 192),
+}
+
+
+def test_registration_error_against_the_truth_at_the_profiles_settings(world_ds):
+    """The registration-vs-truth table at the settings every profile runs (the test above runs
+    the original's 540 rows, where the 270-row roof video is used as it is and no point is
+    mapped back from a shrunk frame): a point left in the shrunk frame's pixels, a wrong scale,
+    or CLAHE switched off (7 night frames failing) breaks the bounds. A sub-pixel bias of the
+    back-mapping hides in these errors (0.21 px moves the Highway median from 1.52 to 1.62):
+    the blob and texture tests above pin that."""
+    settings = pipeline.profile_gaze_params(True, 500, 190)
+    assert settings.registration == PROFILE_REGISTRATION
+    errors = pd.concat([truth_checks.projection_errors(world_ds, r, settings)
+                        for r in WORLD_RUNS], ignore_index=True)
+    failed = pd.concat([pd.DataFrame({"run": r, "failed": ~pipeline.registration_for(
+        world_ds.run(r), settings).etg_ok}) for r in WORLD_RUNS], ignore_index=True)
+    table = truth_checks.registration_error_table(errors, world_ds.design_table(), failed)
+    broken = []
+    for group, (median, p95, failed_share, samples) in PROFILE_REGISTRATION_BOUNDS.items():
+        row = table.loc[group]
+        if not (row["median_px"] < median and row["p95_px"] < p95
+                and row["failed_share"] <= failed_share and row["samples"] >= samples):
+            broken.append(f"{group}: {row.to_dict()}")
+    assert broken == []
 
 
 def test_roof_homography_modes_against_the_truth(validation):

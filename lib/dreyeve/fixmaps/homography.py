@@ -81,6 +81,15 @@ class HomographyEstimate:
         return self.H is not None
 
 
+#: Where OpenCV's SIFT reports a feature, in pixels of the image it ran on, right of and below
+#: the feature's centre in the pixel-centre convention (pixel ``i`` covers ``[i - 0.5, i + 0.5]``,
+#: the convention of ``cv2.resize`` and of the synthetic world's truth), as if SIFT doubled the
+#: image (its octave -1) by a resize whose pixel ``j`` samples ``j / 2 - 0.25`` and reported
+#: ``j / 2``. :func:`detect` subtracts it. Measured on Gaussian blobs at known centres with
+#: OpenCV 5.1: +0.25 px on both axes; ``tests/test_fixmaps.py`` re-measures it, so that an
+#: OpenCV that reports centres fails there instead of biasing every point.
+SIFT_POSITION_OFFSET = 0.25
+
 _SIFT_CACHE: dict[int, cv2.SIFT] = {}
 _CLAHE = cv2.createCLAHE(clipLimit=3.0, tileGridSize=(8, 8))
 
@@ -95,7 +104,9 @@ def detect(image: np.ndarray, params: RegistrationParams = RegistrationParams())
     """SIFT keypoints and descriptors of an RGB or grey uint8 image.
 
     The image is shrunk to at most ``params.max_height`` rows for detection; the points are
-    returned in the input image's pixel coordinates.
+    returned in the input image's pixel coordinates (pixel-centre convention: SIFT's own
+    :data:`SIFT_POSITION_OFFSET` removed, then mapped back from the shrunk frame as
+    ``cv2.resize`` mapped them there).
     """
     grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
     scale = min(1.0, params.max_height / grey.shape[0])
@@ -106,6 +117,7 @@ def detect(image: np.ndarray, params: RegistrationParams = RegistrationParams())
     keypoints, descriptors = _sift(params.sift_features).detectAndCompute(grey, None)
     points = (cv2.KeyPoint_convert(keypoints).reshape(-1, 2).astype(np.float32) if keypoints
               else np.zeros((0, 2), np.float32))
+    points -= np.float32(SIFT_POSITION_OFFSET)
     if scale < 1.0:
         points = (points + 0.5) / scale - 0.5
     return Features(points, descriptors)
