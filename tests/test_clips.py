@@ -169,6 +169,32 @@ def test_augmentation_only_in_training_and_deterministic(world, train, module_ca
         assert not held_out[0]["mirrored"] and held_out[0]["crop"].tolist() == [8, 8]
 
 
+def test_crop_offsets_cover_the_whole_range_uniformly(train):
+    """The training crop's offsets are drawn from [0, crop_range) on each axis (the original's
+    [0, 144) at the paper's sizes): over 200 epochs of every sample, both extremes 0 and
+    crop_range - 1 occur on each axis and nothing outside, and every offset's share is within
+    a few standard deviations of uniform. A range starting at 1 (never the top or left edge)
+    or stopping one short fails it."""
+    r = RGB_FLOW.crop_range
+    assert r == RGB_FLOW.precrop_size - RGB_FLOW.stream_size == 16
+    offsets = []
+    try:
+        for epoch in range(200):
+            train.set_epoch(epoch)
+            offsets += [train.draw(i)[0] for i in range(len(train))]
+    finally:
+        train.set_epoch(0)
+    offsets = np.array(offsets)  # (N, 2): y, x
+    n = len(offsets)
+    assert n >= 2000
+    for axis in (0, 1):
+        counts = np.bincount(offsets[:, axis], minlength=r)
+        assert offsets[:, axis].min() == 0 and offsets[:, axis].max() == r - 1
+        assert len(counts) == r  # nothing at r or beyond
+        expected, sd = n / r, np.sqrt(n * (1 / r) * (1 - 1 / r))
+        assert np.abs(counts - expected).max() < 5 * sd
+
+
 def test_split_rules(world):
     dataset = data.open_dataset(world)
     assert clips.validation_frames(7500) == range(3500, 4000)
