@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import itertools
+
 import cv2
 import numpy as np
 import pandas as pd
 import pytest
 
 from dreyeve import data, paths
+from dreyeve.data import fixture
 from dreyeve.evaluation import baselines, metrics, protocol
 
 
@@ -306,3 +309,141 @@ def test_mean_training_map_by_value(constructed, isolated_cache, step, runs, sha
                                rtol=1e-5, atol=1e-9)
     row, col = np.unravel_index(np.argmax(small), small.shape)
     assert abs(row - top[0] / 2) <= 1 and abs(col - top[1] / 2) <= 1
+
+
+# --------------------------------------------------------------------------------------------
+# evaluate on a constructed release: every frame's range, flags and resize known in advance
+
+GT_SIZE = (90, 160)  # (rows, columns) of the constructed fixation maps
+BLOB_NEAR, BLOB_FAR = (45, 80), (15, 20)  # (row, column): the run mean's blob, and one far off
+#: Per test run, the frames whose map shows the far blob: CC with the run mean about -0.05,
+#: under the 0.3 of a drift; every other map shows the run mean's blob (CC about 1).
+FAR_FRAMES = {38: {20, 35}, 40: {15, 40}}
+#: subsequences.txt, 0-based inclusive (the file is 1-based): k frames are acting, i are not.
+SUBSEQUENCES = [(38, 14, 21, "k"), (38, 28, 36, "i"), (40, 13, 22, "i"), (40, 24, 27, "u"),
+                (40, 33, 40, "k")]
+ACTING = {38: {15, 20}, 40: {35, 40}}  # the evaluated frames inside the k rows above
+MISSING = {38: {25}}  # missing_gt.txt
+#: The protocol's frames, by hand: 15, 20, ... up to and including the last frame (40 of 41).
+EXPECTED_FRAMES = {38: [15, 20, 30, 35, 40], 40: [15, 20, 25, 30, 35, 40]}
+
+
+def _blob(centre, size=GT_SIZE, sigma=6.0) -> np.ndarray:
+    yy, xx = np.mgrid[0:size[0], 0:size[1]]
+    return np.exp(-((yy - centre[0]) ** 2 + (xx - centre[1]) ** 2) / (2 * sigma**2))
+
+
+def _bilinear(m: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """Bilinear resizing written out: output pixel j samples input coordinate
+    (j + 0.5) * n_in / n_out - 0.5 (pixel centres aligned), clamped to the border."""
+    def axis(n_in: int, n_out: int):
+        u = np.clip((np.arange(n_out) + 0.5) * n_in / n_out - 0.5, 0, n_in - 1)
+        lo = np.floor(u).astype(int)
+        return lo, np.minimum(lo + 1, n_in - 1), u - lo
+
+    r0, r1, wr = axis(m.shape[0], size[0])
+    c0, c1, wc = axis(m.shape[1], size[1])
+    m = m.astype(np.float64)
+    rows = m[r0] * (1 - wr)[:, None] + m[r1] * wr[:, None]
+    return rows[:, c0] * (1 - wc)[None, :] + rows[:, c1] * wc[None, :]
+
+
+def _prediction(run, t: int) -> np.ndarray:
+    """A half-resolution (45x80) prediction, different per run and frame: the near blob plus
+    pixel noise, which bilinear and area resizing treat differently."""
+    rng = np.random.default_rng([run.number, t])
+    half = _blob((BLOB_NEAR[0] / 2, BLOB_NEAR[1] / 2), (45, 80), sigma=3.0)
+    return (half + rng.uniform(0, 0.5, half.shape)).astype(np.float32)
+
+
+@pytest.fixture
+def known_frames(tmp_path):
+    """Test runs 38 and 40 of 41 frames (the last, 40, on the protocol's grid), with the
+    constructed maps, sub-sequences and missing frames above."""
+    root = fixture.write_fixture(tmp_path / "known", fixture.FixtureSpec(runs=(38, 40),
+                                                                         n_frames=41))
+    near, far = (np.rint(255 * _blob(c)).astype(np.uint8) for c in (BLOB_NEAR, BLOB_FAR))
+    for run, far_frames in FAR_FRAMES.items():
+        writer = cv2.VideoWriter(str(root / f"{run:02d}" / data.SALIENCY_VIDEO),
+                                 cv2.VideoWriter_fourcc(*"MJPG"), 25, GT_SIZE[::-1])
+        for t in range(41):
+            writer.write(cv2.cvtColor(far if t in far_frames else near, cv2.COLOR_GRAY2BGR))
+        writer.release()
+        cv2.imwrite(str(root / f"{run:02d}" / "mean_gt.png"), near)
+    (root / "subsequences.txt").write_text("".join(
+        f"{run}\t{start + 1}\t{end + 1}\t{kind}\n" for run, start, end, kind in SUBSEQUENCES))
+    (root / data.MISSING_GT_FILE).write_text("".join(
+        f"{run}\t{t}\n" for run, frames in MISSING.items() for t in sorted(frames)))
+    return root
+
+
+def test_evaluate_on_known_frames_flags_and_resizing(known_frames, isolated_cache):
+    """evaluate on a release where each frame's fate is known: the frames are 15, 20, ...
+    through the last frame of the run (40 of 41) less the missing ones; ``acting`` holds
+    exactly inside the ``k`` sub-sequences (not the ``i`` or ``u`` ones); ``drift`` exactly
+    where the map's CC with the run mean (computed here with numpy) is under 0.3, which the
+    constructed maps put at the far-blob frames; and CC is the one of the half-resolution
+    prediction resized bilinearly (written out above) to the ground truth's 90x160. Pins a
+    range end one frame short, acting as ``k or i``, the drift comparison reversed and area
+    instead of bilinear resizing."""
+    ds = data.open_dataset(known_frames)
+    table = protocol.evaluate(ds, protocol.FunctionPredictor("half", _prediction, "v1"),
+                              baseline_map=np.ones(GT_SIZE, np.float32), use_cache=False,
+                              progress=False)
+    assert {r: list(g["frame"]) for r, g in table.groupby("run")} == EXPECTED_FRAMES
+    for row in table.itertuples():
+        run = ds.run(row.run)
+        assert row.acting == (row.frame in ACTING[row.run]), (row.run, row.frame)
+        gt = run.saliency_frame(row.frame).astype(np.float64)
+        to_mean = np.corrcoef(gt.ravel(), run.mean_gt().astype(np.float64).ravel())[0, 1]
+        assert row.cc_to_run_mean == pytest.approx(to_mean, abs=1e-5)
+        assert row.drift == (to_mean < 0.3) == (row.frame in FAR_FRAMES[row.run])
+        resized = _bilinear(_prediction(run, row.frame), GT_SIZE)
+        assert row.cc == pytest.approx(np.corrcoef(gt.ravel(), resized.ravel())[0, 1], abs=1e-5)
+    assert table["drift"].sum() == 4 and table["acting"].sum() == 4
+    # a protocol frame grid that ends before the last frame is not a clipped run: 15 .. 35
+    assert list(protocol.Protocol().frames(40)) == [15, 20, 25, 30, 35]
+    assert list(protocol.Protocol().frames(41)) == [15, 20, 25, 30, 35, 40]
+
+
+def _exact_bootstrap(per_run: list[list[float]], statistic: str, level: float):
+    """The bootstrap interval by enumeration: every one of the 3^3 equally likely ordered
+    draws of three runs with replacement, the statistic of the drawn runs' frames (test: the
+    pooled per-frame mean; acting: the mean of the drawn runs' means), and the quantiles of
+    that exact distribution. Also returns how far each quantile's level sits from the nearest
+    jump of the distribution function, which sampling must not cross."""
+    values = []
+    for draw in itertools.product(range(len(per_run)), repeat=len(per_run)):
+        if statistic == "test":
+            frames = [v for r in draw for v in per_run[r]]
+            values.append(sum(frames) / len(frames))
+        else:
+            values.append(sum(sum(per_run[r]) / len(per_run[r]) for r in draw) / len(draw))
+    values = np.sort(values)
+    alpha = (1 - level) / 2
+    cdf = np.arange(1, len(values) + 1) / len(values)
+    out, margin = [], 1.0
+    for q in (alpha, 1 - alpha):
+        out.append(float(values[np.searchsorted(cdf, q)]))  # smallest v with CDF(v) >= q
+        jumps = cdf[np.r_[values[1:] != values[:-1], True]]
+        margin = min(margin, float(np.abs(jumps - q).min()))
+    return tuple(out), margin
+
+
+@pytest.mark.parametrize("statistic", ["test", "acting"])
+@pytest.mark.parametrize("level", [0.95, 0.6])
+def test_bootstrap_interval_is_the_exact_enumeration_on_three_runs(statistic, level):
+    """Three runs with 2, 1 and 3 frames (run 3 holds the largest values): the bootstrap's
+    interval equals the quantiles of the exact distribution over all 27 equally likely draws
+    of three runs (enumerated above), at levels whose quantiles lie at least a percent away
+    from a jump of that distribution, so that 20000 resamples land on the same values. A
+    bootstrap that never draws the last run (or the first) has another distribution, and the
+    pooled versus run-mean rules of the two statistics give different intervals."""
+    per_run = [[0.0, 0.5], [1.0], [9.0, 10.0, 11.0]]
+    table = pd.DataFrame([{"run": r, "frame": i, "cc": v, "acting": True, "drift": False}
+                          for r, values in zip((3, 7, 12), per_run, strict=True)
+                          for i, v in enumerate(values)])
+    expected, margin = _exact_bootstrap(per_run, statistic, level)
+    assert margin > 0.01
+    got = protocol.bootstrap_ci(table, "cc", statistic, n_boot=20000, seed=0, level=level)
+    assert got == pytest.approx(expected, abs=1e-12)
