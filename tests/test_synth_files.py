@@ -82,6 +82,13 @@ def test_two_generations_are_identical(tiny, tmp_path):
     assert _digest(seed4)["13/etg_samples.txt"] != b["13/etg_samples.txt"]
 
 
+def _file_states(root: Path) -> dict[str, tuple[int, int, int]]:
+    """Every path under ``root`` -> (inode, size, mtime in ns): a file rewritten in place or
+    replaced by a rename changes its entry, a new one adds one."""
+    return {str(p.relative_to(root)): (p.stat().st_ino, p.stat().st_size, p.stat().st_mtime_ns)
+            for p in sorted(root.rglob("*"))}
+
+
 def test_resume_keeps_finished_runs_and_redoes_partial_ones(tiny, tmp_path):
     root = tmp_path / "resume"
     shutil.copytree(tiny, root)
@@ -98,10 +105,11 @@ def test_resume_keeps_finished_runs_and_redoes_partial_ones(tiny, tmp_path):
     assert not (root / ".tmp_13_999").exists()
     now = (root / "02" / "video_garmin.avi").stat()
     assert (now.st_ino, now.st_mtime_ns) == (kept.st_ino, kept.st_mtime_ns)
-    # A second call with the same arguments does nothing.
-    t0 = time.perf_counter()
+    # A second call with the same arguments does nothing: no file written, replaced or added
+    # (its speed is a figure of benchmarks/bench_synth.py, not an assertion under load).
+    on_disk = _file_states(root)
     synth.generate(root, workers=1, progress=False, **TINY)
-    assert time.perf_counter() - t0 < 1.0
+    assert _file_states(root) == on_disk
     # Other parameters for an existing root are refused.
     with pytest.raises(ValueError, match="another root"):
         synth.generate(root, runs=[2], frames_per_run=13, scale=0.1, seed=3, progress=False)
@@ -190,10 +198,11 @@ def test_sift_registers_glasses_to_roof(sift_world, max_height):
     gaze_errors = np.concatenate(gaze_errors)
     assert gaze_errors.size == 20 and np.isfinite(gaze_errors).all()
     # Measured (px at 480x270), max_height 540 / 150: mean probe distance to the truth's
-    # homography per frame at most 8.01 / 9.09, median over frames 7.33 / 7.42.
+    # homography per frame at most 7.96 / 8.95, median over frames 7.34 / 7.43.
     assert probe_errors.max() < 10.0 and np.median(probe_errors) < 8.0, probe_errors
     # Measured: true gaze points through the estimate vs their true roof positions, median
-    # 1.19 / 1.08, max 4.16 / 2.36.
+    # 1.24 / 1.09, max 4.19 / 2.38 (1.19 / 1.08, 4.16 / 2.36 before detect removed SIFT's
+    # 0.25 px offset: within the parallax these views carry).
     assert np.median(gaze_errors) < 1.6 and gaze_errors.max() < 5.0, gaze_errors
 
 
