@@ -113,8 +113,8 @@ def test_shrunk_and_full_resolution_keypoints_coincide():
     """Over hundreds of textured keypoints, the points SIFT finds on the frame shrunk to the
     profiles' 190 rows and those it finds on the frame itself match at the same input pixels:
     the median displacement of the matches, and the translation of the homography between the
-    two sets (the identity, as both are the same image), stay under 0.05 px (measured 0.006 and
-    0.006). Mapping back as ``points / scale`` displaces them by 0.21 px."""
+    two sets (the identity, as both are the same image), stay under 0.05 px (measured 0.002 and
+    0.016 px, 389 matches). Mapping back as ``points / scale`` displaces them by 0.21 px."""
     image = textured(seed=4)
     small = homography.detect(image, PROFILE_REGISTRATION)
     full = homography.detect(image, homography.RegistrationParams(equalise=True))
@@ -443,9 +443,9 @@ def test_world_cache_is_private(world_ds, world_cache):
 
 #: Bounds on :func:`truth_checks.registration_error_table` rows: (median px, p95 px,
 #: failed share at most, registered samples at least). Measured on this world:
-#: Highway (run 2) median 1.21, p95 7.66, no failed frame, 96 of 96 samples registered;
-#: Night downtown (run 38) median 10.53, p95 19.96, 7 of 40 frames failed (0.175), 79 samples;
-#: overall median 4.09, p95 15.94, failed 0.0875, 175 samples.
+#: Highway (run 2) median 1.23, p95 7.61, no failed frame, 96 of 96 samples registered;
+#: Night downtown (run 38) median 10.63, p95 19.94, 7 of 40 frames failed (0.175), 79 samples;
+#: overall median 4.24, p95 15.98, failed 0.0875, 175 samples.
 REGISTRATION_BOUNDS = {
     "landscape=Highway": (1.6, 9.0, 0.0, 96),
     "time_of_day=Morning": (1.6, 9.0, 0.0, 96),
@@ -475,7 +475,7 @@ def test_registration_error_against_the_truth(world_ds, validation):
     table = validation["registration_error"]
     assert set(REGISTRATION_BOUNDS) <= set(table.index)
     assert registration_violations(table) == []
-    # the written (noisy) samples: measured median 2.30 / 10.29 px, p95 7.48 / 20.33 px
+    # the written (noisy) samples: measured median 2.24 / 10.42 px, p95 7.53 / 20.32 px
     assert table.loc["landscape=Highway", "median_measured_px"] < 2.8
     assert table.loc["landscape=Highway", "p95_measured_px"] < 9.0
     assert table.loc["landscape=Downtown", "median_measured_px"] < 12.0
@@ -542,13 +542,13 @@ def test_roof_homography_modes_against_the_truth(validation):
     for offset in (1, 2, 4, 8):
         assert table.loc[offset, "binary"] == table.loc[offset, "direct"]
     assert table.loc[1, "composed"] == table.loc[1, "binary"]  # the same consecutive link
-    # Measured median errors (px), pooled over both runs: composed 0.21 .. 1.24,
-    # binary 0.20 .. 0.85, direct 0.20 .. 1.73 (largest at 12 frames).
+    # Measured median errors (px), pooled over both runs: composed 0.21 .. 1.28,
+    # binary 0.20 .. 0.87, direct 0.20 .. 1.71 (largest at 12 frames).
     assert table["binary"].max() < 1.0
     assert table["composed"].max() < 1.4
     assert table["direct"].max() < 2.0
     # binary (the default) beats the consecutive chain at every offset past 1
-    # (measured 0.197 vs 0.270 at 2, 0.853 vs 1.242 at 12)
+    # (measured 0.205 vs 0.267 at 2, 0.868 vs 1.278 at 12)
     assert (table.loc[2:, "binary"] < table.loc[2:, "composed"]).all()
 
 
