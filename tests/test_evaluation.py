@@ -316,7 +316,7 @@ def test_mean_training_map_by_value(constructed, isolated_cache, step, runs, sha
 
 GT_SIZE = (90, 160)  # (rows, columns) of the constructed fixation maps
 BLOB_NEAR, BLOB_FAR = (45, 80), (15, 20)  # (row, column): the run mean's blob, and one far off
-#: Per test run, the frames whose map shows the far blob: CC with the run mean about -0.05,
+#: Per test run, the frames whose map shows the far blob: CC with the run mean -0.03 (measured),
 #: under the 0.3 of a drift; every other map shows the run mean's blob (CC about 1).
 FAR_FRAMES = {38: {20, 35}, 40: {15, 40}}
 #: subsequences.txt, 0-based inclusive (the file is 1-based): k frames are acting, i are not.
