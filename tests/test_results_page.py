@@ -166,3 +166,35 @@ def test_a_table_that_cannot_be_read_is_named_and_the_page_still_made(reports):
     page = results.render_index(out, manifest)
     assert "tab_3_1_summary.csv cannot be read as a table" in page
     assert "2 of 3 statements hold on this run" in page
+
+
+def test_rows_a_run_cannot_decide_are_counted_and_shown_with_their_reason(reports):
+    out, manifest = reports
+    write_csv(out, "metrics_statements", {
+        "claim": ["a beats b", "c beats d"], "thesis": ["0.56 vs 0.55", "1 vs 2"],
+        "ours": ["0.49 vs -0.07", "0.2 vs 0.3"], "holds": [True, False],
+        "decidable": [True, False], "reason": ["", "the 95% intervals overlap"]})
+    claims = results.claims_table(out / "tables", results.collect_products(out, manifest))
+    assert claims["decidable"].tolist() == [True, True, True, False]  # 00's table: all decided
+    page = results.render_index(out, manifest)
+    assert "2 of 4 statements hold (1 of them not decidable) on this run" in page
+    assert "The one this run cannot decide" in page
+    assert "does not hold, not decidable on this run: the 95% intervals overlap" in page
+
+
+def test_the_decision_rules_of_the_statements():
+    from dreyeve.study import statements
+
+    assert statements.intervals_decide((0.1, 0.2), (0.3, 0.4)) == (True, "")
+    assert not statements.intervals_decide((0.1, 0.35), (0.3, 0.4))[0]
+    assert not statements.intervals_decide((0.1, float("nan")), (0.3, 0.4))[0]
+    assert statements.difference_interval((1.0, 2.0), (0.5, 0.75)) == (0.25, 1.5)
+    # four levels can never reach p < 0.05 (a perfect series has p = 1/12); five can
+    ok, reason = statements.trend_decides([4.0, 3.0, 2.0, 1.0])
+    assert not ok and "p = 0.083" in reason
+    assert statements.trend_decides([5.0, 4.0, 3.0, 2.0, 1.0]) == (True, "")
+    assert not statements.trend_decides([5.0, 1.0, 3.0, 2.0, 4.0])[0]
+    assert statements.count_decides(2, 5, "runs")[1] == "2 runs, the rule needs at least 5"
+    table = statements.statements_table([("x", "t", "o", True, (False, "why"))])
+    assert table.to_dict("records") == [{"claim": "x", "thesis": "t", "ours": "o", "holds": True,
+                                         "decidable": False, "reason": "why"}]

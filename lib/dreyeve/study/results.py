@@ -41,6 +41,9 @@ from .report import SYNTHETIC_DISCLAIMER
 
 #: Columns of a statements table (``*_statements.csv``).
 STATEMENT_COLUMNS = ("claim", "thesis", "ours", "holds")
+#: Columns a statements table may have (:mod:`dreyeve.study.statements`), with the value a
+#: table without them means: every row decided.
+DECISION_COLUMNS = {"decidable": True, "reason": ""}
 _SAVERS = {"save_figure": "figure", "save_table": "table"}
 _HEADING = re.compile(r"^(#{1,6})\s+(.+?)\s*$", re.MULTILINE)
 _THESIS_TABLE = re.compile(r"^tab_(\d+)_(\d+)((?:_\1_\d+)*)(?:_(.*))?$")
@@ -135,7 +138,8 @@ def collect_products(out_dir: Path, manifest: dict[str, Any]) -> dict[tuple[str,
 
 def claims_table(tables_dir: Path, products: dict[tuple[str, str], Product]) -> pd.DataFrame:
     """Every ``*_statements.csv`` a current notebook saves, merged: ``claim, thesis, ours,
-    holds, notebook``, ordered by notebook.
+    holds, decidable, reason, notebook``, ordered by notebook (a table without ``decidable``
+    and ``reason`` has every row decided).
 
     Raises:
         ValueError: naming the file, when a statements table lacks a column.
@@ -150,9 +154,13 @@ def claims_table(tables_dir: Path, products: dict[tuple[str, str], Product]) -> 
         if missing:
             raise ValueError(f"{path}: a statements table needs columns "
                              f"{', '.join(STATEMENT_COLUMNS)}; missing {', '.join(missing)}")
-        parts.append(table[list(STATEMENT_COLUMNS)].assign(notebook=product.notebook))
+        for column, default in DECISION_COLUMNS.items():
+            table[column] = table[column].fillna(default) if column in table.columns \
+                else default
+        parts.append(table[[*STATEMENT_COLUMNS, *DECISION_COLUMNS]].assign(
+            notebook=product.notebook))
     if not parts:
-        return pd.DataFrame(columns=[*STATEMENT_COLUMNS, "notebook"])
+        return pd.DataFrame(columns=[*STATEMENT_COLUMNS, *DECISION_COLUMNS, "notebook"])
     claims = pd.concat(parts, ignore_index=True)  # in run order, each notebook's in its order
     return claims.sort_values("notebook", kind="stable", ignore_index=True)
 
@@ -396,6 +404,10 @@ def _claims_rows(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
     for row in claims.itertuples(index=False):
         mark = ('<td class="holds nowrap">holds</td>' if _holds(row.holds)
                 else '<td class="fails nowrap">does not hold</td>')
+        if not _decided(row):
+            verdict = "holds" if _holds(row.holds) else "does not hold"
+            mark = (f'<td class="undecided">{verdict}, not decidable on this run: '
+                    f"{esc(str(row.reason))}</td>")
         entry = manifest.get("notebooks", {}).get(row.notebook, {})
         notebook = f'<a href="{esc(entry.get("html", row.notebook + ".html"))}">' \
                    f"{esc(str(row.notebook))}</a>"
@@ -407,10 +419,24 @@ def _claims_rows(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
             + "</table></div>")
 
 
+def _decided(row: Any) -> bool:
+    """Whether a claims row is decidable (a row without the column is)."""
+    return _holds(getattr(row, "decidable", True))
+
+
+def _decided_mask(claims: pd.DataFrame) -> list[bool]:
+    if "decidable" not in claims.columns:
+        return [True] * len(claims)
+    return [_holds(v) for v in claims["decidable"]]
+
+
 def claims_summary(claims: pd.DataFrame) -> str:
-    """``22 of 68 statements hold``."""
+    """``22 of 68 statements hold``, followed by ``(5 of them not decidable)`` where some rows
+    are not decidable on the run."""
     n_hold = int(sum(_holds(v) for v in claims["holds"]))
-    return f"{n_hold} of {len(claims)} statements hold"
+    n_open = int(sum(not d for d in _decided_mask(claims)))
+    tail = f" ({n_open} of them not decidable)" if n_open else ""
+    return f"{n_hold} of {len(claims)} statements hold{tail}"
 
 
 def _claims_html(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
@@ -418,8 +444,10 @@ def _claims_html(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
     that do (collapsed)."""
     if claims.empty:
         return "<p>No notebook of this chapter has written a statements table yet.</p>"
-    failing = claims[[not _holds(v) for v in claims["holds"]]]
-    holding = claims[[_holds(v) for v in claims["holds"]]]
+    decided = _decided_mask(claims)
+    failing = claims[[not _holds(v) and d for v, d in zip(claims["holds"], decided, strict=True)]]
+    holding = claims[[_holds(v) and d for v, d in zip(claims["holds"], decided, strict=True)]]
+    undecided = claims[[not d for d in decided]]
     parts = [f"<p class='lead'>{html.escape(claims_summary(claims))} on this run.</p>"]
     if len(failing):
         which = "The one that does not:" if len(failing) == 1 else \
@@ -429,6 +457,11 @@ def _claims_html(claims: pd.DataFrame, manifest: dict[str, Any]) -> str:
         which = "The one that holds" if len(holding) == 1 else f"The {len(holding)} that hold"
         parts.append(f"<details><summary>{which}: open</summary>"
                      + _claims_rows(holding, manifest) + "</details>")
+    if len(undecided):
+        which = "The one this run cannot decide" if len(undecided) == 1 else \
+            f"The {len(undecided)} this run cannot decide"
+        parts.append(f"<details><summary>{which} (too few runs, frames or training): open"
+                     "</summary>" + _claims_rows(undecided, manifest) + "</details>")
     return "".join(parts)
 
 
@@ -594,6 +627,7 @@ th.thesis,td.thesis{{color:#6e7781;font-style:italic}}
 .ci{{color:#6e7781;font-size:85%;font-weight:normal}}
 .wide{{overflow-x:auto}} .nowrap{{white-space:nowrap}}
 .holds{{color:#1a7f37;font-weight:bold}} .fails{{color:#cf222e;font-weight:bold}}
+.undecided{{color:#6e7781}}
 .caveat{{background:#fff8c5;border:1px solid #d4a72c;padding:.6em 1em}}
 .lead{{font-size:115%;font-weight:bold}}
 .source{{color:#6e7781;font-size:85%}}
