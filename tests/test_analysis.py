@@ -218,7 +218,14 @@ def test_check_statements_on_constructed_results():
                               index=["Downtown", "Countryside", "Highway"])
     out = attention.check_statements(_speed_table([5e4, 3e4, 2e4, 1e4, 5e3]), trends, trajectory,
                                  0.03)
-    assert list(out.columns) == ["claim", "thesis", "ours", "holds"]
+    assert list(out.columns) == ["claim", "thesis", "ours", "holds", "decidable", "reason"]
+    decidable = dict(zip(out["claim"], out["decidable"], strict=True))
+    # five strictly falling ranges: Kendall p = 0.017 < 0.05; the trends carry no p-value and
+    # the trajectory no run counts, so those rows are not decided, and each says why
+    assert decidable["spread of the mean map shrinks as speed grows (Fig. 3.7)"]
+    assert not decidable["car is a true focus of attention (Fig. 3.9)"]
+    assert not decidable["Highway: the car goes straight most of the time (Table 3.5)"]
+    assert (out["reason"] == "").eq(out["decidable"]).all()
     holds = dict(zip(out["claim"], out["holds"], strict=True))
     assert holds["spread of the mean map shrinks as speed grows (Fig. 3.7)"]
     assert holds["gaze is attracted to the vanishing point (Fig. 3.6)"]

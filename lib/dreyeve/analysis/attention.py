@@ -30,6 +30,7 @@ from scipy import stats as sps
 
 from .. import data, thesis
 from ..data import CITYSCAPES_CLASSES, LANDSCAPES
+from ..study import statements
 from ..study.progress import progress_bar
 from ..viz import normalise_max
 from .segmentation import SegmentationSource
@@ -176,7 +177,8 @@ def classify_trends(shares: np.ndarray, thresholds: Sequence[float] = THRESHOLDS
                     tau_cut: float = TREND_TAU_CUT) -> pd.DataFrame:
     """Trend of each class's share across the thresholds.
 
-    Test: Kendall's tau between threshold and share; ``rising`` (true focus) where
+    Test: Kendall's tau between threshold and share (with its two-sided ``p_value``, 1 for a
+    constant share); ``rising`` (true focus) where
     tau >= ``tau_cut``, ``falling`` (circumstantial) where tau <= -``tau_cut``, else ``flat``;
     ``absent`` where the class never falls inside a mask. Also reports the least-squares slope
     (share per unit threshold) and the share at the lowest and highest threshold.
@@ -190,15 +192,17 @@ def classify_trends(shares: np.ndarray, thresholds: Sequence[float] = THRESHOLDS
         y = s[:, j]
         ok = np.isfinite(y)
         if ok.sum() < 2 or not np.any(y[ok] > 0):
-            rows.append((name, math.nan, math.nan, y[0], y[-1], "absent"))
+            rows.append((name, math.nan, math.nan, math.nan, y[0], y[-1], "absent"))
             continue
         slope = float(np.polyfit(t[ok], y[ok], 1)[0])
-        tau = float(sps.kendalltau(t[ok], y[ok]).statistic)
-        tau = 0.0 if not math.isfinite(tau) else tau
+        test = sps.kendalltau(t[ok], y[ok])
+        tau, p = float(test.statistic), float(test.pvalue)
+        tau, p = (0.0, 1.0) if not math.isfinite(tau) else (tau, p)
         trend = "rising" if tau >= tau_cut else "falling" if tau <= -tau_cut else "flat"
-        rows.append((name, tau, slope, y[0], y[-1], trend))
-    return pd.DataFrame(rows, columns=["class", "kendall_tau", "slope", "share_at_min",
-                                       "share_at_max", "trend"]).set_index("class")
+        rows.append((name, tau, p, slope, y[0], y[-1], trend))
+    return pd.DataFrame(rows, columns=["class", "kendall_tau", "p_value", "slope",
+                                       "share_at_min", "share_at_max", "trend"]
+                        ).set_index("class")
 
 
 # ------------------------------------------------------------------------------------------
@@ -367,7 +371,7 @@ def semantic_table(att: AttentionData, tau_cut: float = TREND_TAU_CUT) -> pd.Dat
     table = pd.DataFrame(100.0 * shares.T, index=pd.Index(CITYSCAPES_CLASSES, name="class"),
                          columns=[f"share_pct_t{t:.2f}" for t in att.thresholds])
     trends = classify_trends(shares, att.thresholds, tau_cut=tau_cut)
-    table = table.join(trends[["kendall_tau", "slope", "trend"]])
+    table = table.join(trends[["kendall_tau", "p_value", "slope", "trend"]])
     table["thesis_trend"] = ["rising" if c in thesis.RISING_CLASSES else "" for c in CITYSCAPES_CLASSES]
     return table
 
@@ -392,15 +396,38 @@ def spread_shrinks_with_speed(det_sigma: pd.Series) -> tuple[str, bool]:
     return f"{shown} (tau {tau:.2f})", holds
 
 
+#: Runs of a landscape below which its Table 3.5 shares are not compared with the thesis's: the
+#: runs are the independent units (stops and curves last 60-140 frames, a large part of a short
+#: run), and a t interval of their mean rests on their standard deviation, which fewer than five
+#: (four degrees of freedom) do not estimate.
+MIN_SHARE_RUNS = 5
+
+
+def _share_decision(trajectory: pd.DataFrame, g: str, tolerance_pp: float) -> tuple[bool, str]:
+    """Whether landscape ``g``'s straight share is settled to ``tolerance_pp`` by its runs."""
+    if "runs" not in trajectory.columns:
+        return False, "the number of runs behind the share is not known"
+    decision = statements.count_decides(int(trajectory.at[g, "runs"]), MIN_SHARE_RUNS,
+                                        f"runs of {g}")
+    if not decision[0]:
+        return decision
+    half = float(trajectory.at[g, "straight_ci95_pp"])
+    if not half <= tolerance_pp:
+        return False, (f"the runs' 95% interval of {g}'s straight share is +-{half:.1f} pp, "
+                       f"wider than the {tolerance_pp:g} pp tolerance")
+    return statements.DECIDED
+
+
 def check_statements(speed: pd.DataFrame, trends: pd.DataFrame, trajectory: pd.DataFrame,
                      peak_vp_frac: float, *, tolerance_pp: float = 10.0,
                      vp_cut_frac: float = 0.1) -> pd.DataFrame:
     """The thesis's Sec. 3.1.3 statements against this run's numbers.
 
     speed: :func:`speed_table` (``det_sigma`` per range, ranges in increasing speed);
-    trends: :func:`classify_trends` (``trend`` by class); trajectory: :func:`trajectory_table`;
-    peak_vp_frac: distance of the whole-dataset mean map's peak from the vanishing point as a
-    fraction of the image width.
+    trends: :func:`classify_trends` (``trend``, ``kendall_tau``, ``p_value`` by class);
+    trajectory: :func:`~dreyeve.analysis.trajectory.trajectory_table` (with ``runs`` and
+    ``straight_ci95_pp``); peak_vp_frac: distance of the whole-dataset mean map's peak from the
+    vanishing point as a fraction of the image width.
 
     Rules: the spread shrinks with speed when Kendall's tau of det(Sigma) vs range is negative
     and the fastest non-empty range has a smaller det than the slowest; a class is a true focus
@@ -408,33 +435,46 @@ def check_statements(speed: pd.DataFrame, trends: pd.DataFrame, trajectory: pd.D
     percentage points; the attraction holds when the peak lies within ``vp_cut_frac`` of the
     width of the vanishing point.
 
-    Returns: DataFrame ``claim, thesis, ours, holds`` (bool), the results page's statement
-    convention.
+    Decidable (:mod:`dreyeve.study.statements`): a trend (spread by speed range, a class's
+    share by threshold) where its Kendall's tau is significant at 5%; a share where its
+    landscape has :data:`MIN_SHARE_RUNS` runs or more and their 95% interval lies within the
+    tolerance (the highway comparison: every landscape's); the vanishing point always (one
+    mean map over every frame).
+
+    Returns: DataFrame ``claim, thesis, ours, holds, decidable, reason``, the results page's
+    statement convention.
     """
     rows = []
     measured, holds = spread_shrinks_with_speed(speed["det_sigma"])
     rows.append(("spread of the mean map shrinks as speed grows (Fig. 3.7)",
-                 "det(Sigma) decreases with speed", measured, holds))
+                 "det(Sigma) decreases with speed", measured, holds,
+                 statements.trend_decides(speed["det_sigma"], "speed ranges with frames")))
     rows.append(("gaze is attracted to the vanishing point (Fig. 3.6)",
                  "mean map peaks at the vanishing point",
                  f"peak at {100 * peak_vp_frac:.1f}% of the width from it",
-                 bool(peak_vp_frac <= vp_cut_frac)))
+                 bool(peak_vp_frac <= vp_cut_frac), statements.DECIDED))
     for c in thesis.RISING_CLASSES:
         trend = trends["trend"].get(c, "absent")
+        p = trends["p_value"].get(c, math.nan) if "p_value" in trends.columns else math.nan
+        decision = statements.DECIDED if p < statements.TREND_ALPHA else (
+            False, f"Kendall's tau over the thresholds not significant (p = {p:.2g})")
         rows.append((f"{c} is a true focus of attention (Fig. 3.9)", "rising share",
                      f"{trend} (tau {trends['kendall_tau'].get(c, math.nan):.2f})",
-                     trend == "rising"))
+                     trend == "rising", decision))
     for g in trajectory.index:
         ref, got = trajectory.at[g, "thesis_straight"], trajectory.at[g, "straight"]
         rows.append((f"{g}: the car goes straight most of the time (Table 3.5)",
                      f"{ref:.0f}% straight", f"{got:.1f}% straight",
-                     bool(abs(got - ref) <= tolerance_pp)))
+                     bool(abs(got - ref) <= tolerance_pp),
+                     _share_decision(trajectory, g, tolerance_pp)))
     if "Highway" in trajectory.index:
         hw, top = trajectory.at["Highway", "straight"], trajectory["straight"].max()
         rows.append(("highway runs go straight the most (up to 98%, Table 3.5)",
                      "Highway has the largest straight share",
-                     f"Highway {hw:.1f}%, largest {top:.1f}%", bool(hw >= top)))
-    return pd.DataFrame(rows, columns=["claim", "thesis", "ours", "holds"])
+                     f"Highway {hw:.1f}%, largest {top:.1f}%", bool(hw >= top),
+                     statements.all_decide(_share_decision(trajectory, g, tolerance_pp)
+                                           for g in trajectory.index)))
+    return statements.statements_table(rows)
 
 
 def strip_frames(n_frames: int, rows: int, step: int) -> list[int]:

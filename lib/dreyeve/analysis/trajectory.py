@@ -101,17 +101,36 @@ def run_trajectories(dataset: Dataset, runs: Iterable[int] | None = None) -> pd.
     return pd.concat(parts, ignore_index=True)
 
 
+def _t_half_width(values: np.ndarray, level: float = 0.95) -> float:
+    """Half-width of the ``level`` t interval of the mean of ``values``; NaN below two."""
+    from scipy import stats
+
+    n = int(values.size)
+    if n < 2:
+        return float("nan")
+    return float(stats.t.ppf(0.5 + level / 2, n - 1) * values.std(ddof=1) / np.sqrt(n))
+
+
 def trajectory_table(trajectories: pd.DataFrame) -> pd.DataFrame:
     """Thesis Table 3.5: percent of still / straight / curving frames per landscape, with the
     thesis's values beside in ``thesis_*`` columns (references, not results).
 
     Args:
-        trajectories: as :func:`run_trajectories` (columns ``landscape``, ``trajectory``).
+        trajectories: as :func:`run_trajectories` (columns ``landscape``, ``trajectory``;
+            with ``run``, also ``runs`` per landscape and ``straight_ci95_pp``, the half-width
+            (percentage points) of the 95% t interval of the mean of the runs' straight shares,
+            NaN with fewer than two runs: how far a landscape's share could move with other
+            runs of it, the runs being its independent units).
     """
     ours = trajectory_shares(trajectories["trajectory"].to_numpy(),
                              trajectories["landscape"].to_numpy())
     ours = ours.reindex([g for g in LANDSCAPES if g in ours.index])
     ours.index.name = "landscape"
+    if "run" in trajectories.columns:
+        per_run = trajectories.assign(straight=trajectories["trajectory"] == "straight") \
+            .groupby(["landscape", "run"])["straight"].mean() * 100.0
+        ours["runs"] = [int(per_run[g].size) for g in ours.index]
+        ours["straight_ci95_pp"] = [_t_half_width(per_run[g].to_numpy()) for g in ours.index]
     for k in TRAJECTORIES:
         ours[f"thesis_{k}"] = [thesis.TRAJECTORY_SHARES_PERCENT[g][k] for g in ours.index]
     return ours

@@ -35,7 +35,7 @@ import pandas as pd
 from .. import data, thesis
 from ..data import subsequence_mask
 from ..data.protocol import Protocol
-from ..study import cache
+from ..study import cache, statements
 from ..study.progress import progress_bar
 from . import baselines, metrics
 
@@ -385,10 +385,13 @@ def per_run_means(table: pd.DataFrame, metrics_: Iterable[str] = METRIC_COLUMNS)
 
 
 def by_condition(table: pd.DataFrame, metric: str) -> pd.DataFrame:
-    """Per-frame mean of ``metric`` per landscape, time of day and weather (thesis Fig. 3.21)."""
+    """Per-frame mean of ``metric`` per landscape, time of day and weather (thesis Fig. 3.21):
+    ``mean, std, frames`` and ``runs`` (the test runs behind each value)."""
     parts = []
     for column in ("landscape", "time_of_day", "weather"):
-        grouped = table.groupby(column)[metric].agg(["mean", "std", "size"])
+        groups = table.groupby(column)
+        grouped = groups[metric].agg(["mean", "std", "size"]).join(
+            groups["run"].nunique().rename("runs"))
         grouped.index = pd.MultiIndex.from_product([[column], grouped.index],
                                                    names=["condition", "value"])
         parts.append(grouped)
@@ -461,25 +464,40 @@ def baseline_statements(table_3_8: pd.DataFrame) -> pd.DataFrame:
     """The thesis's statements about the two baselines (Table 3.8) against this run's rows
     (:func:`results_table` with :data:`TABLE_3_8_COLUMNS`, rows ``gaussian``, ``mean_train_gt``).
 
-    Returns: DataFrame ``claim, thesis, ours, holds`` (the results page's convention).
+    Decidable (:mod:`dreyeve.study.statements`) where the compared values' 95% bootstrap
+    intervals are disjoint: for the acting claim, each baseline's acting and test intervals.
+
+    Returns: DataFrame ``claim, thesis, ours, holds, decidable, reason`` (the results page's
+    convention).
     """
     ref = thesis.TABLE_3_8_BASELINES
     g, m = table_3_8.loc["gaussian"], table_3_8.loc["mean_train_gt"]
+
+    def apart(row_a: str, col_a: str, row_b: str, col_b: str) -> tuple[bool, str]:
+        return statements.intervals_decide(
+            statements.table_interval(table_3_8, row_a, col_a),
+            statements.table_interval(table_3_8, row_b, col_b),
+            f"{row_a} {col_a} vs {row_b} {col_b}")
+
     rows = [
         ("the mean training map correlates better with the ground truth than a centred "
          "Gaussian (Table 3.8, CC)",
          f"CC {ref.at['mean_train_gt', 'cc']:.2f} vs {ref.at['gaussian', 'cc']:.2f}",
-         f"CC {m['cc']:.2f} vs {g['cc']:.2f}", bool(m["cc"] > g["cc"])),
+         f"CC {m['cc']:.2f} vs {g['cc']:.2f}", bool(m["cc"] > g["cc"]),
+         apart("mean_train_gt", "cc", "gaussian", "cc")),
         ("the mean training map diverges less from the ground truth than a centred Gaussian "
          "(Table 3.8, KLD)",
          f"KLD {ref.at['mean_train_gt', 'kld']:.2f} vs {ref.at['gaussian', 'kld']:.2f}",
-         f"KLD {m['kld']:.2f} vs {g['kld']:.2f}", bool(m["kld"] < g["kld"])),
+         f"KLD {m['kld']:.2f} vs {g['kld']:.2f}", bool(m["kld"] < g["kld"]),
+         apart("mean_train_gt", "kld", "gaussian", "kld")),
         ("both baselines correlate worse on acting sub-sequences than on the whole test set "
          "(Table 3.8)",
          f"CC {ref.at['mean_train_gt', 'cc_acting']:.2f} / {ref.at['gaussian', 'cc_acting']:.2f}"
          f" acting vs {ref.at['mean_train_gt', 'cc']:.2f} / {ref.at['gaussian', 'cc']:.2f}",
          f"CC {m['cc_acting']:.2f} / {g['cc_acting']:.2f} acting vs {m['cc']:.2f} / "
          f"{g['cc']:.2f}",
-         bool(m["cc_acting"] < m["cc"] and g["cc_acting"] < g["cc"])),
+         bool(m["cc_acting"] < m["cc"] and g["cc_acting"] < g["cc"]),
+         statements.all_decide([apart(b, "cc_acting", b, "cc")
+                                for b in ("mean_train_gt", "gaussian")])),
     ]
-    return pd.DataFrame(rows, columns=["claim", "thesis", "ours", "holds"])
+    return statements.statements_table(rows)

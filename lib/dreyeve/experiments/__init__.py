@@ -9,6 +9,7 @@ from .notebook_models import (
     MODEL_KEYS,
     NotebookModels,
     clip_spec,
+    comparison_convergence,
     comparison_predictors,
     load_models,
     notebook_parameters,
@@ -17,6 +18,7 @@ from .notebook_models import (
 )
 from .summaries import (
     SPEED_ERROR_THRESHOLD,
+    convergence,
     efficiency_row,
     example_rows,
     example_test_frames,
@@ -27,11 +29,12 @@ from .summaries import (
     speed_range_maps,
     table_3_6,
     training_summary,
+    validation_loss_falls,
 )
 
 __all__ = ["MODEL_KEYS", "SPEED_ERROR_THRESHOLD", "NotebookModels", "ablation", "clip_spec",
-           "comparison_predictors", "efficiency_row", "example_rows", "example_test_frames",
+           "comparison_convergence", "comparison_predictors", "convergence", "efficiency_row", "example_rows", "example_test_frames",
            "inference_rate", "learning_curves", "load_models", "mean_sd_table",
            "model_analysis", "model_statements", "notebook_models", "notebook_parameters",
            "plots", "speed_range_maps", "summaries", "table_3_6", "train_competitors",
-           "train_config", "training_summary"]
+           "train_config", "training_summary", "validation_loss_falls"]

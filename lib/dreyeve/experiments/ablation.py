@@ -28,6 +28,7 @@ from ..evaluation import protocol as protocol_module
 from ..models.layers import normalise_maps
 from ..models.multibranch import BRANCHES, branch_combinations, combination_name
 from ..preprocess.clips import ClipDataset, ClipSpec
+from ..study import statements
 from ..training.loop import TrainConfig, collate
 from ..training.predictor import ModelPredictor
 from ..training.recipes import predictor_for
@@ -219,8 +220,25 @@ def segmentation_comparison(tables: Mapping[str, pd.DataFrame],
     return pd.DataFrame(rows).set_index(["segmentation", "metric"])
 
 
+def _size_interval(interval: tuple[float, float]) -> tuple[float, float]:
+    """The interval of ``|x|`` for ``x`` in ``interval`` (0 at its low end when it holds 0)."""
+    lo, hi = abs(interval[0]), abs(interval[1])
+    return (0.0 if interval[0] <= 0 <= interval[1] else min(lo, hi)), max(lo, hi)
+
+
+def gain_interval(table: pd.DataFrame, column: str, with_: str, without: str
+                  ) -> tuple[float, float]:
+    """The 95% interval of :func:`gain` from the two rows' intervals
+    (:func:`dreyeve.study.statements.difference_interval`: conservative)."""
+    a = statements.table_interval(table, with_, column)
+    b = statements.table_interval(table, without, column)
+    return statements.difference_interval(b, a) if column.startswith("kld") else \
+        statements.difference_interval(a, b)
+
+
 def ablation_statements(table: pd.DataFrame,
-                        comparison: pd.DataFrame | None = None) -> pd.DataFrame:
+                        comparison: pd.DataFrame | None = None, *,
+                        converged: tuple[bool, str] | None = None) -> pd.DataFrame:
     """Sec. 3.3.3's claims about Table 3.9 against this run's ``table`` (:func:`table_3_9`),
     and (with ``comparison``, :func:`segmentation_comparison` holding ``degraded`` and
     ``oracle``) whether better segmentation raises the semantic branch's contribution.
@@ -232,44 +250,70 @@ def ablation_statements(table: pd.DataFrame,
     that of I+F over I; "better segmentation helps S": the oracle's gain of I+F+S over I+F in
     KLD exceeds the degraded one's.
 
-    Returns: DataFrame ``claim, thesis, ours, holds``.
+    Decidable (:mod:`dreyeve.study.statements`) where the multi-branch model the rows come from
+    has converged (``converged``: its decision, as
+    :func:`dreyeve.experiments.summaries.convergence` gives it; None: not known) and the
+    compared values' 95% intervals are disjoint (a gain's interval from its two rows',
+    :func:`gain_interval`); the segmentation comparison has no intervals and is not decided.
+
+    Returns: DataFrame ``claim, thesis, ours, holds, decidable, reason``.
     """
     ref = thesis.TABLE_3_9
     singles = ["I", "F", "S"]
+    trained = converged if converged is not None else (
+        False, "whether the multi-branch model converged is not known")
+
+    def apart(a: str, b: str, column: str) -> tuple[bool, str]:
+        return statements.intervals_decide(statements.table_interval(table, a, column),
+                                           statements.table_interval(table, b, column),
+                                           f"{a} vs {b} in {column}")
+
     rows = []
     best_cc = max(singles, key=lambda r: table.at[r, "cc"])
     best_kld = min(singles, key=lambda r: table.at[r, "kld"])
+    runner_cc = max((r for r in singles if r != best_cc), key=lambda r: table.at[r, "cc"])
+    runner_kld = min((r for r in singles if r != best_kld), key=lambda r: table.at[r, "kld"])
     rows.append(("the RGB branch plays a major role: I is the best single branch (Table 3.9)",
                  f"CC {ref.at['I', 'cc']:.3f} / {ref.at['F', 'cc']:.3f} / "
                  f"{ref.at['S', 'cc']:.3f} (I / F / S)",
                  f"CC {table.at['I', 'cc']:.3f} / {table.at['F', 'cc']:.3f} / "
                  f"{table.at['S', 'cc']:.3f}; best CC {best_cc}, best KLD {best_kld}",
-                 best_cc == "I" and best_kld == "I"))
+                 best_cc == "I" and best_kld == "I",
+                 statements.all_decide([trained, apart(best_cc, runner_cc, "cc"),
+                                        apart(best_kld, runner_kld, "kld")])))
     for subset, label in (("", "test frames"), ("_acting", "acting frames")):
         column = f"kld{subset}"
         rows.append((f"the motion branch improves on the image branch ({label}, I+F vs I, KLD)",
                      f"KLD {ref.at['I+F', column]:.3f} vs {ref.at['I', column]:.3f}",
                      f"KLD {table.at['I+F', column]:.3f} vs {table.at['I', column]:.3f}",
-                     _better(column, table.at["I+F", column], table.at["I", column])))
+                     _better(column, table.at["I+F", column], table.at["I", column]),
+                     statements.all_decide([trained, apart("I+F", "I", column)])))
     g_test, g_acting = gain(table, "kld", "I+F", "I"), gain(table, "kld_acting", "I+F", "I")
     rows.append(("motion's gain is clearer on the acting sub-sequences (KLD gain of I+F over I)",
                  f"{gain(ref, 'kld', 'I+F', 'I'):.3f} test, "
                  f"{gain(ref, 'kld_acting', 'I+F', 'I'):.3f} acting",
-                 f"{g_test:.3f} test, {g_acting:.3f} acting", bool(g_acting > g_test)))
+                 f"{g_test:.3f} test, {g_acting:.3f} acting", bool(g_acting > g_test),
+                 statements.all_decide([trained, statements.intervals_decide(
+                     gain_interval(table, "kld_acting", "I+F", "I"),
+                     gain_interval(table, "kld", "I+F", "I"), "the two gains")])))
     g_s = gain(table, "kld", "I+F+S", "I+F")
+    s_iv, f_iv = gain_interval(table, "kld", "I+F+S", "I+F"), gain_interval(table, "kld", "I+F", "I")
     rows.append(("the semantic branch adds little beyond I+F (its KLD gain smaller than "
                  "motion's)",
                  f"{gain(ref, 'kld', 'I+F+S', 'I+F'):.3f} vs {gain(ref, 'kld', 'I+F', 'I'):.3f}",
-                 f"{g_s:.3f} vs {g_test:.3f}", bool(abs(g_s) < abs(g_test))))
+                 f"{g_s:.3f} vs {g_test:.3f}", bool(abs(g_s) < abs(g_test)),
+                 statements.all_decide([trained, statements.intervals_decide(
+                     _size_interval(s_iv), _size_interval(f_iv), "the two gains' sizes")])))
     if comparison is not None and {"degraded", "oracle"} <= set(
             comparison.index.get_level_values("segmentation")):
         o = comparison.at[("oracle", "kld"), "gain_S_over_IF"]
         d = comparison.at[("degraded", "kld"), "gain_S_over_IF"]
         rows.append(("better segmentation raises the semantic branch's contribution (KLD gain "
                      "of I+F+S over I+F, oracle vs degraded segmentation; the thesis expects it)",
-                     "expected, not measured", f"{o:.3f} vs {d:.3f}", bool(o > d)))
-    return pd.DataFrame(rows, columns=["claim", "thesis", "ours", "holds"])
+                     "expected, not measured", f"{o:.3f} vs {d:.3f}", bool(o > d),
+                     (False, "the two gains come without intervals")))
+    return statements.statements_table(rows)
 
 
-__all__ = ["ABLATION_ROWS", "CONTRIBUTION_COLUMNS", "VARIANT_ROWS", "ablation_statements", "evaluate_ablation",
-           "gain", "segmentation_comparison", "table_3_9", "train_segmentation_variant"]
+__all__ = ["ABLATION_ROWS", "CONTRIBUTION_COLUMNS", "VARIANT_ROWS", "ablation_statements",
+           "evaluate_ablation", "gain", "gain_interval", "segmentation_comparison", "table_3_9", "train_segmentation_variant"]

@@ -249,6 +249,20 @@ def load_models(notebook: str, *, profile: str, dataset: data.Dataset,
     return RECIPES[notebook](dataset, values, profile, progress)
 
 
+#: Names of the trained models of notebooks 07-08 (``trained``'s keys) as rows of Table 3.8.
+TABLE_ROW_OF_MODEL = {"mlnet": "mlnet", "rmdn": "rmdn", "coarse_fine": "palazzi_2017",
+                      "multibranch": "multi_branch"}
+
+
+def comparison_convergence(trained: Mapping[str, TrainedModel]) -> dict[str, tuple[bool, str]]:
+    """:func:`dreyeve.experiments.summaries.convergence` of the trained rows of Table 3.8, by
+    row name (:data:`TABLE_ROW_OF_MODEL`), for the statements of notebooks 07-09."""
+    from .summaries import convergence
+
+    return convergence({row: trained[key] for key, row in TABLE_ROW_OF_MODEL.items()
+                        if key in trained})
+
+
 def comparison_predictors(dataset: data.Dataset, trained: Mapping[str, TrainedModel],
                           flow: FlowParams, baselines: Mapping[str, Any], *,
                           batch_size: int) -> dict[str, Any]:

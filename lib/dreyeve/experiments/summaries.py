@@ -23,6 +23,7 @@ from ..analysis.trajectory import run_trajectories
 from ..evaluation import protocol as protocol_module
 from ..models.builders import parameter_count
 from ..preprocess.clips import ClipDataset, ClipSpec
+from ..study import statements
 from ..training.loop import collate
 from ..training.predictor import ModelPredictor
 from ..training.store import TrainedModel
@@ -41,6 +42,20 @@ def learning_curves(trained: Mapping[str, TrainedModel]) -> pd.DataFrame:
     parts = [t.history.assign(model=name) for name, t in trained.items()]
     table = pd.concat(parts, ignore_index=True)
     return table[["model", "step", "epoch", "loss", "lr", "val_loss"]]
+
+
+def validation_loss_falls(curves: pd.DataFrame) -> pd.Series:
+    """Per model of :func:`learning_curves` validated at two epoch ends or more: whether its
+    validation loss at the last one lies below that at the first (a sanity check that training
+    moved the weights the right way on held-out clips, not that it converged; the per-step
+    training loss of a few small batches is too noisy for it). Models validated once are left
+    out."""
+    out = {}
+    for model, rows in curves.sort_values("step").groupby("model", sort=False):
+        values = rows["val_loss"].dropna().to_numpy(np.float64)
+        if values.size >= 2:
+            out[model] = bool(values[-1] < values[0])
+    return pd.Series(out, dtype=bool, name="validation_loss_falls").rename_axis("model")
 
 
 def training_summary(trained: Mapping[str, TrainedModel]) -> pd.DataFrame:
@@ -95,16 +110,38 @@ def table_3_6(per_frame: Mapping[str, pd.DataFrame], *, n_boot: int, seed: int) 
     return out
 
 
+def convergence(trained: Mapping[str, TrainedModel]) -> dict[str, tuple[bool, str]]:
+    """Per model name: whether its training converged by its own rule, as a decision of
+    :mod:`dreyeve.study.statements`. Converged when early stopping ended it (its validation
+    loss stopped improving for the patience); a model stopped by the epoch limit may still be
+    improving, and a claim about how good it is would be a claim about a training cut short."""
+    out = {}
+    for name, t in trained.items():
+        s = t.summary
+        out[name] = statements.DECIDED if bool(s["stopped_early"]) else (
+            False, f"{name} stopped at the epoch limit after {int(s['steps'])} steps, its "
+                   f"validation loss still improving (best epoch {int(s['best_epoch'])}): "
+                   "not converged")
+    return out
+
+
 def model_statements(table: pd.DataFrame, *, model: str, baselines: Sequence[str] = (
         "gaussian", "mean_train_gt"), columns: Sequence[str] = ("cc", "kld", "cc_acting",
                                                                 "kld_acting", "ig_acting"),
                      reference: pd.DataFrame | None = None,
-                     reference_names: Mapping[str, str] | None = None) -> pd.DataFrame:
+                     reference_names: Mapping[str, str] | None = None,
+                     converged: Mapping[str, tuple[bool, str]] | None = None) -> pd.DataFrame:
     """Whether ``model`` beats every baseline in each column (CC and IG: higher; KLD: lower),
     with the point estimates and the model's interval: ``claim, thesis, ours, interval,
-    holds`` (``thesis``: the same comparison in ``reference``, a thesis table, where it has
-    both rows; ``reference_names`` maps our row names to its)."""
+    holds, decidable, reason`` (``thesis``: the same comparison in ``reference``, a thesis
+    table, where it has both rows; ``reference_names`` maps our row names to its).
+
+    Decidable where the two rows' 95% intervals are disjoint and every trained row of the two
+    has converged (``converged``: :func:`convergence` of the trained rows; a row not in it is
+    not trained, as a baseline; without it no trained row counts as converged).
+    """
     names = dict(reference_names or {})
+    trained = dict(converged or {})
 
     def thesis_pair(row: str, other: str, column: str) -> str:
         a, b = names.get(row, row), names.get(other, other)
@@ -113,6 +150,11 @@ def model_statements(table: pd.DataFrame, *, model: str, baselines: Sequence[str
             return ""
         x, y = reference.at[a, column], reference.at[b, column]
         return f"{x:.2f} vs {y:.2f}" if math.isfinite(x) and math.isfinite(y) else ""
+
+    def training_of(row: str) -> tuple[bool, str]:
+        if converged is None:
+            return False, f"whether {row} converged is not known"
+        return trained.get(row, statements.DECIDED)
 
     rows = []
     for column in columns:
@@ -126,12 +168,15 @@ def model_statements(table: pd.DataFrame, *, model: str, baselines: Sequence[str
             if not (math.isfinite(value) and math.isfinite(other)):
                 continue  # an empty subset (no acting or drift frames) has nothing to compare
             holds = bool(value > other) if higher else bool(value < other)
-            rows.append({"claim": f"{model} {'above' if higher else 'below'} {base} in "
-                                  f"{column}",
-                         "thesis": thesis_pair(model, base, column),
-                         "ours": f"{value:.3f} vs {other:.3f}",
-                         "interval": f"[{lo:.3f}, {hi:.3f}]", "holds": holds})
-    return pd.DataFrame(rows)
+            decision = statements.all_decide([
+                training_of(model), *([training_of(base)] if base in trained else []),
+                statements.intervals_decide((lo, hi),
+                                            statements.table_interval(table, base, column),
+                                            f"{model} vs {base}")])
+            rows.append((f"{model} {'above' if higher else 'below'} {base} in {column}",
+                         thesis_pair(model, base, column), f"{value:.3f} vs {other:.3f}",
+                         f"[{lo:.3f}, {hi:.3f}]", holds, decision))
+    return statements.statements_table(rows, ("claim", "thesis", "ours", "interval", "holds"))
 
 
 # --------------------------------------------------------------------------------------------

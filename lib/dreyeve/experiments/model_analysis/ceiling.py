@@ -68,13 +68,17 @@ def gap_to_ceiling(table: pd.DataFrame, *, baseline: str = "mean_train_gt",
     worse). NaN where the ceiling is not better than the baseline.
 
     Args:
-        table: rows per predictor with ``columns`` (e.g. :func:`table_3_8`).
+        table: rows per predictor with ``columns`` (e.g. :func:`table_3_8`); their
+            ``_lo``/``_hi`` intervals, where it has them, are kept beside.
     """
     out = pd.DataFrame(index=table.index)
     for column in columns:
         base, top = table.at[baseline, column], table.at[ceiling, column]
         span = (base - top) if column.startswith("kld") else (top - base)
         out[column] = table[column]
+        for end in ("lo", "hi"):  # the 95% interval, where the table has one
+            if f"{column}_{end}" in table.columns:
+                out[f"{column}_{end}"] = table[f"{column}_{end}"]
         if not np.isfinite(span) or span <= 0:
             out[f"{column}_gap_share"] = math.nan
         elif column.startswith("kld"):

@@ -14,6 +14,7 @@ import pandas as pd
 from ... import thesis
 from ...competitors.bottom_up import STAND_INS
 from ...evaluation import protocol as protocol_module
+from ...study import statements
 
 # --------------------------------------------------------------------------------------------
 # Table 3.8
@@ -56,7 +57,9 @@ def _better(column: str, a: float, b: float) -> bool:
 
 
 def competitor_statements(table: pd.DataFrame, near_mean: pd.DataFrame | None = None, *,
-                          model: str = "multi_branch") -> pd.DataFrame:
+                          model: str = "multi_branch",
+                          converged: Mapping[str, tuple[bool, str]] | None = None
+                          ) -> pd.DataFrame:
     """Sec. 3.3.3's claims about Table 3.8 against ``table`` (:func:`table_3_8`) and the RMDN
     check ``near_mean`` (:func:`dreyeve.competitors.rmdn.kld_to_reference`).
 
@@ -65,9 +68,27 @@ def competitor_statements(table: pd.DataFrame, near_mean: pd.DataFrame | None = 
     KLD to the mean training map below its KLD to the ground truth; "bottom-up far behind":
     every stand-in's CC below the learned models' (MLNet, RMDN, ``model``).
 
-    Returns: DataFrame ``claim, thesis, ours, holds``.
+    Decidable (:mod:`dreyeve.study.statements`) where the trained rows the claim is about have
+    converged (``converged``: trained row -> decision, as
+    :func:`dreyeve.experiments.notebook_models.comparison_convergence`; a trained row missing
+    from it has not) and the compared rows' 95% intervals are disjoint: ``model`` and the best
+    other row; RMDN and MLNet; the best stand-in and the weakest learned model.
+
+    Returns: DataFrame ``claim, thesis, ours, holds, decidable, reason``.
     """
     ref = thesis.TABLE_3_8
+    learned_rows = {"mlnet", "rmdn", "palazzi_2017", model}
+    decisions = dict(converged or {})
+
+    def trained_ok(*names: str) -> list[tuple[bool, str]]:
+        return [decisions.get(n, (False, f"whether {n} converged is not known"))
+                for n in names if n in learned_rows]
+
+    def apart(a: str, b: str, column: str) -> tuple[bool, str]:
+        return statements.intervals_decide(statements.table_interval(table, a, column),
+                                           statements.table_interval(table, b, column),
+                                           f"{a} vs {b} in {column}")
+
     rows = []
     others = [n for n in table.index if n != model]
     for subset in ("", "_acting"):
@@ -85,13 +106,17 @@ def competitor_statements(table: pd.DataFrame, near_mean: pd.DataFrame | None = 
                          f"{ref.at['multi_branch', column]:.2f} (next best {next_best:.2f})",
                          f"{table.at[model, column]:.3f} vs {best} {values[best]:.3f}",
                          all(_better(column, table.at[model, column], table.at[o, column])
-                             for o in others if np.isfinite(table.at[o, column]))))
+                             for o in others if np.isfinite(table.at[o, column])),
+                         statements.all_decide([*trained_ok(model, best),
+                                                apart(model, best, column)])))
     if {"rmdn", "mlnet"} <= set(table.index):
         for metric in ("kld", "ig"):
             rows.append((f"RMDN outperforms MLNet in {metric.upper()} (Table 3.8)",
                          f"{ref.at['rmdn', metric]:.2f} vs {ref.at['mlnet', metric]:.2f}",
                          f"{table.at['rmdn', metric]:.3f} vs {table.at['mlnet', metric]:.3f}",
-                         _better(metric, table.at["rmdn", metric], table.at["mlnet", metric])))
+                         _better(metric, table.at["rmdn", metric], table.at["mlnet", metric]),
+                         statements.all_decide([*trained_ok("rmdn", "mlnet"),
+                                                apart("rmdn", "mlnet", metric)])))
     if near_mean is not None and "rmdn" in near_mean.index:
         r = near_mean.loc["rmdn"]
         rows.append(("RMDN's predictions sit closer to the mean training map than to the ground "
@@ -99,15 +124,18 @@ def competitor_statements(table: pd.DataFrame, near_mean: pd.DataFrame | None = 
                      f"KLD to the mean {thesis.RMDN_KLD_TO_MEAN:.2f} vs to the GT "
                      f"{ref.at['rmdn', 'kld']:.2f}",
                      f"{r['kld_to_mean']:.3f} vs {r['kld_to_ground_truth']:.3f}",
-                     bool(r["closer_to_mean"])))
+                     bool(r["closer_to_mean"]), statements.all_decide(trained_ok("rmdn"))))
     stand_ins = [n for n in STAND_INS if n in table.index]
     learned = [n for n in ("mlnet", "rmdn", model) if n in table.index]
     if stand_ins and learned:
-        top = max(table.at[n, "cc"] for n in stand_ins)
-        low = min(table.at[n, "cc"] for n in learned)
+        top_name = max(stand_ins, key=lambda n: table.at[n, "cc"])
+        low_name = min(learned, key=lambda n: table.at[n, "cc"])
+        top, low = table.at[top_name, "cc"], table.at[low_name, "cc"]
         rows.append(("the bottom-up approaches are far behind the learned models (CC, Table 3.8)",
                      f"CC at most {ref.loc[list(STAND_INS.values()), 'cc'].max():.2f} vs at "
                      f"least {ref.loc[['mlnet', 'rmdn', 'multi_branch'], 'cc'].min():.2f}",
                      f"CC at most {top:.3f} (stand-ins) vs at least {low:.3f}",
-                     bool(top < low)))
-    return pd.DataFrame(rows, columns=["claim", "thesis", "ours", "holds"])
+                     bool(top < low),
+                     statements.all_decide([*trained_ok(*learned),
+                                            apart(top_name, low_name, "cc")])))
+    return statements.statements_table(rows)
