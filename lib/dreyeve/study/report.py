@@ -4,7 +4,8 @@ Figures go to ``reports/<profile>/figures/<name>.png``, tables to
 ``reports/<profile>/tables/<name>.csv``. Names are stable across profiles: ``tab_3_N_*`` only for
 thesis tables, ``fig_3_N_*`` for thesis figures and the numbers behind them, a plain topic name
 otherwise (``reports/README.md`` lists them all). Tables of thesis statements are named
-``*_statements`` with columns ``claim, thesis, ours, holds``; the results page merges them.
+``*_statements`` with columns ``claim, thesis, ours, holds, decidable, reason``
+(:mod:`dreyeve.study.statements`); the results page merges them.
 Every write goes through :mod:`dreyeve.study.atomic`.
 """
 

@@ -14,8 +14,9 @@ It is built from what the notebooks left behind, by convention, with no hand-kep
 
 * every ``tables/tab_C_N_*.csv`` is thesis Table C.N reproduced (its ``*_thesis`` /
   ``thesis_*`` columns are the thesis's values beside ours);
-* every ``tables/*_statements.csv`` (columns ``claim, thesis, ours, holds``) is merged into its
-  chapter's claims table;
+* every ``tables/*_statements.csv`` (columns ``claim, thesis, ours, holds``, and
+  ``decidable, reason`` where the run says which rows its data settle) is merged into its
+  chapter's claims table, the rows the run cannot decide counted and listed apart;
 * every figure and table is attributed to the notebook and section that saved it, by reading
   the executed notebooks' ``save_figure(fig, "name", ...)`` / ``save_table(t, "name", ...)``
   calls (the name is a literal) and the markdown heading above each;
