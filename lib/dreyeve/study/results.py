@@ -155,9 +155,9 @@ def claims_table(tables_dir: Path, products: dict[tuple[str, str], Product]) -> 
         if missing:
             raise ValueError(f"{path}: a statements table needs columns "
                              f"{', '.join(STATEMENT_COLUMNS)}; missing {', '.join(missing)}")
-        for column, default in DECISION_COLUMNS.items():
-            table[column] = table[column].fillna(default) if column in table.columns \
-                else default
+        for column, default in DECISION_COLUMNS.items():  # a CSV's empty reason reads as NaN
+            values = table[column] if column in table.columns else [default] * len(table)
+            table[column] = [default if pd.isna(v) else v for v in values]
         parts.append(table[[*STATEMENT_COLUMNS, *DECISION_COLUMNS]].assign(
             notebook=product.notebook))
     if not parts:
