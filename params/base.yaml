@@ -145,3 +145,18 @@ vehicle_traffic_frames: 40         # frames per camera (10 fps)
 vehicle_sva_runs: 4                # Sec. 4.2 dashboard / bird's-eye pairs: runs (thesis 300)
 vehicle_sva_frames: 10             # frame pairs per run
 vehicle_rig_width_px: 320          # traffic and pair frame width (px, 16:9; thesis 1920)
+
+# 13_birdseye: Sec. 4.2's bird's-eye mapping (SVA pairs, filter, homography / grid / MLP / SDPN; vehicles.birdseye)
+birdseye_parts: 10                 # parts of the pairs, vehicle_sva_runs runs each (part 0: notebook 11's pairs; thesis 300 runs in all)
+birdseye_split_shares: [0.6, 0.2, 0.2]  # train / val / test shares of the runs (thesis: unspecified)
+birdseye_filter_size_ratio: 0.7    # filter: least box height x distance, as a share of its model's median
+birdseye_filter_ground_tol: 0.03   # filter: largest rise of a box's bottom above the road (share of the frame's height)
+birdseye_crop_px: 32               # side (px) of the frontal crops of SDPN's appearance branch (thesis 224)
+birdseye_width_scale: 1.0          # multiplies every hidden width of SDPN and the MLP (1: Fig. 4.10's)
+birdseye_epochs: 80                # most training epochs of SDPN and the MLP; early stopping ends sooner
+birdseye_batch_size: 64            # pairs per optimiser step (thesis: unspecified)
+birdseye_patience: 10              # epochs without a better validation loss before training stops
+birdseye_grid_factor: 10           # grid baseline: frame pixels per cell side (thesis: a 10x quantisation)
+birdseye_resnet50_weights: ""      # a torchvision-style ImageNet ResNet50 state dict (.pth) for the thesis's frozen branch; empty: the from-scratch substitute
+birdseye_bootstrap: 1000           # bootstrap resamples of every 95% interval
+birdseye_example_frames: 3         # test frames drawn in Fig. 4.12 and the occupancy maps

@@ -81,3 +81,12 @@ vehicle_traffic_frames: 4          # a few frames per camera
 vehicle_sva_runs: 1                # one run of pairs
 vehicle_sva_frames: 4              # a few pairs
 vehicle_rig_width_px: 128          # small frames
+
+# 13_birdseye
+birdseye_parts: 3                  # three one-run parts: one run for each split
+birdseye_crop_px: 16               # tiny crops: the appearance branch is only exercised
+birdseye_width_scale: 0.0625       # a sixteenth of Fig. 4.10's widths: the networks train in a second
+birdseye_epochs: 3                 # a few epochs prove the fit runs
+birdseye_patience: 2               # as few as the epochs
+birdseye_bootstrap: 200            # rough intervals are enough for a smoke run
+birdseye_example_frames: 2         # two frames per figure

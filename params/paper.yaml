@@ -73,3 +73,6 @@ stimulus_height: 540               # 1080x1920 halved, as the experiment
 stimulus_width: 960                # 1080x1920 halved, as the experiment
 simulated_participants: 50         # the thesis's 50 people
 kept_pairs_step: 25                # 1000-frame clips: one frame a second gives enough pairs
+
+# 13_birdseye (the synthetic vehicle world: no SVA release can be had here)
+birdseye_parts: 75                 # 75 parts of 4 runs: the thesis's 300 runs (Table 4.1)
