@@ -192,6 +192,16 @@ NAMED_TABLES = {
                                  "pose_keypoints_visible"],
     "vehicle_world_checks": ["check", "ours", "bound", "holds"],
     "tab_4_1_sva_statistics": ["statistic", "ours", "thesis"],
+    "tab_4_1_birdseye_pairs": ["statistic", "ours", "thesis"],
+    "birdseye_filter_quality": ["rule", "rejected", "bad", "true_rejections", "precision",
+                                "recall", "bad_share_kept"],
+    "tab_4_2_birdseye": ["model", "pairs", "ordered", "iou", "iou_lo", "iou_hi", "iou_thesis",
+                         "cd_px", "cd_px_thesis", "he", "he_thesis", "we", "we_thesis", "are",
+                         "are_thesis"],
+    "fig_4_11_iou_by_distance": ["model", "bin_lo", "bin_hi", "pairs", "iou", "iou_lo", "iou_hi"],
+    "birdseye_statements": ["claim", "thesis", "ours", "holds"],
+    "birdseye_error_by_family": ["model", "family", "pairs", "iou", "cd_px"],
+    "birdseye_error_by_orientation": ["model", "orientation", "pairs", "iou", "cd_px"],
 }
 
 
@@ -239,6 +249,13 @@ REQUIRED_VALUES = {
     "vehicle_world_statistics": ["models", "triangles_min", "pose_images", "turntable_images"],
     "vehicle_world_checks": ["ours", "holds"],
     "tab_4_1_sva_statistics": ["ours"],
+    "tab_4_1_birdseye_pairs": ["ours"],
+    "birdseye_filter_quality": ["rejected", "bad", "true_rejections"],
+    "tab_4_2_birdseye": ["pairs", "iou", "iou_lo", "iou_hi", "iou_thesis", "cd_px", "he", "we",
+                         "are"],
+    "fig_4_11_iou_by_distance": ["pairs"],
+    "birdseye_statements": ["claim", "thesis", "ours", "holds"],
+    "birdseye_error_by_family": ["pairs", "iou", "cd_px"],
 }
 
 
