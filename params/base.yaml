@@ -147,7 +147,7 @@ vehicle_sva_frames: 10             # frame pairs per run
 vehicle_rig_width_px: 320          # traffic and pair frame width (px, 16:9; thesis 1920)
 
 # 13_birdseye: Sec. 4.2's bird's-eye mapping (SVA pairs, filter, homography / grid / MLP / SDPN; vehicles.birdseye)
-birdseye_parts: 10                 # parts of the pairs, vehicle_sva_runs runs each (part 0: notebook 11's pairs; thesis 300 runs in all)
+birdseye_parts: 8                  # parts of the pairs, vehicle_sva_runs runs each (part 0: notebook 11's pairs; thesis 300 runs in all)
 birdseye_split_shares: [0.6, 0.2, 0.2]  # train / val / test shares of the runs (thesis: unspecified)
 birdseye_filter_size_ratio: 0.7    # filter: least box height x distance, as a share of its model's median
 birdseye_filter_ground_tol: 0.03   # filter: largest rise of a box's bottom above the road (share of the frame's height)

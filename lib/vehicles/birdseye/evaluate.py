@@ -137,8 +137,8 @@ def statements(per_pair: dict[str, pd.DataFrame], table: pd.DataFrame, curve: pd
 
     A "beats" claim holds when the paired bootstrap interval of the IoU difference lies above
     zero; "degrades" when each model's farthest bin scores a lower IoU than its nearest; "the
-    gap widens" when the SDPN - MLP IoU gap grows with distance (positive least-squares slope
-    over the bins)."""
+    gap widens" when SDPN leads the MLP in the farthest bin and the SDPN - MLP IoU gap grows
+    with distance (positive least-squares slope over the bins)."""
     th = TABLE_4_2_THESIS
     rows = []
 
@@ -174,5 +174,6 @@ def statements(per_pair: dict[str, pd.DataFrame], table: pd.DataFrame, curve: pd
                  "thesis": "wider at larger distance (values only in the figure)",
                  "ours": "gap per bin " + ", ".join(f"{g:+.3f}" for g in gap)
                          + f"; slope {slope:+.4f} per m",
-                 "holds": bool(np.isfinite(slope) and slope > 0)})
+                 "holds": bool(np.isfinite(slope) and slope > 0 and len(gap) > 0
+                               and gap.iloc[-1] > 0)})
     return pd.DataFrame(rows)

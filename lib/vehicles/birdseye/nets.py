@@ -59,7 +59,7 @@ class SmallCNN(nn.Module):
     """The substitute appearance branch: ``blocks`` of 3x3 convolution, batch norm, ReLU and 2x2
     max pooling, then a global average: ``(B, 3, S, S)`` -> ``(B, channels[-1])``."""
 
-    def __init__(self, channels: Sequence[int] = (32, 64, 128, 128)):
+    def __init__(self, channels: Sequence[int] = (16, 32, 64, 64)):
         super().__init__()
         layers: list[nn.Module] = []
         n_in = 3
@@ -187,7 +187,7 @@ def matched_mlp_widths(target: int, decoder: Sequence[int]) -> tuple[int, ...]:
     return (w, *decoder)
 
 
-def build(kind: str, *, width_scale: float = 1.0, cnn_channels: Sequence[int] = (32, 64, 128, 128),
+def build(kind: str, *, width_scale: float = 1.0, cnn_channels: Sequence[int] = (16, 32, 64, 64),
           dropout: float = DROPOUT, resnet50_weights: str = "") -> nn.Module:
     """``"sdpn"`` (with :class:`SmallCNN` or, given ``resnet50_weights``, a frozen
     :class:`ResNet50`; then the first input is its features) or ``"mlp"`` (matched to the

@@ -56,7 +56,7 @@ class TrainSettings:
     learning_rate: float = 1e-3
     patience: int = 8
     width_scale: float = 1.0
-    cnn_channels: tuple[int, ...] = (32, 64, 128, 128)
+    cnn_channels: tuple[int, ...] = (16, 32, 64, 64)
     crop_px: int = 32
     dropout: float = 0.25
     resnet50_weights: str = ""
