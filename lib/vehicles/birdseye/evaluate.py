@@ -23,6 +23,8 @@ TABLE_4_2_THESIS: dict[str, dict[str, float]] = {
     "mlp": {"iou": 0.32, "cd_px": 96.5, "he": 0.25, "we": 0.25, "are": 0.29},
     "sdpn": {"iou": 0.37, "cd_px": 78.0, "he": 0.21, "we": 0.24, "are": 0.29},
 }
+#: The models' names in sentences.
+NAMES: dict[str, str] = {"homo": "homography", "grid": "grid", "mlp": "MLP", "sdpn": "SDPN"}
 #: Fig. 4.11's bins of distance, metres.
 DISTANCE_BINS: tuple[float, ...] = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)
 
@@ -144,7 +146,7 @@ def statements(per_pair: dict[str, pd.DataFrame], table: pd.DataFrame, curve: pd
 
     def beats(a: str, b: str) -> None:
         d, lo, hi = paired_difference(per_pair[a]["iou"], per_pair[b]["iou"], draws, seed)
-        rows.append({"claim": f"{a.upper()} beats {b} on IoU (l.1140, Table 4.2)",
+        rows.append({"claim": f"{NAMES[a]} beats {NAMES[b]} on IoU (l.1140, Table 4.2)",
                      "thesis": f"IoU {th[a]['iou']:.2f} vs {th[b]['iou']:.2f}",
                      "ours": f"IoU {table.loc[a, 'iou']:.3f} vs {table.loc[b, 'iou']:.3f}; "
                              f"difference {d:+.3f} [{lo:+.3f}, {hi:+.3f}]",
