@@ -153,6 +153,7 @@ birdseye_filter_size_ratio: 0.7    # filter: least box height x distance, as a s
 birdseye_filter_ground_tol: 0.03   # filter: largest rise of a box's bottom above the road (share of the frame's height)
 birdseye_crop_px: 32               # side (px) of the frontal crops of SDPN's appearance branch (thesis 224)
 birdseye_width_scale: 1.0          # multiplies every hidden width of SDPN and the MLP (1: Fig. 4.10's)
+birdseye_encoder_dropout: 0.25     # dropout after each coordinate-encoder layer (thesis 0.25, as every layer; 0: none there)
 birdseye_epochs: 80                # most training epochs of SDPN and the MLP; early stopping ends sooner
 birdseye_batch_size: 64            # pairs per optimiser step (thesis: unspecified)
 birdseye_patience: 10              # epochs without a better validation loss before training stops

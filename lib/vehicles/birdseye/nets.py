@@ -146,13 +146,14 @@ class SDPN(nn.Module):
 
     def __init__(self, appearance: nn.Module | None, *, feature_dim: int | None = None,
                  encoder: Sequence[int] = ENCODER, decoder: Sequence[int] = DECODER,
-                 dropout: float = DROPOUT):
+                 dropout: float = DROPOUT, encoder_dropout: float | None = None):
         super().__init__()
         self.appearance = appearance
         f = appearance.out_features if appearance is not None else feature_dim
         if f is None:
             raise ValueError("feature_dim is needed without an appearance branch")
-        self.encoder, e = dense_stack(4, encoder, dropout)
+        self.encoder, e = dense_stack(4, encoder,
+                                      dropout if encoder_dropout is None else encoder_dropout)
         body, d = dense_stack(f + e, decoder, dropout)
         self.decoder = nn.Sequential(*body, nn.Linear(d, 4), nn.Tanh())
 
@@ -188,16 +189,19 @@ def matched_mlp_widths(target: int, decoder: Sequence[int]) -> tuple[int, ...]:
 
 
 def build(kind: str, *, width_scale: float = 1.0, cnn_channels: Sequence[int] = (16, 32, 64, 64),
-          dropout: float = DROPOUT, resnet50_weights: str = "") -> nn.Module:
+          dropout: float = DROPOUT, encoder_dropout: float | None = None,
+          resnet50_weights: str = "") -> nn.Module:
     """``"sdpn"`` (with :class:`SmallCNN` or, given ``resnet50_weights``, a frozen
     :class:`ResNet50`; then the first input is its features) or ``"mlp"`` (matched to the
-    SDPN of the same arguments)."""
+    SDPN of the same arguments). ``encoder_dropout``: the coordinate encoder's own rate (None:
+    ``dropout``, the thesis's every layer)."""
     encoder, decoder = scaled(ENCODER, width_scale), scaled(DECODER, width_scale)
     if resnet50_weights:
-        sdpn = SDPN(None, feature_dim=2048, encoder=encoder, decoder=decoder, dropout=dropout)
+        sdpn = SDPN(None, feature_dim=2048, encoder=encoder, decoder=decoder, dropout=dropout,
+                    encoder_dropout=encoder_dropout)
     else:
         sdpn = SDPN(SmallCNN(scaled(cnn_channels, width_scale)), encoder=encoder,
-                    decoder=decoder, dropout=dropout)
+                    decoder=decoder, dropout=dropout, encoder_dropout=encoder_dropout)
     if kind == "sdpn":
         return sdpn
     if kind == "mlp":

@@ -45,6 +45,7 @@ class TrainSettings:
         cnn_channels: the substitute appearance branch's channels per block.
         crop_px: side of the crops the appearance branch sees (thesis 224).
         dropout: after every fully connected layer but the last (thesis 0.25).
+        encoder_dropout: the coordinate encoder's rate; None: ``dropout`` (the thesis's).
         resnet50_weights: a torchvision-style ResNet50 state dict (file) for a frozen ImageNet
             branch instead of the substitute; empty: the substitute.
         grid_rows, grid_cols: the grid baseline's cells (thesis 108 x 192).
@@ -59,6 +60,7 @@ class TrainSettings:
     cnn_channels: tuple[int, ...] = (16, 32, 64, 64)
     crop_px: int = 32
     dropout: float = 0.25
+    encoder_dropout: float | None = None
     resnet50_weights: str = ""
     grid_rows: int = 18
     grid_cols: int = 32
@@ -118,7 +120,8 @@ def fit_network(kind: str, s: TrainSettings, images: np.ndarray, frontal: np.nda
     torch.manual_seed(s.seed)
     dev = device()
     net = nets.build(kind, width_scale=s.width_scale, cnn_channels=s.cnn_channels,
-                     dropout=s.dropout, resnet50_weights=s.resnet50_weights).to(dev)
+                     dropout=s.dropout, encoder_dropout=s.encoder_dropout,
+                     resnet50_weights=s.resnet50_weights).to(dev)
     x_img = torch.from_numpy(np.asarray(images, np.float32))
     x_box = torch.from_numpy(np.asarray(frontal, np.float32))
     y = torch.from_numpy(np.asarray(birdeye, np.float32) * 2 - 1)
