@@ -107,6 +107,10 @@ def test_sdpn_and_mlp_shapes_ranges_and_matched_parameters():
         net.eval()
         out = net(crops, boxes * 100)
         assert out.shape == (5, 4) and (out.abs() <= 1).all()
+    drops = [m.p for m in nets.build("sdpn", encoder_dropout=0.0).encoder
+             if isinstance(m, torch.nn.Dropout)]
+    assert drops == [0.0, 0.0, 0.0]
+    assert all(m.p == 0.25 for m in sdpn.modules() if isinstance(m, torch.nn.Dropout))
     # the thesis's sizes with ResNet50's 2048 features: 4,232,324 trainable parameters
     assert nets.trainable_parameters(nets.SDPN(None, feature_dim=2048)) == 4_232_324
 
