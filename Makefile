@@ -17,7 +17,7 @@ SOURCE_PACKAGES := pysaliency
 PROFILE ?= default
 NOTEBOOK ?=
 
-.PHONY: help env reproduce data test lint lab benchmark performance lock clean clean-data distclean
+.PHONY: help env reproduce data test test-fast lint lab benchmark performance lock clean clean-data distclean
 
 ## help: list the targets (the default)
 help:
@@ -49,9 +49,17 @@ reproduce: env front-end render-libs
 data: env
 	$(PY) -m dreyeve.study.runner --profile $(PROFILE) --data-only
 
+#: pytest workers for make test: the machines have two cores, and the ci notebooks (one worker)
+#: run beside the other tests (the other); TEST_WORKERS=0 runs everything in one process
+TEST_WORKERS ?= 2
+
 ## test: build the environment, the questionnaire's front end and Debian's chromium, then run the tests (they execute every notebook on the ci profile)
 test: env web-env render-libs
-	$(PY) -m pytest
+	$(PY) -m pytest $(if $(filter-out 0,$(TEST_WORKERS)),-n $(TEST_WORKERS) --dist loadgroup)
+
+## test-fast: the unit tests without notebooks, training, clusters, servers or the browser (about a minute)
+test-fast: env
+	$(PY) -m pytest -q -m "not notebooks and not slow"
 
 ## lint: ruff on the library, tests, benchmarks and notebooks
 lint: env

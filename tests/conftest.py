@@ -76,3 +76,21 @@ def ci_reports():
 
     manifest = runner.run("ci", progress=False)
     return paths.reports_dir("ci"), manifest
+
+
+#: Fixtures that build a world, start a server, a cluster or a browser: a test that uses one
+#: (directly or through another fixture) is slow, and ``make test-fast`` leaves it out.
+SLOW_FIXTURES = frozenset({"world", "_pristine_tiny_world", "sift_world", "serial_world",
+                           "truth_sample", "cluster", "live", "browser", "ci_reports"})
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests on a slow fixture are marked ``slow``; every test that reads the ci run goes to one
+    xdist worker (``--dist loadgroup``), so the session's ci run happens once, beside the other
+    tests on the other worker."""
+    for item in items:
+        fixtures = set(getattr(item, "fixturenames", ()))
+        if fixtures & SLOW_FIXTURES:
+            item.add_marker(pytest.mark.slow)
+        if "ci_reports" in fixtures:
+            item.add_marker(pytest.mark.xdist_group("ci"))

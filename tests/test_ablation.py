@@ -78,6 +78,7 @@ def world(_pristine_tiny_world, tmp_path_factory):
         yield world
 
 
+@pytest.mark.slow
 def test_ablation_rows_are_the_model_with_branches_disabled(world):
     ds = world["dataset"]
     spec = clips.ClipSpec(full_size=32, precrop_size=32, stream_size=16, statistics_step=10,

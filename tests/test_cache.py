@@ -48,6 +48,7 @@ def _probe(package_root, data_dir) -> str:
     return out.stdout.strip()
 
 
+@pytest.mark.slow
 def test_editing_a_constant_two_imports_away_misses_the_cache(tmp_path):
     """``evaluation.protocol`` reads the map window's length from ``data.layout`` through
     ``data``: editing it in a copy of the package gives a new key; editing a module it does not
@@ -440,6 +441,7 @@ def test_map_stack_key_follows_the_map_settings(_pristine_release, asked, name):
                                                                  base_params)
 
 
+@pytest.mark.slow
 def test_maps_with_another_sigma_are_not_served_stale(_pristine_world, key_cache):
     run = data.open_dataset(_pristine_world).run(2)
     size = (27, 48)
@@ -458,6 +460,7 @@ def _pipeline_mean_key(asked, root, params=DEFAULT, size=MAP_SIZE, step=5) -> st
                   lambda: pipeline.mean_of_training_pipeline_maps(ds, size, params, step=step))
 
 
+@pytest.mark.slow
 def test_mean_pipeline_map_key(world, asked):
     """Keyed by the step, the size and the training runs present with their inputs; not by a
     test run or by a file the pipeline does not read."""
@@ -475,6 +478,7 @@ def test_mean_pipeline_map_key(world, asked):
     assert _pipeline_mean_key(asked, world) not in (base, touched)
 
 
+@pytest.mark.slow
 def test_mean_pipeline_map_key_follows_the_map_settings(_pristine_world, asked):
     base = _pipeline_mean_key(asked, _pristine_world)
     assert _pipeline_mean_key(asked, _pristine_world, replace_params(

@@ -74,6 +74,7 @@ def _vectors_last(tensor: torch.Tensor) -> np.ndarray:
     return tensor.numpy().transpose(1, 2, 3, 0)
 
 
+@pytest.mark.slow
 def test_streams_follow_the_resize_chain_and_share_one_crop(world, train):
     ds = data.open_dataset(world)
     run = ds.run(2)
@@ -125,6 +126,7 @@ def test_quantised_probabilities_sum_to_255_within_one_step():
     assert np.abs(quantised / 255.0 - probabilities).max() < 1 / 255
 
 
+@pytest.mark.slow
 def test_mirroring_flips_every_stream_and_the_flow_vectors(train):
     moving = max(range(len(train)), key=lambda i: train.samples[i][1])
     number, frame = train.samples[moving]
@@ -225,6 +227,7 @@ def test_missing_ground_truth_is_never_sampled(world, tmp_path):
     assert [f for _, f in test] == [15, 20, 30, 35, 40, 45, 50, 55]
 
 
+@pytest.mark.slow
 def test_a_changed_size_flow_setting_or_input_gives_new_caches(world, tmp_path, monkeypatch):
     monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "data")
     root = tmp_path / "world"
@@ -275,6 +278,7 @@ clips.build_caches(sys.argv[1], spec, [2], chunk_frames=8)
 """
 
 
+@pytest.mark.slow
 def test_an_interrupted_build_resumes_and_never_serves_a_partial_array(world, tmp_path,
                                                                        monkeypatch):
     crashed = tmp_path / "crashed"

@@ -202,6 +202,7 @@ def test_kld_to_the_mean_is_the_harness_kld_with_the_mean_in_the_ground_truth_s_
     assert bool(table.at["mean_train_gt", "closer_to_mean"])
 
 
+@pytest.mark.slow
 def test_competitors_train_cache_and_predict(world, monkeypatch):
     config = training.TrainConfig(batch_size=2, steps_per_epoch=3, epochs=1, val_samples=4,
                                val_batch_size=2, threads=1, checkpoint_every=2)

@@ -128,6 +128,7 @@ def test_shrunk_and_full_resolution_keypoints_coincide():
     assert est.ok and np.abs(homography.apply(est.H, centre) - centre).max() < 0.05
 
 
+@pytest.mark.slow
 def test_matching_by_product_equals_the_brute_force_matcher():
     """match_many keeps exactly OpenCV's knnMatch(k=2) + ratio-test matches, in the same order,
     for each query set of one call; a single-query call is the same; descriptors that are not
@@ -168,6 +169,7 @@ def test_matching_by_product_equals_the_brute_force_matcher():
     np.testing.assert_array_equal(out[2][0], together[0][0])
 
 
+@pytest.mark.slow
 def test_register_frames_is_register_run_on_the_frames(world_ds):
     """register_run is register_frames on the run's (roof, glasses) pairs; ``frames`` limits it
     to the first frames, whose homographies are those of the whole run's registration."""
@@ -471,6 +473,7 @@ def registration_violations(table: pd.DataFrame) -> list[str]:
     return out
 
 
+@pytest.mark.slow
 def test_registration_error_against_the_truth(world_ds, validation):
     table = validation["registration_error"]
     assert set(REGISTRATION_BOUNDS) <= set(table.index)
@@ -704,6 +707,7 @@ def test_release_projection_arithmetic():
     assert "| none | n/a |" in lines[3]
 
 
+@pytest.mark.slow
 def test_stage_costs_measured_at_the_release_resolution(world_ds):
     from dreyeve.fixmaps import projection
 
@@ -720,6 +724,7 @@ def test_stage_costs_measured_at_the_release_resolution(world_ds):
     assert "480x270 frames resized to 1920x1080" in costs.attrs["source"]
 
 
+@pytest.mark.slow
 def test_attention_analysis_reads_the_pipeline_maps_of_the_settings_it_is_given(world_ds):
     """Notebook 04's ``map_source="pipeline"`` with notebook 02's settings analyses 02's maps."""
     from dreyeve.analysis import attention

@@ -90,6 +90,7 @@ def test_true_flow_of_a_camera_moving_over_the_ground():
     assert sky.any() and np.abs(field[sky]).max() < 0.05
 
 
+@pytest.mark.slow
 def test_the_world_stores_its_true_flow(world):
     fields = truth.load_true_flow(world.root, 2)
     h, w = (world.run(2).video(data.GARMIN_VIDEO).height, world.run(2).video(data.GARMIN_VIDEO).width)

@@ -305,6 +305,7 @@ def test_deterministic_and_input_untouched():
     assert np.array_equal(foveate(view, fix), a)
 
 
+@pytest.mark.slow
 def test_figure_of_one_frame():
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")

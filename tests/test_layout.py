@@ -210,6 +210,7 @@ def test_the_core_never_imports_the_generator(path):
     assert "import_module(" not in path.read_text(encoding="utf-8")  # no import by name either
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("module", ["dreyeve.analysis", "dreyeve.analysis.attention",
                                     "dreyeve.analysis.vanishing_point",
                                     "dreyeve.analysis.overview", "dreyeve.evaluation.protocol",

@@ -56,6 +56,7 @@ def _batch(preset: models.Preset, *, batch: int = 1, modalities=models.BRANCHES,
 # the paper preset
 
 
+@pytest.mark.slow
 def test_paper_multibranch_runs_one_448_clip_with_the_thesis_shapes():
     model = models.create_multibranch(preset="paper").eval()
     count = models.parameter_count(model)
@@ -85,6 +86,7 @@ def test_paper_multibranch_runs_one_448_clip_with_the_thesis_shapes():
     assert prediction.sum().item() == pytest.approx(1.0, abs=1e-4)
 
 
+@pytest.mark.slow
 def test_paper_coarse_fine_shapes_and_both_modes():
     model = models.create_coarse_fine(preset="paper").eval()
     print(f"paper COARSE+FINE: {models.parameter_count(model):,} parameters")
@@ -339,6 +341,7 @@ def _weights(workdir: Path) -> dict:
     return torch.load(workdir / "weights.pt", map_location="cpu", weights_only=False)
 
 
+@pytest.mark.slow
 def test_a_training_killed_with_sigkill_resumes_to_the_same_weights(world, tmp_path):
     steps, epochs = 12, 3
     straight = tmp_path / "straight"
@@ -367,6 +370,7 @@ def test_a_training_killed_with_sigkill_resumes_to_the_same_weights(world, tmp_p
     assert losses[-steps:].mean() < losses[:steps].mean()  # it learns
 
 
+@pytest.mark.slow
 def test_two_ddp_processes_follow_one_process_and_resume(world, tmp_path):
     steps, epochs = 6, 2
     one = tmp_path / "one"

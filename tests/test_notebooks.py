@@ -100,31 +100,33 @@ def test_every_notebook_marks_result_cells():
         assert marked, f"{path.name}: mark its result cells with # NBVAL_CHECK_OUTPUT"
 
 
-#: Notebooks that train models are not replayed with an empty cache: retraining every model a
-#: second time would double the suite's time, and the property the replay checks (same seed,
-#: same tables) is tested on the training itself, which reaches bit-identical weights when run
-#: again (tests/test_models.py: the resumed and the uninterrupted run, torch.equal).
+#: Notebooks whose replay costs more than it checks: with the run's cache they reload their
+#: trained models, so a replay would repeat their evaluations (about three minutes on ci) to
+#: check what the models' own tests check (tests/test_models.py: a resumed and an uninterrupted
+#: training reach the same weights, torch.equal).
 REPLAY_SKIPPED = {"06_coarse_fine", "07_multibranch", "08_competitors_and_ablation",
                   "09_model_analysis", "10_perceptual_experiment"}
 
 
 @pytest.mark.notebooks
-def test_executed_notebooks_replay_under_nbval(ci_reports, tmp_path):
-    """nbval re-executes each executed ci notebook with an EMPTY cache (registration, RANSAC,
-    the bootstrap and every map are recomputed); cells marked NBVAL_CHECK_OUTPUT must give the
-    same output again (determinism of the tables)."""
-    import os
-
+def test_executed_notebooks_replay_under_nbval(ci_reports):
+    """nbval re-executes each executed ci notebook on the run's own cache; cells marked
+    NBVAL_CHECK_OUTPUT must give the same output again: the tables are a deterministic function
+    of the cached stages (bootstraps, statistics and figures recomputed, the cache's entries
+    served back). The stages' own recomputation is pinned where it is cheaper, without
+    executing a notebook twice: the world (tests/test_synth_files.py, two generations
+    identical), registration and clips (tests/test_parallel.py, cluster equal to serial),
+    training (tests/test_models.py)."""
     out, _ = ci_reports
     executed = [str(out / f"{name}.ipynb") for name in IDS if name not in REPLAY_SKIPPED]
-    env = {**os.environ, "DREYEVE_DATA_DIR": str(tmp_path / "empty-data")}
     result = subprocess.run(
         [sys.executable, "-m", "pytest", "--nbval-lax", "-q", "-p", "no:cacheprovider",
-         "--nbval-sanitize-with", str(paths.REPO_ROOT / "tests" / "nbval_sanitize.cfg"),
+         "-p", "no:xdist", "--nbval-sanitize-with",
+         str(paths.REPO_ROOT / "tests" / "nbval_sanitize.cfg"),
          "--rootdir", str(out), *executed],
-        cwd=paths.NOTEBOOKS_DIR, capture_output=True, text=True, timeout=1200, env=env)
+        cwd=paths.NOTEBOOKS_DIR, capture_output=True, text=True, timeout=1200)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-2000:]
-    assert (tmp_path / "empty-data" / "cache").is_dir(), "the replay did not use the empty cache"
+    assert " passed" in result.stdout, result.stdout[-3000:]
 
 
 #: Tables the issues name, with the columns they must have (index column first).

@@ -108,6 +108,7 @@ def _register_dying_once(root: str, number: int, params: pipeline.GazeParams) ->
 # fixtures
 
 
+@pytest.mark.slow
 def test_one_worker_runs_in_this_process_without_a_cluster():
     parallel.shutdown()
     results = list(parallel.map_jobs(_job_facts, [(1, 0.0), (2, 0.0)], workers=1,
@@ -155,6 +156,7 @@ def serial_caches(serial_world, tmp_path_factory) -> Path:
 # the map itself
 
 
+@pytest.mark.slow
 def test_results_come_in_completion_order_with_this_process_data_folder(cluster, tmp_path,
                                                                         monkeypatch):
     monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "elsewhere")
@@ -180,12 +182,14 @@ def test_a_job_error_ends_the_map_with_that_error(cluster):
 # stages: byte-identical to serial, also when a worker dies in the middle
 
 
+@pytest.mark.slow
 def test_generation_on_the_cluster_equals_the_serial_one(cluster, serial_world, tmp_path):
     root = tmp_path / "world"
     synth.generate(root, workers=2, progress=False, **WORLD)
     assert _digest(root) == _digest(serial_world)
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_generation_changes_nothing(cluster, serial_world, tmp_path,
                                                         monkeypatch):
     root = tmp_path / "world"
@@ -200,6 +204,7 @@ def test_a_worker_killed_mid_generation_changes_nothing(cluster, serial_world, t
     assert synth.is_complete(root, **WORLD)
 
 
+@pytest.mark.slow
 def test_registration_and_clip_caches_on_the_cluster_equal_the_serial_ones(
         cluster, serial_world, serial_caches, tmp_path):
     with private_data(tmp_path / "data") as cache_dir:
@@ -210,6 +215,7 @@ def test_registration_and_clip_caches_on_the_cluster_equal_the_serial_ones(
     assert _digest(cache_dir) == _digest(serial_caches)
 
 
+@pytest.mark.slow
 def test_a_worker_killed_mid_registration_leaves_only_complete_entries(
         cluster, serial_world, serial_caches, tmp_path, monkeypatch):
     monkeypatch.setattr(pipeline, "_register_worker", _register_dying_once)
@@ -230,6 +236,7 @@ def test_a_worker_killed_mid_registration_leaves_only_complete_entries(
     assert {name: found[name] for name in expected} == expected
 
 
+@pytest.mark.slow
 def test_an_existing_cluster_named_by_the_environment_runs_the_map(monkeypatch):
     """The runner exports a profile's ``dask_scheduler`` as DREYEVE_DASK_SCHEDULER: maps then
     run on that cluster (here: a separate one-worker cluster) and start none of their own."""

@@ -109,6 +109,7 @@ def _draw(model: ResponseModel, n: int, seed: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+@pytest.mark.slow
 def test_models_recover_known_effects():
     model = ResponseModel(participant_sd=0.0)
     answers = _draw(model, 6000, seed=1)
@@ -127,6 +128,7 @@ def test_models_recover_known_effects():
     assert acting[C] < acting[G] < acting[P]
 
 
+@pytest.mark.slow
 def test_tests_tell_an_effect_from_none():
     strong = _draw(ResponseModel(participant_sd=0.0), 1500, seed=2)
     assert an.kruskal_wallis(strong)["p"] < 1e-3
@@ -141,6 +143,7 @@ def test_tests_tell_an_effect_from_none():
     assert tau["tau"] > 0 and tau["p"] < 1e-3  # safer machine clips taken for human more
 
 
+@pytest.mark.slow
 def test_simulated_participants_answer_through_the_server(tmp_path):
     folder = st.demo_stimuli(tmp_path / "stimuli", clips=12, frames=3).folder
     manifest = st.read_manifest(folder)

@@ -19,6 +19,7 @@ def synthetic_params(root, seed=0):
             "synthetic_scale": 0.1, "synthetic_workers": 1}
 
 
+@pytest.mark.slow
 def test_stale_generated_dataset_is_made_again(tmp_path, monkeypatch):
     monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "data")
     root = tmp_path / "data" / "synthetic" / "t"
@@ -29,6 +30,7 @@ def test_stale_generated_dataset_is_made_again(tmp_path, monkeypatch):
     assert generation["seed"] == 1
 
 
+@pytest.mark.slow
 def test_a_users_dataset_outside_data_is_never_deleted(tmp_path, monkeypatch):
     monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "data")
     root = tmp_path / "elsewhere"
@@ -85,6 +87,7 @@ def test_profiles_without_repeated_keys_still_load(tmp_path):
         assert profiles.load_profile(name)["profile"] == name
 
 
+@pytest.mark.slow
 def test_a_derived_world_holds_exactly_the_profile_runs(tmp_path, monkeypatch):
     """Runs dropped from a profile are removed from its generated world under data/ (and the
     root files rebuilt without them)."""

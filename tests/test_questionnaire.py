@@ -163,6 +163,7 @@ def _column(page) -> tuple[float, float]:
     return round(box["x"]), round(box["width"])
 
 
+@pytest.mark.slow
 def test_browser_session_from_consent_to_completion_code(browser, stimulus_folder, tmp_path):
     """Declining consent stores nothing; then a whole session, each clip played to its end,
     ends with a completion code, and the database holds exactly the answers clicked and a
@@ -244,6 +245,7 @@ def test_browser_session_from_consent_to_completion_code(browser, stimulus_folde
     assert all(s >= 0.9 * FRAMES / 25 - 0.05 for _, s in views), views
 
 
+@pytest.mark.slow
 def test_a_clip_that_fails_to_load_is_told_reported_and_skipped(browser, stimulus_folder,
                                                                 tmp_path):
     """A clip missing on the server (404) and one that cannot be decoded: the page says so,
@@ -282,6 +284,7 @@ def test_a_clip_that_fails_to_load_is_told_reported_and_skipped(browser, stimulu
         assert f"clip {clips[trial]} failed to load for participant 1 (trial {trial})" in log, log
 
 
+@pytest.mark.slow
 def test_reopening_the_link_in_new_tabs_keeps_one_participant(browser, live):
     """Two tabs of one browser both at the consent, both agree; a third tab opened later: one
     participant, and the third tab resumes without asking again. On a phone-sized window the
@@ -324,6 +327,7 @@ N_PARTICIPANTS = 50
 LOAD_LIMIT_S = 90.0  # each participant plays five 0.32 s clips and sends 16 requests
 
 
+@pytest.mark.slow
 def test_fifty_participants_at_once(stimulus_folder, tmp_path):
     db = tmp_path / "load.sqlite"
     manifest = st.read_manifest(stimulus_folder).set_index("clip_id")
@@ -435,6 +439,7 @@ def live(stimulus_folder, tmp_path_factory):
         yield Live(server, client, db)
 
 
+@pytest.mark.slow
 def test_every_bad_input_is_refused_and_stores_nothing(live):
     client, db = live
     r = client.post("/api/participants", json={"consent": True})
@@ -572,6 +577,7 @@ def test_a_chunked_body_over_the_limit_is_refused_while_it_is_read(live):
     assert live.client.get("/api/health").status_code == 200
 
 
+@pytest.mark.slow
 def test_answers_before_a_clip_could_have_ended_are_refused(live):
     """A script that answers at once, or sends a play's start and end back to back, or plays
     every clip at the same time, stores nothing and gets no code; playing each clip for its
@@ -611,6 +617,7 @@ def test_answers_before_a_clip_could_have_ended_are_refused(live):
     assert client.post(f"/api/participants/{pid}/complete").status_code == 200
 
 
+@pytest.mark.slow
 def test_registrations_are_limited_per_client(stimulus_folder, tmp_path):
     db = tmp_path / "limit.sqlite"
     with _server(stimulus_folder, db, registration_limit="3/600") as server, \
@@ -680,6 +687,7 @@ def test_errors_share_one_shape(live):
         assert list(body) == ["error"] and isinstance(body["error"], str) and body["error"]
 
 
+@pytest.mark.slow
 def test_replays_after_completion_return_what_the_docstring_says(live):
     client, _ = live
     pid, clips, code = _complete(client)
@@ -693,6 +701,7 @@ def test_replays_after_completion_return_what_the_docstring_says(live):
     assert client.post("/api/answers", json={**same, "safety": 4}).status_code == 409
 
 
+@pytest.mark.slow
 def test_admin_page_and_export_behind_the_token(live):
     client, db = live
     pid, clips, code = _complete(client)
@@ -720,6 +729,7 @@ def test_admin_page_and_export_behind_the_token(live):
         assert moment.utcoffset() == dt.timedelta(0), stamp
 
 
+@pytest.mark.slow
 def test_admin_links_work_for_tokens_with_url_special_characters(stimulus_folder, tmp_path):
     token = "a+b&c=d e/#?%25;'<"
     with _server(stimulus_folder, tmp_path / "token.sqlite", admin_token=token) as server, \
@@ -733,6 +743,7 @@ def test_admin_links_work_for_tokens_with_url_special_characters(stimulus_folder
         assert httpx.get(admin_url, timeout=30).status_code == 200, admin_url
 
 
+@pytest.mark.slow
 def test_export_cells_cannot_run_as_formulas(stimulus_folder, tmp_path):
     """Manifest fields and ids that begin with = + - @ come out of the export with a leading
     apostrophe, so a spreadsheet shows them as text; participant ids never begin with one."""
@@ -809,6 +820,7 @@ def _all_fail_in_one_line(cases: list[tuple[list[str], tuple[str, ...]]]) -> Non
         list(pool.map(lambda case: _fails_in_one_line(case[0], *case[1]), cases))
 
 
+@pytest.mark.slow
 def test_manifest_clip_ids_the_questionnaire_cannot_serve_stop_the_start(stimulus_folder,
                                                                          tmp_path):
     cases = []
@@ -820,6 +832,7 @@ def test_manifest_clip_ids_the_questionnaire_cannot_serve_stop_the_start(stimulu
     _all_fail_in_one_line(cases)
 
 
+@pytest.mark.slow
 def test_start_up_failures_print_one_line_naming_the_cause(stimulus_folder, tmp_path):
     _require_front_end()
     ok = ["--stimuli", str(stimulus_folder), "--admin-token", TOKEN]

@@ -104,6 +104,7 @@ def corrupt(draw, text: str) -> str:
     return text[:i] + text[i + 1:]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 @FUZZ
 @given(fuzz=st.data())
@@ -129,6 +130,7 @@ def respell(draw, text: str) -> str:
     return draw(st.sampled_from(["", "\ufeff"])) + body
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind", KINDS)
 @settings(FUZZ, max_examples=25)
 @given(fuzz=st.data())

@@ -112,6 +112,7 @@ def runner_process(project, *notebooks, prelude: str = "") -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
+@pytest.mark.slow
 def test_runs_every_notebook_and_writes_reports(project):
     manifest = run(project)
     out = project["reports_root"] / "mini"
@@ -138,6 +139,7 @@ def test_runs_every_notebook_and_writes_reports(project):
     assert_consistent(out)
 
 
+@pytest.mark.slow
 def test_single_notebook_by_name_or_number(project):
     manifest = run(project, notebooks=["01"])
     assert list(manifest["notebooks"]) == ["01_second"]
@@ -147,6 +149,7 @@ def test_single_notebook_by_name_or_number(project):
         run(project, notebooks=["nope"])
 
 
+@pytest.mark.slow
 def test_override_the_notebook_does_not_declare_is_rejected(project):
     override = project["params_dir"] / "mini" / "01_second.yaml"
     override.parent.mkdir()
@@ -197,6 +200,7 @@ def test_notebook_without_exactly_one_parameters_cell_is_rejected(project, cells
     assert not (project["reports_root"] / "mini").exists()
 
 
+@pytest.mark.slow
 def test_failing_notebook_stops_the_run_and_is_reported(project):
     run(project)  # a first, good run: its reports must survive the failure below
     out = project["reports_root"] / "mini"
@@ -225,6 +229,7 @@ def test_cli_reports_failure_with_exit_code(project, monkeypatch, capsys):
     assert "no such profile" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_profile_can_skip_notebooks(project):
     (project["params_dir"] / "mini.yaml").write_text(
         "dataset_source: external\nanswer: 21\nscale: 0.5\nskip_notebooks: [01_second]\n")
@@ -251,6 +256,7 @@ HOLD_SCRIPT = textwrap.dedent("""
 """)
 
 
+@pytest.mark.slow
 def test_two_runners_started_together_both_keep_their_results(project):
     """Two processes on one profile, each running another notebook: neither loses its report
     or its manifest entry (the second waits for the first)."""
@@ -267,6 +273,7 @@ def test_two_runners_started_together_both_keep_their_results(project):
     assert "answer is 42" in (out / "00_first.html").read_text()
 
 
+@pytest.mark.slow
 def test_a_second_runner_names_the_holder_or_waits_for_it(project, capfd):
     out = project["reports_root"] / "mini"
     holder = subprocess.Popen([sys.executable, "-c", HOLD_SCRIPT, str(out)],
@@ -286,6 +293,7 @@ def test_a_second_runner_names_the_holder_or_waits_for_it(project, capfd):
     assert_consistent(out)
 
 
+@pytest.mark.slow
 def test_the_lock_of_a_killed_runner_does_not_block(project):
     out = project["reports_root"] / "mini"
     killed = subprocess.run([sys.executable, "-c", HOLD_SCRIPT, str(out), "die"],
@@ -313,6 +321,7 @@ def test_a_reports_folder_that_cannot_be_made_is_named_before_anything_runs(proj
     assert "\n" not in message
 
 
+@pytest.mark.slow
 def test_a_full_reports_folder_leaves_the_previous_reports_as_they_were(project, tmp_path):
     """A second run whose process may write no file above 64 kB (``RLIMIT_FSIZE``, which binds
     root too): its executed notebook is written, its HTML is not. The run ends in a RunnerError
@@ -336,6 +345,7 @@ def test_a_full_reports_folder_leaves_the_previous_reports_as_they_were(project,
     assert_consistent(out)
 
 
+@pytest.mark.slow
 def test_a_failure_while_replacing_restores_the_previous_set(project, monkeypatch):
     """The index cannot be written (a full disk, simulated by the write raising ENOSPC) after
     the notebook's new reports were moved in: they are moved out again."""
@@ -393,6 +403,7 @@ def test_cli_names_a_broken_notebook_in_one_line(project, monkeypatch, capsys):
 # what the terminal shows
 
 
+@pytest.mark.slow
 def test_the_terminal_shows_progress_and_one_result_line_per_notebook(project, capfd):
     """Nothing but a start line and a result line (status, duration, report) per notebook: no
     kernel warning on stderr (the kernels talk over IPC, not TCP)."""

@@ -180,6 +180,7 @@ def test_degraded_is_deterministic_per_seed_and_per_frame(world):
     assert by_settings.version == first.version
 
 
+@pytest.mark.slow
 def test_degraded_miou_is_that_of_a_real_network():
     rng = np.random.default_rng(0)
     truth_labels = np.stack([street_scene(rng) for _ in range(6)])
@@ -393,6 +394,7 @@ def test_model_callable_runs_on_the_roof_frames(release):
         source.probabilities(1, [0], (45, 80))
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::DeprecationWarning")  # torch.jit is deprecated in torch 2.x
 def test_model_torch_modules(release, tmp_path):
     torch = pytest.importorskip("torch")
@@ -461,6 +463,7 @@ def test_scores_are_read_as_probabilities_or_logits():
         seg.scores_to_probabilities(probs, "softmax")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("module", ["dreyeve.preprocess.segmentation",
                                     "dreyeve.analysis.segmentation"])
 def test_importing_the_sources_does_not_load_torch(module):

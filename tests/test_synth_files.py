@@ -30,6 +30,7 @@ def tiny(tmp_path_factory) -> Path:
     return root
 
 
+@pytest.mark.slow
 def test_layout_and_plain_readback(tiny):
     assert (tiny / "dr(eye)ve_design.txt").read_text() == synth.design_text()
     for run in TINY["runs"]:
@@ -67,6 +68,7 @@ def test_real_reader_opens_it(tiny):
     assert np.allclose(sc["speed_kmh"], fr["speed_kmh"], atol=0.006)
 
 
+@pytest.mark.slow
 def test_two_generations_are_identical(tiny, tmp_path):
     other = tmp_path / "again"
     synth.generate(other, workers=2, progress=False, **TINY)
@@ -89,6 +91,7 @@ def _file_states(root: Path) -> dict[str, tuple[int, int, int]]:
             for p in sorted(root.rglob("*"))}
 
 
+@pytest.mark.slow
 def test_resume_keeps_finished_runs_and_redoes_partial_ones(tiny, tmp_path):
     root = tmp_path / "resume"
     shutil.copytree(tiny, root)
@@ -160,6 +163,7 @@ def sift_world(tmp_path_factory) -> Path:
     return root
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("max_height", [540, 150])
 def test_sift_registers_glasses_to_roof(sift_world, max_height):
     """The library's own SIFT path (``homography.detect`` / ``register``) on glasses / roof pairs
@@ -216,6 +220,7 @@ def test_cli(tmp_path, capsys):
     assert not synth.is_complete(tmp_path / "cli", runs=[2, 3], frames_per_run=6, scale=0.1, seed=0)
 
 
+@pytest.mark.slow
 def test_a_corrupted_committed_file_is_regenerated(tiny, tmp_path):
     """A rerun verifies the committed files (sizes and checksums in the marker), not the marker
     alone: a video cut in half, or a truth file edited, makes the run be generated again."""
@@ -231,6 +236,7 @@ def test_a_corrupted_committed_file_is_regenerated(tiny, tmp_path):
     assert _digest(root) == before
 
 
+@pytest.mark.slow
 def test_root_files_list_every_run_present(tmp_path):
     """Without its generation record, a rerun of a subset keeps the other runs' sub-sequences
     and missing frames; a rerun with other settings is refused by the runs' own markers."""
@@ -272,6 +278,7 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs Linux /proc")
 def test_workers_die_with_a_killed_parent(tmp_path):
     """SIGKILL of a generation's parent with 2 workers leaves no process behind within 10 s."""

@@ -96,6 +96,7 @@ def truth_sample():
                 lab=np.concatenate(lab), land=np.array(land), episode=np.concatenate(ep), size=r["roof_size"])
 
 
+@pytest.mark.slow
 def test_true_gaze_near_vanishing_point_on_straight_roads(truth_sample):
     t = truth_sample
     h, w = t["size"]

@@ -103,6 +103,7 @@ def test_keypoints_lie_on_the_surface(models):
         assert d.max() < 1e-6, (m.model_id, KEYPOINT_NAMES[int(np.argmax(d))])
 
 
+@pytest.mark.slow
 def test_left_right_mirror_symmetry(models):
     for m in models:
         mirrored, mirrored_kp = mirror_model(m)

@@ -74,6 +74,7 @@ def test_camera_conventions():
     assert Intrinsics.blender_default().fx == pytest.approx(140.0)
 
 
+@pytest.mark.slow
 def test_silhouette_equals_the_projection_of_the_mesh(model, renderer):
     intr = Intrinsics.centred(96, 96, 180.0)
     renderer.set_scene([Instance(model.vertices, model.faces, model.face_colours(), 1)])
@@ -151,6 +152,7 @@ def test_hog_by_hand_and_medoid():
     assert medoid_index(points) == 2
 
 
+@pytest.mark.slow
 def test_headless_render_prints_nothing_on_stderr(tmp_path):
     code = ("import numpy as np\n"
             "from vehicles.scenes.render import Renderer, Instance\n"

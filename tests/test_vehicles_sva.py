@@ -37,6 +37,7 @@ def sva(tmp_path_factory):
     return root, build_sva(SETTINGS, root)
 
 
+@pytest.mark.slow
 def test_truth_is_consistent_with_the_list(sva):
     root, truth = sva
     assert truth["distance"].between(5.0, 30.0).all()

@@ -63,6 +63,7 @@ def traffic(tmp_path_factory):
     return root, build_traffic(SETTINGS, root)
 
 
+@pytest.mark.slow
 def test_sequences_in_the_mot_layout_with_the_truth_apart(traffic):
     root, table = traffic
     fleet = table[table["fleet"]]

@@ -39,6 +39,7 @@ def world(tmp_path_factory):
         paths.DATA_DIR = saved
 
 
+@pytest.mark.slow
 def test_medoids_and_splits(world):
     models = world.models
     assert len(models) == 12
@@ -110,6 +111,7 @@ def test_novel_view_meta_keypoints_land_on_the_mask(world):
     assert set(by_name.index) == set(KEYPOINT_NAMES)
 
 
+@pytest.mark.slow
 def test_an_interrupted_build_resumes_to_the_same_files(world):
     first = world.pose_views.iloc[0]
     mask_path = world.root / "pose" / first["mask"]

@@ -39,9 +39,10 @@ from typing import Any
 import pandas as pd
 
 from .report import SYNTHETIC_DISCLAIMER
+from .statements import STATEMENT_COLUMNS
 
-#: Columns of a statements table (``*_statements.csv``).
-STATEMENT_COLUMNS = ("claim", "thesis", "ours", "holds")
+#: Columns every statements table (``*_statements.csv``) has; the others are its decision's.
+REQUIRED_STATEMENT_COLUMNS = STATEMENT_COLUMNS[:4]
 #: Columns a statements table may have (:mod:`dreyeve.study.statements`), with the value a
 #: table without them means: every row decided.
 DECISION_COLUMNS = {"decidable": True, "reason": ""}
@@ -151,17 +152,17 @@ def claims_table(tables_dir: Path, products: dict[tuple[str, str], Product]) -> 
         if product is None:
             continue
         table = pd.read_csv(path)
-        missing = [c for c in STATEMENT_COLUMNS if c not in table.columns]
+        missing = [c for c in REQUIRED_STATEMENT_COLUMNS if c not in table.columns]
         if missing:
             raise ValueError(f"{path}: a statements table needs columns "
-                             f"{', '.join(STATEMENT_COLUMNS)}; missing {', '.join(missing)}")
+                             f"{', '.join(REQUIRED_STATEMENT_COLUMNS)}; missing {', '.join(missing)}")
         for column, default in DECISION_COLUMNS.items():  # a CSV's empty reason reads as NaN
             values = table[column] if column in table.columns else [default] * len(table)
             table[column] = [default if pd.isna(v) else v for v in values]
-        parts.append(table[[*STATEMENT_COLUMNS, *DECISION_COLUMNS]].assign(
+        parts.append(table[[*REQUIRED_STATEMENT_COLUMNS, *DECISION_COLUMNS]].assign(
             notebook=product.notebook))
     if not parts:
-        return pd.DataFrame(columns=[*STATEMENT_COLUMNS, *DECISION_COLUMNS, "notebook"])
+        return pd.DataFrame(columns=[*REQUIRED_STATEMENT_COLUMNS, *DECISION_COLUMNS, "notebook"])
     claims = pd.concat(parts, ignore_index=True)  # in run order, each notebook's in its order
     return claims.sort_values("notebook", kind="stable", ignore_index=True)
 
