@@ -309,10 +309,19 @@ DECIDED_ON_CI = {
                              "car is a true focus of attention (Fig. 3.9)"],
 }
 
+#: Claims the worlds are built NOT to satisfy, with the construction that settles them the
+#: other way: a decidable row here must not hold (a finding about the world, pinned).
+REFUTED_BY_THE_WORLD = {
+    # the vehicle world's road is an exact plane seen by a level pinhole camera, so a
+    # homography of the bottom corners is exact up to the box's height
+    "birdseye_statements": ["MLP beats homography on IoU (l.1140, Table 4.2)"],
+}
+
 
 def test_decidable_statements_hold_and_the_open_ones_are_counted(ci_reports, capsys):
     """Every ``*_statements.csv``: a ``decidable`` column (bool) and a ``reason`` that is empty
-    exactly where the row is decidable; every decidable row holds; the rows the ci world is
+    exactly where the row is decidable; every decidable row holds, but those the world refutes
+    by construction (:data:`REFUTED_BY_THE_WORLD`), which must not; the rows the ci world is
     known to settle are decidable; the open ones are counted and printed per table."""
     out, _ = ci_reports
     tables = sorted((out / "tables").glob("*_statements.csv"))
@@ -324,11 +333,15 @@ def test_decidable_statements_hold_and_the_open_ones_are_counted(ci_reports, cap
         decidable = table["decidable"].astype(str).str.lower() == "true"
         holds = table["holds"].astype(str).str.lower() == "true"
         assert ((table["reason"] == "") == decidable).all(), path.name
-        failing = table.loc[decidable & ~holds, "claim"].tolist()
+        refuted = table["claim"].isin(REFUTED_BY_THE_WORLD.get(path.stem, []))
+        failing = table.loc[decidable & ~holds & ~refuted, "claim"].tolist()
         assert not failing, f"{path.name}: decidable and does not hold: {failing}"
+        wrong = table.loc[decidable & holds & refuted, "claim"].tolist()
+        assert not wrong, f"{path.name}: holds although the world refutes it: {wrong}"
         for claim in DECIDED_ON_CI.get(path.stem, []):
             assert decidable[table["claim"] == claim].all(), (path.name, claim)
-        report.append(f"{path.stem}: {int(decidable.sum())} decidable (all hold), "
-                      f"{int((~decidable).sum())} not decidable on ci")
+        report.append(f"{path.stem}: {int(decidable.sum())} decidable "
+                      f"({int((decidable & refuted).sum())} of them refuted by the world, the "
+                      f"rest hold), {int((~decidable).sum())} not decidable on ci")
     with capsys.disabled():
         print("\nci statements:\n  " + "\n  ".join(report))

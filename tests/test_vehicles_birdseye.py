@@ -216,6 +216,10 @@ def test_table_and_statements_on_constructed_scores():
     curve = evaluate.by_distance(per_pair, distance, draws=100)
     assert len(curve) == 4 * 5 and curve["pairs"].sum() == 4 * n
     claims = evaluate.statements(per_pair, table, curve, draws=200).set_index("claim")
-    assert list(claims.columns) == ["thesis", "ours", "holds"]
+    assert list(claims.columns) == ["thesis", "ours", "holds", "decidable", "reason"]
     beats = claims[claims.index.str.contains("beats")]
     assert beats["holds"].all()
+    assert beats["decidable"].all() and (beats["reason"] == "").all()  # 200 pairs, clear gaps
+    # the distance bins hold constant noise: no trend in the gap to decide on
+    widens = claims[claims.index.str.contains("widens")].iloc[0]
+    assert not widens["decidable"] and "distance bins" in widens["reason"]

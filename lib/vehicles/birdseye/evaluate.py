@@ -13,6 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from dreyeve.study import statements as decide
+
 from . import THESIS_FRAME
 from .metrics import METRICS, fractions_to_pixels, ordered
 
@@ -135,12 +137,16 @@ def _gap_slope(curve: pd.DataFrame, a: str, b: str) -> tuple[float, pd.Series]:
 
 def statements(per_pair: dict[str, pd.DataFrame], table: pd.DataFrame, curve: pd.DataFrame,
                *, draws: int = 1000, seed: int = 0) -> pd.DataFrame:
-    """The thesis's claims of Sec. 4.2.4 on our numbers (``claim, thesis, ours, holds``).
+    """The thesis's claims of Sec. 4.2.4 on our numbers (``claim, thesis, ours, holds,
+    decidable, reason``, :mod:`dreyeve.study.statements`).
 
     A "beats" claim holds when the paired bootstrap interval of the IoU difference lies above
-    zero; "degrades" when each model's farthest bin scores a lower IoU than its nearest; "the
-    gap widens" when SDPN leads the MLP in the farthest bin and the SDPN - MLP IoU gap grows
-    with distance (positive least-squares slope over the bins)."""
+    zero, and is decided when that interval excludes zero; "the largest errors" is decided when
+    the largest model's 95% interval is disjoint from the runner-up's; "degrades" holds when
+    each model's farthest bin scores a lower IoU than its nearest, decided when the two bins'
+    intervals are disjoint for every model; "the gap widens" holds when SDPN leads the MLP in
+    the farthest bin and the SDPN - MLP IoU gap grows with distance (positive least-squares
+    slope over the bins), decided by the trend rule over the bins."""
     th = TABLE_4_2_THESIS
     rows = []
 
@@ -150,7 +156,10 @@ def statements(per_pair: dict[str, pd.DataFrame], table: pd.DataFrame, curve: pd
                      "thesis": f"IoU {th[a]['iou']:.2f} vs {th[b]['iou']:.2f}",
                      "ours": f"IoU {table.loc[a, 'iou']:.3f} vs {table.loc[b, 'iou']:.3f}; "
                              f"difference {d:+.3f} [{lo:+.3f}, {hi:+.3f}]",
-                     "holds": bool(lo > 0)})
+                     "holds": bool(lo > 0),
+                     "decision": (True, "") if (lo > 0 or hi < 0) else
+                     (False, f"the paired 95% interval [{lo:+.3f}, {hi:+.3f}] of the IoU "
+                             "difference contains 0")})
 
     beats("sdpn", "mlp")
     beats("mlp", "grid")
@@ -161,7 +170,8 @@ def statements(per_pair: dict[str, pd.DataFrame], table: pd.DataFrame, curve: pd
                  "thesis": "hE 0.74, wE 0.70 (others at most 0.28, 0.34)",
                  "ours": f"largest hE: {worst['he']} ({sizes['he'].max():.3f}), "
                          f"largest wE: {worst['we']} ({sizes['we'].max():.3f})",
-                 "holds": bool(worst["he"] == "grid" and worst["we"] == "grid")})
+                 "holds": bool(worst["he"] == "grid" and worst["we"] == "grid"),
+                 "decision": decide.all_decide(_largest_decides(table, m) for m in ("he", "we"))})
     near, far = curve["bin_lo"].min(), curve["bin_lo"].max()
     ends = curve[curve["bin_lo"].isin([near, far])].pivot(index="model", columns="bin_lo",
                                                            values="iou")
@@ -170,12 +180,33 @@ def statements(per_pair: dict[str, pd.DataFrame], table: pd.DataFrame, curve: pd
                  "thesis": "all models degrade (values only in the figure)",
                  "ours": "; ".join(f"{m} {ends.loc[m, near]:.3f} -> {ends.loc[m, far]:.3f}"
                                    for m in ends.index),
-                 "holds": bool(degrade.all())})
+                 "holds": bool(degrade.all()),
+                 "decision": decide.all_decide(
+                     decide.intervals_decide(_bin_interval(curve, m, near),
+                                             _bin_interval(curve, m, far), m)
+                     for m in ends.index)})
     slope, gap = _gap_slope(curve, "sdpn", "mlp")
     rows.append({"claim": "the SDPN - MLP gap widens with distance (l.1151, Fig. 4.11)",
                  "thesis": "wider at larger distance (values only in the figure)",
                  "ours": "gap per bin " + ", ".join(f"{g:+.3f}" for g in gap)
                          + f"; slope {slope:+.4f} per m",
                  "holds": bool(np.isfinite(slope) and slope > 0 and len(gap) > 0
-                               and gap.iloc[-1] > 0)})
-    return pd.DataFrame(rows)
+                               and gap.iloc[-1] > 0),
+                 "decision": decide.trend_decides(gap.to_numpy(), "distance bins")})
+    return decide.statements_table(
+        [(r["claim"], r["thesis"], r["ours"], r["holds"], r["decision"]) for r in rows])
+
+
+def _largest_decides(table: pd.DataFrame, metric: str) -> decide.Decision:
+    """Whether the model with the largest ``metric`` is larger beyond the noise: its 95%
+    interval disjoint from the runner-up's."""
+    first, second = table[metric].sort_values(ascending=False).index[:2]
+    return decide.intervals_decide(decide.table_interval(table, first, metric),
+                                   decide.table_interval(table, second, metric),
+                                   f"{metric}: {first} vs {second}")
+
+
+def _bin_interval(curve: pd.DataFrame, model: str, bin_lo: float) -> tuple[float, float]:
+    """The 95% interval of ``model``'s IoU in the distance bin starting at ``bin_lo``."""
+    row = curve[(curve["model"] == model) & (curve["bin_lo"] == bin_lo)].iloc[0]
+    return float(row["iou_lo"]), float(row["iou_hi"])
