@@ -161,3 +161,30 @@ birdseye_grid_factor: 10           # grid baseline: frame pixels per cell side (
 birdseye_resnet50_weights: ""      # a torchvision-style ImageNet ResNet50 state dict (.pth) for the thesis's frozen branch; empty: the from-scratch substitute
 birdseye_bootstrap: 1000           # bootstrap resamples of every 95% interval
 birdseye_example_frames: 3         # test frames drawn in Fig. 4.12 and the occupancy maps
+
+# 14_reid: Sec. 4.1's unsupervised vehicle re-identification (traffic cameras, tracklets, triplet network, matching; vehicles.reid)
+reid_locations: 4                  # traffic locations (thesis 4)
+reid_cameras: 2                    # static cameras per location (thesis 2 to 6 videos per location)
+reid_fleet: 12                     # identities driving through every location
+reid_distractors: 6                # identities seen at one location only, per location
+reid_frames: 80                    # frames per camera at 10 fps
+reid_width_px: 320                 # frame width (px, 16:9; thesis 1920)
+reid_detector: noisy_truth         # noisy_truth (the truth boxes with the rates below), background (OpenCV MOG2) or file (<seq>/det/det.txt)
+reid_miss_rate: 0.1                # noisy_truth: share of truth boxes missed
+reid_jitter: 0.05                  # noisy_truth: std of each box side's shift (share of the side)
+reid_false_rate: 0.05              # noisy_truth: false alarms per frame (Poisson mean)
+reid_min_tracklet: 5               # least detections of a kept tracklet (released code: more than 5)
+reid_crop_px: 32                   # side (px) of the crops the network sees (thesis 80)
+reid_backbone: small               # small (a CNN from scratch, the substitute) or vgg16 (torchvision layout)
+reid_weights: ""                   # a state dict (.pth) loaded before training (vgg16: ImageNet features.*); empty: random initialisation
+reid_embedding_dim: 100            # embedding size d (thesis 100)
+reid_cnn_width: 16                 # the small CNN's first channel count (then 2x, 4x, 4x)
+reid_epochs: 10                    # training epochs (thesis 10)
+reid_batch_size: 64                # triplets per step (thesis 64)
+reid_lr: 0.01                      # SGD learning rate (thesis 0.01)
+reid_momentum: 0.9                 # SGD momentum (thesis: Keras's default 0; 0.9 a choice)
+reid_margin: 0.2                   # gamma of Eq. 4.4 on unit-norm embeddings (thesis: unspecified)
+reid_triplets_per_epoch: 3200      # triplets drawn per epoch
+reid_negatives: sequence           # sequence (the thesis's per-video negatives) or any (any other tracklet)
+reid_theta: 0.9                    # the matching threshold on unit-norm distances (thesis 3,500 in its network's scale)
+reid_bootstrap: 1000               # bootstrap resamples of every 95% interval

@@ -90,3 +90,17 @@ birdseye_epochs: 3                 # a few epochs prove the fit runs
 birdseye_patience: 2               # as few as the epochs
 birdseye_bootstrap: 200            # rough intervals are enough for a smoke run
 birdseye_example_frames: 2         # two frames per figure
+
+# 14_reid
+reid_locations: 2                  # two locations still exercise matching across locations
+reid_cameras: 1                    # one camera per location
+reid_fleet: 3                      # a few identities at both locations
+reid_distractors: 2                # and a couple at one
+reid_frames: 24                    # each vehicle crosses the ROI in a couple of seconds
+reid_width_px: 160                 # small frames
+reid_min_tracklet: 3               # short clips make short tracklets
+reid_crop_px: 16                   # tiny crops: the network is only exercised
+reid_cnn_width: 8                  # a narrow CNN trains in seconds
+reid_epochs: 2                     # a couple of epochs prove the fit runs
+reid_triplets_per_epoch: 640       # ten steps per epoch
+reid_bootstrap: 200                # rough intervals are enough for a smoke run
