@@ -204,6 +204,15 @@ NAMED_TABLES = {
     "birdseye_statements": ["claim", "thesis", "ours", "holds"],
     "birdseye_error_by_family": ["model", "family", "pairs", "iou", "cd_px"],
     "birdseye_error_by_orientation": ["model", "orientation", "pairs", "iou", "cd_px"],
+    "reid_tracking_quality": ["sequence", "detections", "fn", "fp", "id_switches", "mota",
+                              "idf1", "kept_tracklets"],
+    "reid_label_errors": ["negatives", "triplets", "wrong_positive", "wrong_negative",
+                          "wrong_any", "pure_tracklets"],
+    "reid_retrieval": ["method", "queries", "map", "map_lo", "map_hi", "rank1", "rank5",
+                       "rank10"],
+    "reid_median_vs_mean": ["representation", "queries", "map", "rank1"],
+    "reid_matching": ["theta", "chosen", "groups", "right_groups", "tdr"],
+    "reid_statements": ["claim", "thesis", "ours", "holds"],
 }
 
 
@@ -258,6 +267,11 @@ REQUIRED_VALUES = {
     "fig_4_11_iou_by_distance": ["pairs"],
     "birdseye_statements": ["claim", "thesis", "ours", "holds"],
     "birdseye_error_by_family": ["pairs", "iou", "cd_px"],
+    "reid_tracking_quality": ["detections", "mota", "idf1", "id_switches"],
+    "reid_label_errors": ["triplets", "wrong_positive", "wrong_negative"],
+    "reid_retrieval": ["queries", "map", "map_lo", "map_hi", "rank1", "rank5", "rank10"],
+    "reid_matching": ["theta", "groups", "tdr"],
+    "reid_statements": ["claim", "ours", "holds"],
 }
 
 

@@ -11,6 +11,9 @@ Rooms, lowest first; a room imports only rooms to its left (and ``dreyeve.paths`
   builder with its cache.
 * :mod:`vehicles.birdseye` (Sec. 4.2): the dashboard / bird's-eye pairs, the post-processing
   filter, the homography, grid and MLP baselines, SDPN, Table 4.2's metrics and evaluation.
+* :mod:`vehicles.reid` (Sec. 4.1): detection inside each traffic camera's ROI, tracking,
+  the tracklets' triplet labels and their errors, the triplet network, the matching across
+  locations, mAP / CMC against the world's identities.
 
 Conventions shared by every room: metres; the vehicle frame has x forward (the front of the
 vehicle at +x), y to the vehicle's left, z up, the wheels on the ground z = 0 and the body

@@ -11,8 +11,13 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from dreyeve.study.statements import (all_decide, count_decides, intervals_decide,
-                                      statements_table, table_interval)
+from dreyeve.study.statements import (
+    all_decide,
+    count_decides,
+    intervals_decide,
+    statements_table,
+    table_interval,
+)
 
 from .match import distances
 from .metrics import bootstrap_means, retrieval_scores

@@ -33,6 +33,15 @@ def median_rows(tracklets: pd.DataFrame) -> np.ndarray:
     return np.array(out, dtype=np.int64)
 
 
+def tracklet_means(vectors: np.ndarray, tracklet_ids: np.ndarray) -> np.ndarray:
+    """Each tracklet's mean vector, renormalised to unit length, in the order of the tracklet
+    ids (as :func:`median_rows`)."""
+    ids, inverse = np.unique(np.asarray(tracklet_ids), return_inverse=True)
+    sums = np.zeros((len(ids), vectors.shape[1]))
+    np.add.at(sums, inverse, vectors)
+    return sums / np.maximum(np.linalg.norm(sums, axis=1, keepdims=True), 1e-12)
+
+
 def colour_histograms(crops: np.ndarray, bins: int = 8) -> np.ndarray:
     """A joint RGB histogram of each crop's central half (the vehicle, less of the road),
     L1-normalised and square-rooted (Euclidean distance is then the Hellinger distance)."""
