@@ -169,7 +169,7 @@ reid_fleet: 12                     # identities driving through every location
 reid_distractors: 6                # identities seen at one location only, per location
 reid_frames: 80                    # frames per camera at 10 fps
 reid_width_px: 320                 # frame width (px, 16:9; thesis 1920)
-reid_detector: noisy_truth         # noisy_truth (the truth boxes with the rates below), background (OpenCV MOG2) or file (<seq>/det/det.txt)
+reid_detector: noisy_truth         # noisy_truth (the truth boxes with the rates below), background (median background, OpenCV masks) or file (<seq>/det/det.txt)
 reid_miss_rate: 0.1                # noisy_truth: share of truth boxes missed
 reid_jitter: 0.05                  # noisy_truth: std of each box side's shift (share of the side)
 reid_false_rate: 0.05              # noisy_truth: false alarms per frame (Poisson mean)

@@ -288,3 +288,35 @@ def test_tracklet_means_follow_the_median_rows_order():
     v = np.array([[1.0, 0.0], [0.0, 1.0], [3.0, 0.0]])
     means = match.tracklet_means(v, np.array([9, 9, 4]))
     assert means.tolist() == [[1.0, 0.0], [pytest.approx(0.5 ** 0.5), pytest.approx(0.5 ** 0.5)]]
+
+
+def test_background_subtraction_and_mot_file_detectors_read_the_challenge_layout(tmp_path):
+    import cv2
+
+    from vehicles.reid.detect import detect, sequences
+
+    folder = tmp_path / "traffic" / "L1_C1"
+    (folder / "img1").mkdir(parents=True)
+    (folder / "seqinfo.ini").write_text("[Sequence]\nname=L1_C1\nimDir=img1\nframeRate=10\n"
+                                        "seqLength=12\nimWidth=96\nimHeight=64\nimExt=.jpg\n")
+    for f in range(1, 13):
+        image = np.full((64, 96, 3), 90, np.uint8)
+        image[20:32, 5 + 6 * f: 21 + 6 * f] = (20, 200, 240)  # a 16x12 car moving right
+        cv2.imwrite(str(folder / "img1" / f"{f:06d}.jpg"), image)
+    (seq,) = sequences(tmp_path)
+    found = detect(tmp_path, seq, DetectSettings(detector="background", edge_px=0))
+    assert found["frame"].value_counts().max() == 1 and len(found) >= 10
+    f6 = found[found["frame"] == 6].iloc[0]
+    assert abs(f6["left"] - 1 - 41) <= 2 and abs(f6["width"] - 16) <= 3
+    write_mot(folder / "det" / "det.txt", [(3, -1, 10, 10, 8, 8, 0.9, -1, 1.0)])
+    from_file = detect(tmp_path, seq, DetectSettings(detector="file", edge_px=0))
+    assert from_file[["frame", "left", "width"]].values.tolist() == [[3, 10, 8]]
+
+
+def test_the_verdict_reads_the_intervals():
+    from vehicles.reid.evaluate import verdict
+
+    table = pd.DataFrame({"map": [0.8, 0.3, 0.75], "map_lo": [0.7, 0.2, 0.6],
+                          "map_hi": [0.9, 0.4, 0.85]}, index=["u", "r", "h"])
+    text = verdict(table, "u", ["r", "h"])
+    assert "**ahead of** the r" in text and "not told apart" in text

@@ -8,8 +8,9 @@ A sequence folder holds ``seqinfo.ini`` (MOT header), ``img1/<frame:06d>.jpg`` a
   size, missed at ``miss_rate``, and ``false_rate`` false alarms per frame (random boxes of a
   vehicle's size inside the ROI) -- the substitute for the thesis's SSD, whose COCO weights
   cannot be had here; the rates are parameters, stated in the notebook;
-* ``background``: OpenCV's MOG2 background subtraction (the cameras are static), opened and
-  closed, connected components above ``min_area_px``;
+* ``background``: background subtraction (the cameras are static: the clip's per-pixel median
+  is the empty road), the foreground mask opened and closed with OpenCV, its connected
+  components of ``min_area_px`` or more;
 * ``file``: any detector's output in MOT text (``<seq>/det/det.txt``, the MOT layout).
 
 Then the ROI and edge rules of Sec. 4.1.1 and 4.1.2: a detection is kept when its box's centre
@@ -104,6 +105,7 @@ class DetectSettings:
         min_visibility: truth boxes less visible than this are never detected (hidden cars).
         edge_px: the edge rule's margin at this frame width (None: the thesis's, scaled).
         min_area_px: least box area kept (every detector).
+        foreground_diff: ``background``: least channel difference (0-255) from the empty road.
         seed: seed of the noise.
     """
 
@@ -114,6 +116,7 @@ class DetectSettings:
     min_visibility: float = 0.3
     edge_px: float | None = None
     min_area_px: float = 16.0
+    foreground_diff: float = 30.0
     seed: int = 0
 
     def edge(self, width: int) -> float:
@@ -155,23 +158,22 @@ def noisy_truth(gt: pd.DataFrame, seq: Sequence, s: DetectSettings) -> pd.DataFr
 
 
 def background(seq: Sequence, s: DetectSettings) -> pd.DataFrame:
-    """MOG2 foreground blobs of every frame (module docstring); the first frames only train the
-    model of the background."""
+    """Foreground blobs of every frame against the clip's background (module docstring): the
+    cameras are static, so the per-pixel median of the frames is the empty road; a pixel is
+    foreground where a channel differs from it by more than ``s.foreground_diff``; the mask is
+    opened and closed (OpenCV), its connected components of ``min_area_px`` or more are the
+    boxes."""
     import cv2
 
-    subtractor = cv2.createBackgroundSubtractorMOG2(history=max(seq.frames, 10),
-                                                    detectShadows=False)
+    images = np.stack([cv2.imread(str(seq.frame_path(f))) for f in range(1, seq.frames + 1)])
+    empty = np.median(images, axis=0)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (3, 3))
-    # learn the background from the whole clip first (static cameras), then detect
-    images = [cv2.imread(str(seq.frame_path(f))) for f in range(1, seq.frames + 1)]
-    for image in images:
-        subtractor.apply(image, learningRate=-1)
     rows = []
     for frame, image in enumerate(images, start=1):
-        mask = subtractor.apply(image, learningRate=0)
+        mask = (np.abs(image - empty).max(axis=2) > s.foreground_diff).astype(np.uint8)
         mask = cv2.morphologyEx(cv2.morphologyEx(mask, cv2.MORPH_OPEN, kernel),
                                 cv2.MORPH_CLOSE, kernel)
-        n, _, stats, _ = cv2.connectedComponentsWithStats((mask > 127).astype(np.uint8))
+        n, _, stats, _ = cv2.connectedComponentsWithStats(mask)
         for k in range(1, n):
             x, y, w, h, area = (int(v) for v in stats[k])
             if area >= s.min_area_px:

@@ -71,3 +71,22 @@ def statements(table: pd.DataFrame, errors: dict[str, float], quality: pd.DataFr
                  all_decide([count_decides(float(table.loc[unsupervised, "queries"]), 30,
                                            "queries")])))
     return statements_table(rows)
+
+
+def verdict(table: pd.DataFrame, unsupervised: str, others: list[str]) -> str:
+    """One sentence per other method: whether the unsupervised network's mAP is ahead of it,
+    behind it, or not told apart (95% intervals overlapping), with the numbers."""
+    u = table.loc[unsupervised]
+    parts = []
+    for other in others:
+        o = table.loc[other]
+        if u["map_lo"] > o["map_hi"]:
+            word = "ahead of"
+        elif u["map_hi"] < o["map_lo"]:
+            word = "behind"
+        else:
+            word = "not told apart from (95% intervals overlap)"
+        parts.append(f"- the unsupervised network (mAP {u['map']:.3f}, [{u['map_lo']:.3f}, "
+                     f"{u['map_hi']:.3f}]) is **{word}** the {other} ({o['map']:.3f}, "
+                     f"[{o['map_lo']:.3f}, {o['map_hi']:.3f}])")
+    return "\n".join(parts)
