@@ -320,3 +320,29 @@ def test_the_verdict_reads_the_intervals():
                           "map_hi": [0.9, 0.4, 0.85]}, index=["u", "r", "h"])
     text = verdict(table, "u", ["r", "h"])
     assert "**ahead of** the r" in text and "not told apart" in text
+
+
+def test_every_traffic_camera_has_an_roi_where_the_road_projects():
+    """Fig. 4.4's ROI of each camera: the ground points of the ROI rectangle that the camera
+    sees land on the mask, points beyond it do not (a camera with part of the rectangle behind
+    it included)."""
+    from vehicles.scenes.camera import Intrinsics, project
+    from vehicles.scenes.traffic import ROI_HALF_LENGTH, TrafficSettings, camera_poses, roi_mask
+
+    s = TrafficSettings(locations=4, cameras_per_location=2, width=160, height=90,
+                        focal_px=128.0)
+    intr = Intrinsics.centred(s.width, s.height, s.focal_px)
+    inside = np.array([[x, y, 0] for x in np.linspace(-0.95, 0.95, 9) * ROI_HALF_LENGTH
+                       for y in (-6.0, 0.0, 6.0)])
+    beyond = np.array([[x, y, 0] for x in (-40.0, -32.0, 32.0, 40.0) for y in (-6.0, 0.0, 6.0)]
+                      + [[x, y, 0] for x in (-10.0, 0.0, 10.0) for y in (-12.0, 12.0)])
+    for location in range(s.locations):
+        for pose in camera_poses(s, location):
+            mask = roi_mask(s, pose)
+            assert mask.any()
+            for points, expected in ((inside, True), (beyond, False)):
+                uv, z = project(points, pose, intr)
+                ok = (z > 0) & (uv[:, 0] >= 1) & (uv[:, 0] < s.width - 1) & (
+                    uv[:, 1] >= 1) & (uv[:, 1] < s.height - 1)
+                hit = mask[uv[ok, 1].astype(int), uv[ok, 0].astype(int)] > 0
+                assert (hit == expected).all()

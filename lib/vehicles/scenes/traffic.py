@@ -167,19 +167,23 @@ def _road(location_rng: np.random.Generator) -> list[Instance]:
 
 
 def roi_mask(settings: TrafficSettings, pose: np.ndarray) -> np.ndarray:
-    """uint8 (H, W), 255 on the projected road within ``ROI_HALF_LENGTH`` of the centre."""
-    import cv2
-
-    from .camera import project
+    """uint8 (H, W), 255 on the road within ``ROI_HALF_LENGTH`` of the centre: each pixel's
+    ray (through its centre) meets the ground in front of the camera inside the rectangle
+    ``|x| <= ROI_HALF_LENGTH, |y| <= 7`` (exact also where part of the rectangle lies behind
+    the camera, which projecting its corners is not)."""
+    from .camera import BLENDER_TO_IMAGE
 
     intr = Intrinsics.centred(settings.width, settings.height, settings.focal_px)
-    corners = np.array([[-ROI_HALF_LENGTH, -7.0, 0.0], [ROI_HALF_LENGTH, -7.0, 0.0],
-                        [ROI_HALF_LENGTH, 7.0, 0.0], [-ROI_HALF_LENGTH, 7.0, 0.0]])
-    uv, z = project(corners, pose, intr)
-    mask = np.zeros((settings.height, settings.width), dtype=np.uint8)
-    if np.all(z > 0):
-        cv2.fillPoly(mask, [np.round((uv - 0.5) * 16).astype(np.int32)], 255, shift=4)
-    return mask
+    r, c = np.mgrid[0:settings.height, 0:settings.width]
+    pixels = np.stack([c + 0.5, r + 0.5, np.ones_like(c, dtype=float)], axis=-1)
+    rays = pixels @ np.linalg.inv(intr.K).T @ BLENDER_TO_IMAGE @ np.asarray(pose)[:3, :3].T
+    origin = np.asarray(pose)[:3, 3]
+    down = rays[..., 2] < -1e-12
+    t = np.where(down, -origin[2] / np.where(down, rays[..., 2], -1.0), np.inf)
+    x = origin[0] + t * rays[..., 0]
+    y = origin[1] + t * rays[..., 1]
+    inside = down & (np.abs(x) <= ROI_HALF_LENGTH) & (np.abs(y) <= 7.0)
+    return np.where(inside, 255, 0).astype(np.uint8)
 
 
 def write_mot(path: str | Path, rows: list[tuple]) -> Path:
