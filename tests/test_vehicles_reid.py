@@ -346,3 +346,26 @@ def test_every_traffic_camera_has_an_roi_where_the_road_projects():
                     uv[:, 1] >= 1) & (uv[:, 1] < s.height - 1)
                 hit = mask[uv[ok, 1].astype(int), uv[ok, 0].astype(int)] > 0
                 assert (hit == expected).all()
+
+
+@pytest.mark.slow
+def test_the_triplet_fit_is_seeded_and_learns_colours():
+    """Two colours of crops, one tracklet each per 'video': the fit repeats exactly for a seed,
+    its loss falls, and it puts same-colour crops nearer than other-colour ones."""
+    from vehicles.reid.train import TrainSettings, embed, fit
+
+    rng = np.random.default_rng(0)
+    crops = rng.integers(0, 60, (40, 16, 16, 3)).astype(np.uint8)
+    crops[:20, 4:12, 4:12] = (220, 30, 30)
+    crops[20:, 4:12, 4:12] = (30, 30, 220)
+    tracklet = np.repeat([1, 3, 2, 4], 10)  # red: 1 (video a), 3 (b); blue: 2 (a), 4 (b)
+    video = np.repeat(["a", "b", "a", "b"], 10)
+    s = TrainSettings(d=8, width=4, epochs=3, triplets_per_epoch=256, seed=2)
+    net_a, losses = fit(crops, tracklet, video, s, progress=False)
+    net_b, _ = fit(crops, tracklet, video, s, progress=False)
+    e = embed(net_a, crops)
+    assert np.array_equal(e, embed(net_b, crops))
+    assert losses[-1] < losses[0]
+    d = match.distances(e)
+    red, blue = np.arange(20), np.arange(20, 40)
+    assert d[np.ix_(red, red)].mean() < d[np.ix_(red, blue)].mean()
