@@ -369,3 +369,27 @@ def test_the_triplet_fit_is_seeded_and_learns_colours():
     d = match.distances(e)
     red, blue = np.arange(20), np.arange(20, 40)
     assert d[np.ix_(red, red)].mean() < d[np.ix_(red, blue)].mean()
+
+
+def test_a_car_entering_where_another_left_is_merged_and_the_labels_say_so():
+    """A constructed tracker failure: car 1 leaves after frame 5, car 2 appears at frame 7 where
+    car 1's prediction stands; the tracker (max_age 2) continues car 1's tracklet with car 2.
+    IDF1 counts the merge and the labelling step measures the wrong positives it causes."""
+    a = moving(1, (0, 0), (5, 0), range(1, 6))
+    b = moving(2, (5, 0), (5, 0), range(7, 13))  # at x = 35 in frame 7
+    gt = boxes(a + b)
+    hyp = track(gt.assign(id=-1), TrackSettings(max_age=2))
+    assert hyp["id"].nunique() == 1  # merged
+    q = metrics.mot_metrics(gt, hyp)
+    assert q["mota"] == 1.0 and q["idtp"] == 6 and q["idf1"] == pytest.approx(2 * 6 / 22)
+    truth = labels.truth_identity(hyp, gt)
+    assert truth.tolist() == [1] * 5 + [2] * 6
+    # one tracklet has no negatives: add a second, clean one
+    tracks = np.r_[hyp["id"].to_numpy(), [99] * 4]
+    truth = np.r_[truth, [3] * 4]
+    t = labels.sample_triplets(tracks, np.zeros(len(tracks)), 4000, seed=1)
+    errors = labels.label_errors(t, truth)
+    # anchors: 11 of 15 rows in the merged tracklet; its positive is the other car with
+    # probability 6/10 (car-1 anchors) or 5/10 (car-2 anchors)
+    expected = (5 * 6 / 10 + 6 * 5 / 10) / 15
+    assert errors["wrong_positive"] == pytest.approx(expected, abs=0.02)
