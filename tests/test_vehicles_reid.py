@@ -393,3 +393,22 @@ def test_a_car_entering_where_another_left_is_merged_and_the_labels_say_so():
     # probability 6/10 (car-1 anchors) or 5/10 (car-2 anchors)
     expected = (5 * 6 / 10 + 6 * 5 / 10) / 15
     assert errors["wrong_positive"] == pytest.approx(expected, abs=0.02)
+
+
+def test_the_statements_decide_from_intervals_counts_and_the_sweep():
+    from vehicles.reid.evaluate import statements
+
+    def row(m, lo, hi, q=40):
+        return {"queries": q, "map": m, "map_lo": lo, "map_hi": hi}
+
+    table = pd.DataFrame([row(0.8, 0.75, 0.85), row(0.3, 0.2, 0.4), row(0.78, 0.7, 0.86)],
+                         index=["u", "r", "h"])
+    rep = pd.DataFrame([{"representation": "median frame", **row(0.8, 0.75, 0.85)},
+                        {"representation": "tracklet mean", **row(0.9, 0.86, 0.94)}])
+    sweep = pd.DataFrame({"theta": [0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5],
+                          "group_precision": [1.0, 0.9, 0.6, 0.5, 0.4, 0.3, 0.2]})
+    claims = statements(table, {"wrong_any": 0.05, "triplets": 5000},
+                        pd.DataFrame({"id_switches": [2, 3]}), rep, "u", "r", "h", sweep)
+    assert claims["holds"].tolist() == [True, True, True, False, True]
+    assert claims["decidable"].tolist() == [True, False, True, True, True]
+    assert "overlap" in claims.loc[1, "reason"]

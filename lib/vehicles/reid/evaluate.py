@@ -17,6 +17,7 @@ from dreyeve.study.statements import (
     intervals_decide,
     statements_table,
     table_interval,
+    trend_decides,
 )
 
 from .match import distances
@@ -44,8 +45,9 @@ def retrieval_table(vectors: dict[str, np.ndarray], identities: np.ndarray,
 
 def statements(table: pd.DataFrame, errors: dict[str, float], quality: pd.DataFrame,
                median_vs_mean: pd.DataFrame, unsupervised: str, untrained: str,
-               histogram: str) -> pd.DataFrame:
-    """The thesis's checkable claims (claim, thesis, ours, holds, decidable, reason)."""
+               histogram: str, matching: pd.DataFrame | None = None) -> pd.DataFrame:
+    """The thesis's checkable claims (claim, thesis, ours, holds, decidable, reason);
+    ``matching``: the threshold sweep (``theta``, ``group_precision``), ascending theta."""
     rows = []
     u, r, h = (table.loc[m, "map"] for m in (unsupervised, untrained, histogram))
     iu = table_interval(table, unsupervised, "map")
@@ -70,6 +72,16 @@ def statements(table: pd.DataFrame, errors: dict[str, float], quality: pd.DataFr
                                                                           "map_hi"]),
                  all_decide([count_decides(float(table.loc[unsupervised, "queries"]), 30,
                                            "queries")])))
+    if matching is not None:
+        sweep = matching.sort_values("theta")
+        precision = sweep["group_precision"].to_numpy(float)
+        finite = precision[np.isfinite(precision)]
+        falls = bool(len(finite) >= 2 and finite[0] > finite[-1] and
+                     np.all(np.diff(finite) <= 1e-12))
+        rows.append(("validating matches only below theta keeps the right ones: the share of "
+                     "right groups falls as theta grows", "l.983",
+                     " / ".join(f"{p:.2f}" for p in precision), falls,
+                     trend_decides(-precision, "thresholds")))
     return statements_table(rows)
 
 
