@@ -371,6 +371,25 @@ def test_the_triplet_fit_is_seeded_and_learns_colours():
     assert d[np.ix_(red, red)].mean() < d[np.ix_(red, blue)].mean()
 
 
+@pytest.mark.slow
+def test_cached_embeddings_come_back_with_their_fit_losses(tmp_path, monkeypatch):
+    """A second call is served from the cache with the same embeddings AND the same loss curve
+    (a cached run draws the figure a fresh one draws); the untrained network has no curve."""
+    from dreyeve import paths
+    from vehicles.reid.train import TrainSettings, embeddings
+
+    monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "data")
+    rng = np.random.default_rng(1)
+    crops = rng.integers(0, 255, (24, 16, 16, 3)).astype(np.uint8)
+    tracklet, video = np.repeat([1, 2, 3, 4], 6), np.repeat(["a", "b", "a", "b"], 6)
+    s = TrainSettings(d=8, width=4, epochs=2, triplets_per_epoch=64, seed=0)
+    first, first_losses = embeddings(crops, tracklet, video, s, progress=False)
+    again, again_losses = embeddings(crops, tracklet, video, s, progress=False)
+    assert len(first_losses) == s.epochs and again_losses == first_losses
+    assert np.array_equal(first, again)
+    assert embeddings(crops, tracklet, video, s, train=False, progress=False)[1] == []
+
+
 def test_a_car_entering_where_another_left_is_merged_and_the_labels_say_so():
     """A constructed tracker failure: car 1 leaves after frame 5, car 2 appears at frame 7 where
     car 1's prediction stands; the tracker (max_age 2) continues car 1's tracklet with car 2.

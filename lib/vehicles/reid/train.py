@@ -141,8 +141,8 @@ def embed(net, crops: np.ndarray, batch: int = 256) -> np.ndarray:
 def embeddings(crops: np.ndarray, labels: np.ndarray, groups: np.ndarray, s: TrainSettings,
                *, train: bool = True, progress: bool = True) -> tuple[np.ndarray, list[float]]:
     """The embeddings of every crop by a network fitted on ``labels`` (or untrained), cached by
-    the crops, labels, settings and code; the per-epoch losses come from the fit (empty when
-    served from the cache)."""
+    the crops, labels, settings and code, and the fit's mean loss per epoch (cached beside
+    them, so a cached run draws the same curves; empty for the untrained network)."""
     losses: list[float] = []
 
     def compute() -> np.ndarray:
@@ -150,10 +150,19 @@ def embeddings(crops: np.ndarray, labels: np.ndarray, groups: np.ndarray, s: Tra
         losses.extend(fitted)
         return embed(net, crops)
 
+    def compute_losses() -> np.ndarray:
+        if not losses:  # embeddings cached before their losses were: fit once more
+            losses.extend(fit(crops, labels, groups, s, train=True, progress=progress)[1])
+        return np.asarray(losses, dtype=np.float64)
+
     settings = {k: v for k, v in dataclasses.asdict(s).items() if k != "threads"}
     key = make_key(code=code_version(), kind="embeddings", crops=array_digest(crops),
                    labels=array_digest(np.asarray(labels)),
                    groups=array_digest(np.asarray(groups)), train=train, settings=settings)
     out = cached_array("reid/embeddings", key, compute, shape=(len(crops), s.d),
                        dtype=np.float32, finite=True)
-    return out, losses
+    if not train:
+        return out, []
+    curve = cached_array("reid/losses", key, compute_losses, shape=(s.epochs,),
+                         dtype=np.float64, finite=True)
+    return out, [float(v) for v in curve]
