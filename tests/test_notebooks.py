@@ -100,6 +100,20 @@ def test_every_notebook_marks_result_cells():
         assert marked, f"{path.name}: mark its result cells with # NBVAL_CHECK_OUTPUT"
 
 
+#: Calls whose results differ from run to run by design: a cell nbval compares must not use them.
+WALL_CLOCK_CALLS = ("perf_counter", "time.time(", "monotonic(", "datetime.now", "process_time")
+
+
+def test_result_cells_do_not_show_the_wall_clock():
+    """A cell marked NBVAL_CHECK_OUTPUT prints nothing timed: its output must replay exactly."""
+    for path in NOTEBOOKS:
+        nb = nbformat.read(path, as_version=4)
+        for index, cell in enumerate(nb.cells):
+            if cell.cell_type == "code" and cell.source.startswith("# NBVAL_CHECK_OUTPUT"):
+                used = [call for call in WALL_CLOCK_CALLS if call in cell.source]
+                assert not used, f"{path.name} cell {index}: {used} in a checked cell"
+
+
 #: Notebooks whose replay costs more than it checks: with the run's cache they reload their
 #: trained models, so a replay would repeat their evaluations (about three minutes on ci) to
 #: check what the models' own tests check (tests/test_models.py: a resumed and an uninterrupted
