@@ -82,6 +82,26 @@ vehicle_sva_runs: 1                # one run of pairs
 vehicle_sva_frames: 4              # a few pairs
 vehicle_rig_width_px: 128          # small frames
 
+# 12_pose_rasterizer
+pose_extra_views: 10               # a few extra views: the encoder is only exercised
+pose_input_px: 32                  # small masks
+pose_width_scale: 0.125            # an eighth of the widths: the encoder trains in seconds
+pose_epochs: 3                     # a few epochs prove the fit runs
+pose_patience: 2                   # as few as the epochs
+pose_triangles: 300                # fewer triangles per render
+pose_refine_steps: 6               # a few steps prove the refinement runs
+pose_refine_px: 32                 # small renders
+pose_refine_examples: 6            # the ci world's test images
+pose_resolutions: [16, 32]         # two resolutions make a table
+pose_resolution_examples: 3        # a few images per resolution
+pose_variant_examples: 3           # a few images per variant
+pose_noise_px: [2]                 # one noisy-mask variant
+pose_fidelity_resolutions: [16, 32, 64]  # small renders
+pose_fidelity_examples: 2          # two images
+pose_triangle_counts: [100, 0]     # two counts
+pose_bootstrap: 200                # rough intervals are enough for a smoke run
+pose_overlay_examples: 2           # two examples
+
 # 13_birdseye
 birdseye_parts: 3                  # three one-run parts: one run for each split
 birdseye_crop_px: 16               # tiny crops: the appearance branch is only exercised

@@ -1,0 +1,81 @@
+"""The encoder of Fig. 4.15: five stride-2 convolutions (5x5, 5x5, 5x5, 3x3, 3x3), each followed
+by a leaky ReLU (alpha 0.2), flattened into two fully connected branches, one for the class
+(sedan / SUV / cargo, Eq. 4.12's logits) and one for the pose (Eq. 4.11).
+
+The pose branch regresses, per axis x, y, z, the cosine of the ZYX Euler angle and the
+translation (the thesis's head, ``angles="cos"``: an angle in [0, pi], so +a and -a collapse),
+or the cosine and the sine (``angles="cos_sin"``, the default, the reference's labelled choice:
+the azimuth covers the whole circle here). The angles and the translation are composed into
+``[R t]`` by :func:`vehicles.pose.geometry.pose_matrix`, always a valid roto-translation.
+Filter counts and widths are not in the thesis: ``channels`` and ``hidden`` are ours.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .geometry import pose_matrix
+
+KERNELS: tuple[int, ...] = (5, 5, 5, 3, 3)
+ANGLE_HEADS: tuple[str, ...] = ("cos_sin", "cos")
+
+
+class Encoder(nn.Module):
+    """Fig. 4.15 on a ``(B, 1, S, S)`` mask.
+
+    Args:
+        input_px: the mask's side S (a multiple of 32 keeps every stride exact).
+        channels: filters of the five convolutions.
+        hidden: width of each branch's hidden layer.
+        classes: clusters (3).
+        angles: :data:`ANGLE_HEADS`.
+        dropout: after every dense hidden layer (thesis 0.5).
+        translation_scale: the pose branch predicts ``t / translation_scale``.
+    """
+
+    def __init__(self, *, input_px: int = 64, channels: tuple[int, ...] = (32, 64, 128, 256, 512),
+                 hidden: int = 1024, classes: int = 3, angles: str = "cos_sin",
+                 dropout: float = 0.5, translation_scale: float = 10.0) -> None:
+        super().__init__()
+        if angles not in ANGLE_HEADS:
+            raise ValueError(f"angles must be one of {ANGLE_HEADS}")
+        layers: list[nn.Module] = []
+        c_in, side = 1, input_px
+        for c, k in zip(channels, KERNELS, strict=True):
+            layers += [nn.Conv2d(c_in, c, k, stride=2, padding=k // 2), nn.LeakyReLU(0.2)]
+            c_in, side = c, (side + 1) // 2
+        self.features = nn.Sequential(*layers, nn.Flatten())
+        flat = c_in * side * side
+        self.angles = angles
+        self.translation_scale = float(translation_scale)
+        n_pose = (6 if angles == "cos_sin" else 3) + 3
+
+        def branch(n_out: int) -> nn.Sequential:
+            return nn.Sequential(nn.Linear(flat, hidden), nn.LeakyReLU(0.2), nn.Dropout(dropout),
+                                 nn.Linear(hidden, n_out))
+
+        self.classify = branch(classes)
+        self.pose = branch(n_pose)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Returns the class logits ``(B, classes)``, the angles ``(B, 3)`` (radians) and the
+        translations ``(B, 3)`` (scene units)."""
+        f = self.features(x)
+        p = self.pose(f)
+        if self.angles == "cos_sin":
+            angles = torch.atan2(p[:, 3:6], p[:, 0:3])
+            t = p[:, 6:9]
+        else:
+            angles = torch.arccos(torch.tanh(p[:, 0:3]) * (1 - 1e-6))
+            t = p[:, 3:6]
+        return self.classify(f), angles, t * self.translation_scale
+
+
+def pose_of(angles: torch.Tensor, translation: torch.Tensor) -> torch.Tensor:
+    """``(B, 3, 4)`` [R t] of the encoder's outputs."""
+    return pose_matrix(angles, translation)
+
+
+def trainable_parameters(net: nn.Module) -> int:
+    return sum(p.numel() for p in net.parameters() if p.requires_grad)
