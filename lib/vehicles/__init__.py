@@ -9,6 +9,8 @@ Rooms, lowest first; a room imports only rooms to its left (and ``dreyeve.paths`
 * :mod:`vehicles.scenes`: cameras and rigs, off-screen rendering through pyvista (RGB and
   aligned truth images), the family medoids, the dataset writers and readers, and the world
   builder with its cache.
+* :mod:`vehicles.pose` (Sec. 4.3): the differentiable rasterizer, the encoder, test-time
+  refinement, Tables 4.3-4.4.
 * :mod:`vehicles.birdseye` (Sec. 4.2): the dashboard / bird's-eye pairs, the post-processing
   filter, the homography, grid and MLP baselines, SDPN, Table 4.2's metrics and evaluation.
 
