@@ -147,7 +147,7 @@ vehicle_sva_frames: 10             # frame pairs per run
 vehicle_rig_width_px: 320          # traffic and pair frame width (px, 16:9; thesis 1920)
 
 # 12_pose_rasterizer: Sec. 4.3's 6-DoF pose by differentiable rasterization (encoder, refinement; vehicles.pose)
-pose_extra_views: 60               # extra grid-rig views rendered per training model (0: the world's only)
+pose_extra_views: 30               # extra grid-rig views rendered per training model (0: the world's only)
 pose_input_px: 64                  # side (px) of the mask the encoder sees (thesis: unspecified)
 pose_width_scale: 0.5              # multiplies the encoder's filters (32..512) and branch width (1024)
 pose_angles: cos_sin               # pose head: cos_sin (ours, full circle) or cos (the thesis's cosines)
@@ -161,10 +161,10 @@ pose_refine_px: 64                 # render resolution of the refinement (Table 
 pose_refine_lr: 0.005              # refinement's Adam step (radians; translation in 10-unit steps)
 pose_refine_tau: 0.5               # squash tanh(g / tau) of the raw output before the comparison
 pose_refine_blur_px: 0.0           # Gaussian blur (px) of both silhouettes before the comparison (0: none)
-pose_refine_examples: 64           # test images refined and scored in Table 4.3 (drawn by the seed)
+pose_refine_examples: 48           # test images refined and scored in Table 4.3 (drawn by the seed)
 pose_resolutions: [16, 32, 64, 128]  # Table 4.4's render resolutions (thesis 16..256)
-pose_resolution_examples: 24       # test images refined per resolution in Table 4.4
-pose_variant_examples: 24          # test images of the beyond-thesis variants
+pose_resolution_examples: 12       # test images refined per resolution in Table 4.4
+pose_variant_examples: 12          # test images of the beyond-thesis variants
 pose_smooth_px: 1.0                # sigma (px) of the smooth renderer variant (not the thesis's)
 pose_noise_px: [-2, 2]             # mask erosion (-) / dilation (+) of the noisy-mask variants (px)
 pose_fidelity_resolutions: [16, 32, 64, 128, 256]  # Fig. 4.19(a, b)'s resolutions
