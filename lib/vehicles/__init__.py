@@ -31,19 +31,25 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 
 #: Rooms in import order (lowest first).
 ROOMS: tuple[str, ...] = ("meshes", "scenes")
+#: The chapter's systems: each stands on every room of :data:`ROOMS` and on no other system.
+SYSTEMS: tuple[str, ...] = ("pose", "birdseye", "reid", "novelview")
 
 
 def code_version(room: str) -> str:
     """Short hash of the source of ``room`` and of every room below it (and of this file),
-    figures (``plots.py``) excepted.
+    figures (``plots.py``) excepted; a system (:data:`SYSTEMS`) stands on all of :data:`ROOMS`.
 
     Used in cache keys: an edit anywhere a room may depend on gives a new key.
     """
-    if room not in ROOMS:
-        raise ValueError(f"unknown room {room!r}; rooms are {ROOMS}")
+    if room in ROOMS:
+        chain = ROOMS[: ROOMS.index(room) + 1]
+    elif room in SYSTEMS:
+        chain = (*ROOMS, room)
+    else:
+        raise ValueError(f"unknown room {room!r}; rooms are {ROOMS + SYSTEMS}")
     digest = hashlib.sha256()
     files = [PACKAGE_DIR / "__init__.py"]
-    for name in ROOMS[: ROOMS.index(room) + 1]:
+    for name in chain:
         files.extend(p for p in sorted((PACKAGE_DIR / name).rglob("*.py"))
                      if p.name != "plots.py")  # figures never change what a room computes
     for path in files:

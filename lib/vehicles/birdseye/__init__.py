@@ -26,9 +26,6 @@ otherwise.
 
 from __future__ import annotations
 
-import hashlib
-
-from .. import PACKAGE_DIR
 from .. import code_version as _room_version
 
 #: The thesis's frames, pixels (width, height): the unit of Table 4.2's centroid distance.
@@ -36,11 +33,6 @@ THESIS_FRAME: tuple[int, int] = (1920, 1080)
 
 
 def code_version() -> str:
-    """Short hash of this room's source (figures excepted) and of the rooms below it: the code
+    """Short hash of this room's source and of the rooms below it (figures excepted): the code
     part of every cache key of this room."""
-    digest = hashlib.sha256(_room_version("scenes").encode())
-    for path in sorted((PACKAGE_DIR / "birdseye").glob("*.py")):
-        if path.name != "plots.py":
-            digest.update(path.name.encode())
-            digest.update(hashlib.sha256(path.read_bytes()).digest())
-    return digest.hexdigest()[:16]
+    return _room_version("birdseye")

@@ -27,18 +27,10 @@ supervised ceiling, never by the unsupervised pipeline.
 
 from __future__ import annotations
 
-import hashlib
-
-from .. import PACKAGE_DIR
 from .. import code_version as _room_version
 
 
 def code_version() -> str:
-    """Short hash of this room's source (figures excepted) and of the rooms below it: the code
+    """Short hash of this room's source and of the rooms below it (figures excepted): the code
     part of every cache key of this room."""
-    digest = hashlib.sha256(_room_version("scenes").encode())
-    for path in sorted((PACKAGE_DIR / "reid").glob("*.py")):
-        if path.name != "plots.py":
-            digest.update(path.name.encode())
-            digest.update(hashlib.sha256(path.read_bytes()).digest())
-    return digest.hexdigest()[:16]
+    return _room_version("reid")
