@@ -317,12 +317,19 @@ REFUTED_BY_THE_WORLD = {
     "birdseye_statements": ["MLP beats homography on IoU (l.1140, Table 4.2)"],
 }
 
+#: Statements of a method's merit on a world built with no notion of which method should win
+#: (Chapter 4's systems): a decidable row there is a finding about the method, printed with its
+#: verdict, not a property of the world to assert. Chapter 3's worlds are built to the thesis's
+#: findings (drivers, scenes, gaze), so their decidable rows must hold.
+FINDINGS_TABLES = frozenset({"birdseye_statements", "pose_statements", "reid_statements"})
+
 
 def test_decidable_statements_hold_and_the_open_ones_are_counted(ci_reports, capsys):
     """Every ``*_statements.csv``: a ``decidable`` column (bool) and a ``reason`` that is empty
-    exactly where the row is decidable; every decidable row holds, but those the world refutes
-    by construction (:data:`REFUTED_BY_THE_WORLD`), which must not; the rows the ci world is
-    known to settle are decidable; the open ones are counted and printed per table."""
+    exactly where the row is decidable; every decidable row of a table the world is built to
+    satisfy holds; a row the world refutes by construction (:data:`REFUTED_BY_THE_WORLD`) does
+    not; the rows of :data:`FINDINGS_TABLES` are printed with their verdicts; the rows the ci
+    world is known to settle are decidable; the open ones are counted and printed per table."""
     out, _ = ci_reports
     tables = sorted((out / "tables").glob("*_statements.csv"))
     assert len(tables) >= 7
@@ -334,12 +341,20 @@ def test_decidable_statements_hold_and_the_open_ones_are_counted(ci_reports, cap
         holds = table["holds"].astype(str).str.lower() == "true"
         assert ((table["reason"] == "") == decidable).all(), path.name
         refuted = table["claim"].isin(REFUTED_BY_THE_WORLD.get(path.stem, []))
-        failing = table.loc[decidable & ~holds & ~refuted, "claim"].tolist()
-        assert not failing, f"{path.name}: decidable and does not hold: {failing}"
         wrong = table.loc[decidable & holds & refuted, "claim"].tolist()
         assert not wrong, f"{path.name}: holds although the world refutes it: {wrong}"
         for claim in DECIDED_ON_CI.get(path.stem, []):
             assert decidable[table["claim"] == claim].all(), (path.name, claim)
+        if path.stem in FINDINGS_TABLES:
+            verdicts = [f"{'holds' if h else 'fails'}: {c}"
+                        for c, h in zip(table.loc[decidable, "claim"], holds[decidable],
+                                        strict=True)]
+            report.append(f"{path.stem}: {int(decidable.sum())} decided (findings: "
+                          f"{'; '.join(verdicts) or 'none'}), {int((~decidable).sum())} not "
+                          "decidable on ci")
+            continue
+        failing = table.loc[decidable & ~holds & ~refuted, "claim"].tolist()
+        assert not failing, f"{path.name}: decidable and does not hold: {failing}"
         report.append(f"{path.stem}: {int(decidable.sum())} decidable "
                       f"({int((decidable & refuted).sum())} of them refuted by the world, the "
                       f"rest hold), {int((~decidable).sum())} not decidable on ci")
