@@ -5,7 +5,7 @@ cache-or-train store, the recipes) and predicting with them live in :mod:`dreyev
 from .builders import BUILDERS, build_model, parameter_count
 from .coarse_fine import COARSE_FINE_MODES, CoarseFine, create_coarse_fine
 from .keras_weights import load_keras_weights
-from .layers import C3DEncoder, Refine
+from .layers import UPSAMPLING_MODES, BilinearUpsampling, C3DEncoder, Refine, set_upsampling
 from .losses import kld_loss, mse_loss
 from .multibranch import (
     BRANCHES,
@@ -21,9 +21,9 @@ from .multibranch import (
 from .presets import MODALITY_CHANNELS, PRESETS, Preset, get_preset
 
 __all__ = [
-    "BRANCHES", "BUILDERS", "COARSE_FINE_MODES", "MODALITY_CHANNELS", "PRESETS", "Branch",
-    "C3DEncoder", "Coarse", "CoarseFine", "MultiBranch", "Preset", "Refine",
+    "BRANCHES", "BUILDERS", "COARSE_FINE_MODES", "MODALITY_CHANNELS", "PRESETS",
+    "UPSAMPLING_MODES", "BilinearUpsampling", "Branch", "C3DEncoder", "Coarse", "CoarseFine", "MultiBranch", "Preset", "Refine",
     "branch_combinations", "build_model", "combination_name", "create_branch", "create_coarse",
     "create_coarse_fine", "create_multibranch", "get_preset", "kld_loss", "load_keras_weights",
-    "mse_loss", "parameter_count",
+    "mse_loss", "parameter_count", "set_upsampling",
 ]

@@ -35,6 +35,7 @@ from torch import nn
 
 from .layers import (
     LEAKY_SLOPE,
+    BilinearUpsampling,
     C3DEncoder,
     Refine,
     last_frame,
@@ -42,7 +43,6 @@ from .layers import (
     output_conv,
     preset_frames,
     scaled_input,
-    upsample_to,
 )
 from .losses import mse_loss
 from .presets import Preset, get_preset
@@ -66,15 +66,16 @@ class CoarseDecoder(nn.Module):
         previous = self.encoder.out_channels
         for width in preset.decoder_widths:
             layers += [nn.Conv2d(previous, width, 3, padding=1), nn.LeakyReLU(LEAKY_SLOPE),
-                       nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False)]
+                       BilinearUpsampling(scale=2)]
             previous = width
         self.decoder = nn.Sequential(*layers)
         self.out = output_conv(previous)
+        self.upsample = BilinearUpsampling()
 
     def forward(self, clip: torch.Tensor) -> torch.Tensor:
         x = self.decoder(self.encoder(preset_frames(clip, self.preset)))
         x = F.leaky_relu(self.out(x), LEAKY_SLOPE)
-        return upsample_to(x, clip.shape[-2:])
+        return self.upsample(x, clip.shape[-2:])
 
 
 class CoarseFine(nn.Module):
@@ -93,6 +94,7 @@ class CoarseFine(nn.Module):
         self.coarse = CoarseDecoder(preset=preset)
         self.fine = Refine(in_channels=4, widths=preset.refine_widths, residual=True) \
             if mode == "coarse_fine" else None
+        self.upsample = BilinearUpsampling()
 
     modalities = ("rgb",)
 
@@ -103,7 +105,7 @@ class CoarseFine(nn.Module):
         if self.fine is None:
             return {"full": coarse}
         last = last_frame(self._input(batch, "last"))
-        out = {"full": self.fine(torch.cat([upsample_to(coarse, last.shape[-2:]), last], 1))}
+        out = {"full": self.fine(torch.cat([self.upsample(coarse, last.shape[-2:]), last], 1))}
         if crop:
             out["crop"] = self.coarse(self._input(batch, "cropped"))
         return out

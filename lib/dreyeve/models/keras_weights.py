@@ -15,6 +15,16 @@ Convolution2D as (out, in, h, w), and Theano's convolution flips them (a true co
 torch correlates: every kernel is therefore reversed along its time and space axes
 (``kernel_layout="theano"``). Files written with the TensorFlow backend hold (t, h, w, in, out)
 kernels that correlate: they are transposed, not flipped (``kernel_layout="tensorflow"``).
+
+Upsampling: the original's ``BilinearUpsampling`` layers (x8 after C3D, x4 before REFINE) call
+Theano's ``bilinear_upsampling``, which samples elsewhere than torch's ``align_corners=False``
+(:func:`dreyeve.models.layers.theano_upsample`); a file holding the DR(eye)VE network's own
+layers therefore switches the model's upsampling layers to ``"theano"``, and the mode travels
+with the weights (a buffer of each layer). C3D's Sports-1M file sets only the encoder and leaves
+the mode alone: the layers after it are trained here, in whatever mode the model has.
+
+All or nothing: a load that raises leaves the model untouched; a file that sets nothing is an
+error unless ``strict=False``.
 """
 
 from __future__ import annotations
@@ -29,7 +39,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from .layers import C3D_LAYER_NAMES
+from .layers import C3D_LAYER_NAMES, set_upsampling, upsampling_modes
 
 #: The original's branch names, by this package's modality.
 KERAS_BRANCH_NAMES = {"rgb": "image", "flow": "optical_flow", "seg": "segmentation"}
@@ -44,6 +54,8 @@ class KerasWeights:
     loaded: list[str] = field(default_factory=list)
     unused: list[str] = field(default_factory=list)
     missing: list[str] = field(default_factory=list)
+    #: the model's upsampling mode after the load ("theano", "torch"; "" without such layers)
+    upsampling: str = ""
 
 
 def read_keras_h5(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
@@ -161,70 +173,111 @@ def _unprefixed_heads(names, branch_names: Mapping[str, str],
                       order: list[str]) -> dict[str, str]:
     """File path -> Keras branch for the ``convolution2d_N`` heads outside any branch group:
     Keras numbers layers in creation order and the original builds its branches in the order
-    image, optical_flow, segmentation, so the k-th distinct N belongs to the k-th branch of
-    ``order`` (with one branch, every such head is that branch's)."""
+    image, optical_flow, segmentation, so the k-th distinct N belongs to the k-th branch the
+    file holds, in that order (a file naming no branch: the model's branches, ``order``)."""
     numbered: dict[int, list[str]] = {}
+    in_file: set[str] = set()
     for name in names:
         place = _locate(name, branch_names)
-        if place is None or place[0] or place[1] != "head":
+        if place is None:
             continue
-        number = int(re.findall(r"convolution2d_(\d+)", name)[-1])
-        numbered.setdefault(number, []).append(name)
-    if len(order) == 1:
-        return {name: order[0] for group in numbered.values() for name in group}
-    return {name: branch for branch, number in zip(order, sorted(numbered), strict=False)
+        if place[0]:
+            in_file.add(place[0])
+        elif place[1] == "head":
+            number = int(re.findall(r"convolution2d_(\d+)", name)[-1])
+            numbered.setdefault(number, []).append(name)
+    branches = [b for b in branch_names.values() if b in in_file] or order
+    return {name: branch for branch, number in zip(branches, sorted(numbered), strict=False)
             for name in numbered[number]}
 
 
 def load_keras_weights(model: nn.Module, path: str | os.PathLike[str], *,
                        kernel_layout: str = "theano",
                        branch_names: Mapping[str, str] = KERAS_BRANCH_NAMES,
-                       strict: bool = False) -> KerasWeights:
+                       strict: bool | None = None,
+                       upsampling: str | None = None) -> KerasWeights:
     """Load the original's Keras 1 weights (``.h5``) into ``model`` (any preset whose layer
     shapes match the file: ``paper`` for the released files).
 
     Works on a :class:`~dreyeve.models.MultiBranch` (every branch), a
-    :class:`~dreyeve.models.Branch`, a :class:`~dreyeve.models.Coarse` or the Sec. 3.2
+    :class:`~dreyeve.models.Branch` (its own branch of a multi-branch file, or a one-branch
+    file, or C3D's encoder layers), a :class:`~dreyeve.models.Coarse` or the Sec. 3.2
     :class:`~dreyeve.models.CoarseFine` (encoder only: C3D's ``conv1 .. conv4b``, as the
     Sports-1M file ``w_up2_conv4_new.h5`` holds them).
 
+    All or nothing: every tensor is converted and checked against its destination first, and
+    the model's parameters are written only once all have passed, so a load that raises
+    leaves the model exactly as it was.
+
+    Args:
+        strict: None (default): an error when the file sets none of the model's parameters
+            (a C3D file given to a multi-branch model, a file of another network); True: also
+            an error when any parameter of the model is left unset; False: never an error for
+            what the file covers (the report says it).
+        upsampling: the mode (:data:`~dreyeve.models.layers.UPSAMPLING_MODES`) the model's
+            upsampling layers take after the load; None: "theano" when the file set any layer
+            of the original DR(eye)VE network beyond C3D's encoder (its heads and REFINE
+            layers were trained through Theano's ``bilinear_upsampling``), the model's own
+            mode otherwise (C3D's Sports-1M encoder never saw those layers).
+
     Raises:
         ValueError: a weight's shape differs from the model's (names the file and the layer),
-            or ``strict`` and some model parameter was not in the file.
+            or the file sets nothing (unless ``strict`` is False), or ``strict`` and some
+            model parameter was not in the file.
     """
     path = Path(path)
     weights = read_keras_h5(path)
     targets = _targets(model, branch_names)
     report = KerasWeights()
-    assigned: set[int] = set()
+    staged: dict[int, tuple[torch.Tensor, torch.Tensor]] = {}  # id(param) -> (param, value)
+    beyond_encoder = False
     heads = _unprefixed_heads(weights, branch_names, _branch_order(model, branch_names))
-    with torch.no_grad():
-        for name, value in weights.items():
-            place = _locate(name, branch_names)
-            module = None
-            if place is not None:
-                branch, layer, kind = place
-                branch = heads.get(name, branch)
-                module = targets.get((branch, layer)) or targets.get(("", layer))
-            if module is None:
-                report.unused.append(name)
-                continue
-            conv = module if isinstance(module, nn.Conv2d | nn.Conv3d) else None
-            if conv is None:
-                raise ValueError(f"{path}: layer {name} maps to a separable block, which the "
-                                 f"original never had (load into the paper preset)")
-            param = conv.weight if kind == "W" else conv.bias
-            array = torch_kernel(value, kernel_layout) if kind == "W" else \
-                np.asarray(value, np.float32)
-            if tuple(array.shape) != tuple(param.shape):
-                raise ValueError(f"{path}: weight {name} has shape {tuple(array.shape)} (as torch "
-                                 f"{'kernel' if kind == 'W' else 'bias'}), the model's "
-                                 f"{tuple(param.shape)}: is the model built with the matching "
-                                 f"preset and width 1?")
-            param.copy_(torch.from_numpy(array))
-            assigned.add(id(param))
-            report.loaded.append(name)
-    report.missing = [n for n, p in model.named_parameters() if id(p) not in assigned]
+    for name, value in weights.items():
+        place = _locate(name, branch_names)
+        module = None
+        if place is not None:
+            branch, layer, kind = place
+            branch = heads.get(name, branch)
+            module = targets.get((branch, layer))
+            if module is None and not branch:  # C3D's unprefixed encoder layers
+                module = targets.get(("", layer))
+        if module is None:
+            report.unused.append(name)
+            continue
+        conv = module if isinstance(module, nn.Conv2d | nn.Conv3d) else None
+        if conv is None:
+            raise ValueError(f"{path}: layer {name} maps to a separable block, which the "
+                             f"original never had (load into the paper preset)")
+        param = conv.weight if kind == "W" else conv.bias
+        array = torch_kernel(value, kernel_layout) if kind == "W" else \
+            np.asarray(value, np.float32)
+        if tuple(array.shape) != tuple(param.shape):
+            raise ValueError(f"{path}: weight {name} has shape {tuple(array.shape)} (as torch "
+                             f"{'kernel' if kind == 'W' else 'bias'}), the model's "
+                             f"{tuple(param.shape)}: is the model built with the matching "
+                             f"preset and width 1?")
+        if id(param) in staged:
+            raise ValueError(f"{path}: weight {name} sets a parameter another weight of the "
+                             f"file set already (is the file's layout the original's?)")
+        staged[id(param)] = (param, torch.from_numpy(array))
+        beyond_encoder |= layer not in C3D_LAYER_NAMES
+        report.loaded.append(name)
+    report.missing = [n for n, p in model.named_parameters() if id(p) not in staged]
+    if not staged and strict is not False:
+        expected = sorted({f"{b}/{layer}" if b else layer for b, layer in targets})
+        raise ValueError(f"{path}: sets none of the {type(model).__name__}'s parameters; "
+                         f"expected weights of the layers {', '.join(expected[:8])}"
+                         f"{', ...' if len(expected) > 8 else ''} (the file holds "
+                         f"{', '.join(list(weights)[:4])}{', ...' if len(weights) > 4 else ''});"
+                         f" strict=False accepts it")
     if strict and report.missing:
         raise ValueError(f"{path}: the file sets no value for {', '.join(report.missing)}")
+    with torch.no_grad():  # every check passed: commit
+        for param, value in staged.values():
+            param.copy_(value)
+    mode = upsampling or ("theano" if beyond_encoder else None)
+    if mode is not None:
+        set_upsampling(model, mode)
+    modes = upsampling_modes(model)
+    report.upsampling = modes.pop() if len(modes) == 1 else ("mixed" if modes else "")
     return report

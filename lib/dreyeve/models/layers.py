@@ -127,11 +127,135 @@ def output_conv(in_channels: int) -> nn.Conv2d:
     return conv
 
 
-def upsample_to(x: torch.Tensor, size: Sequence[int]) -> torch.Tensor:
-    """Bilinear resize of (B, C, h, w) to (B, C, *size) (align_corners=False)."""
+def upsample_to(x: torch.Tensor, size: Sequence[int], mode: str = "torch") -> torch.Tensor:
+    """Bilinear resize of (B, C, h, w) to (B, C, *size): torch's ``align_corners=False``
+    (``mode="torch"``) or Theano's ``bilinear_upsampling`` (``mode="theano"``, integer ratios
+    only, see :func:`theano_upsample`)."""
     if tuple(x.shape[-2:]) == tuple(size):
         return x
+    if mode == "theano":
+        return theano_upsample(x, _integer_ratios(x.shape[-2:], size))
+    if mode != "torch":
+        raise ValueError(f"upsampling mode must be one of {', '.join(UPSAMPLING_MODES)}, "
+                         f"got {mode!r}")
     return F.interpolate(x, size=tuple(size), mode="bilinear", align_corners=False)
+
+
+#: How the layers upsample: "torch" is ``F.interpolate(..., "bilinear", align_corners=False)``
+#: (output pixel o samples the source at (o + 0.5) / r - 0.5); "theano" is the original
+#: Keras model's ``BilinearUpsampling`` layer, Theano's ``bilinear_upsampling`` (o samples the
+#: source at (o - (r - 1) // 2) / r, clamped to the edges; :func:`theano_upsample`).
+UPSAMPLING_MODES = ("torch", "theano")
+
+
+def _integer_ratios(source: Sequence[int], size: Sequence[int]) -> tuple[int, int]:
+    ratios = []
+    for n, m in zip(source, size, strict=True):
+        if m % n:
+            raise ValueError(f"Theano's bilinear_upsampling takes integer ratios; "
+                             f"{tuple(source)} -> {tuple(size)} is not one")
+        ratios.append(m // n)
+    return ratios[0], ratios[1]
+
+
+def theano_bilinear_kernel(ratio: int, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+    """Theano's ``bilinear_kernel_1D(ratio)``: (1, 2, .., r, .., 2, 1) / r, 2r - 1 taps."""
+    half = torch.arange(1, ratio + 1, dtype=dtype)
+    return torch.cat([half, half[:-1].flip(0)]) / ratio
+
+
+def theano_upsample(x: torch.Tensor, ratio: int | Sequence[int]) -> torch.Tensor:
+    """(B, C, h, w) -> (B, C, r_h h, r_w w) as Theano's
+    ``theano.tensor.nnet.abstract_conv.bilinear_upsampling(x, r)`` computes it: the input padded
+    by one replicated row and column on each side, then per axis the gradient of a strided
+    convolution (a transposed convolution) with :func:`theano_bilinear_kernel`, stride r and
+    padding ``2r - (r - 1) // 2 - 1``.
+
+    Where that samples: padded row i (source row i - 1) lands on outputs i r + k - pad with
+    weight kernel[k], so source row j peaks (weight 1) at output r j + (r - 1) // 2 and output o
+    is the linear interpolation of the source at (o - (r - 1) // 2) / r, the edge rows
+    repeated beyond the ends. For an even r the last row is repeated once more than the first
+    (Theano's own note); torch's ``align_corners=False`` samples at (o + 0.5) / r - 0.5, half
+    an output pixel to the left of Theano for every even r. Unlike Theano's layer, the two
+    axes may have different integer ratios (each axis uses its own)."""
+    ratios = (ratio, ratio) if isinstance(ratio, int) else tuple(int(r) for r in ratio)
+    if len(ratios) != 2 or min(ratios) < 1:
+        raise ValueError(f"ratio must be a positive integer or a pair of them, got {ratio!r}")
+    b, c, h, w = x.shape
+    y = F.pad(x.reshape(b * c, 1, h, w), (1, 1, 1, 1), mode="replicate")
+    for axis, r in enumerate(ratios):
+        kernel = theano_bilinear_kernel(r, y.dtype).to(y.device)  # symmetric: the flip is moot
+        shape = (1, 1, -1, 1) if axis == 0 else (1, 1, 1, -1)
+        pad = 2 * r - (r - 1) // 2 - 1
+        extra = (r - 1) - 2 * ((r - 1) // 2)  # 1 for even r: the output is r n long
+        stride, padding, output_padding = ((r, 1), (pad, 0), (extra, 0)) if axis == 0 else \
+            ((1, r), (0, pad), (0, extra))
+        y = F.conv_transpose2d(y, kernel.reshape(shape), stride=stride, padding=padding,
+                               output_padding=output_padding)
+    return y.reshape(b, c, h * ratios[0], w * ratios[1])
+
+
+class BilinearUpsampling(nn.Module):
+    """Bilinear upsampling by ``scale`` (or, with ``scale=None``, to the ``size`` passed to
+    ``forward``) in one of :data:`UPSAMPLING_MODES`. The mode is also a persistent buffer
+    (``theano``, a boolean), so it travels with the weights through ``state_dict``: a model
+    that loaded the original's weights keeps sampling as Theano did after a checkpoint, a
+    cache or a fine-tuning start (:func:`set_upsampling`)."""
+
+    def __init__(self, *, scale: int | None = None, mode: str = "torch"):
+        super().__init__()
+        self.scale = scale
+        self.register_buffer("theano", torch.tensor(False))
+        self.mode = mode
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    @mode.setter
+    def mode(self, value: str) -> None:
+        if value not in UPSAMPLING_MODES:
+            raise ValueError(f"upsampling mode must be one of {', '.join(UPSAMPLING_MODES)}, "
+                             f"got {value!r}")
+        self._mode = value
+        self.theano.fill_(value == "theano")
+
+    def _load_from_state_dict(self, *args, **kwargs) -> None:
+        super()._load_from_state_dict(*args, **kwargs)
+        self._mode = "theano" if bool(self.theano) else "torch"
+
+    def forward(self, x: torch.Tensor, size: Sequence[int] | None = None) -> torch.Tensor:
+        if size is None:
+            if self.scale is None:
+                raise ValueError("BilinearUpsampling without a scale needs the output size")
+            if self._mode == "torch":  # as nn.Upsample(scale_factor=scale) computes it
+                return F.interpolate(x, scale_factor=self.scale, mode="bilinear",
+                                     align_corners=False)
+            size = (x.shape[-2] * self.scale, x.shape[-1] * self.scale)
+        return upsample_to(x, size, self._mode)
+
+    def extra_repr(self) -> str:
+        return f"scale={self.scale}, mode={self._mode!r}"
+
+
+def set_upsampling(model: nn.Module, mode: str) -> int:
+    """Set every :class:`BilinearUpsampling` layer of ``model`` to ``mode``.
+
+    Returns:
+        the number of layers set.
+    """
+    if mode not in UPSAMPLING_MODES:
+        raise ValueError(f"upsampling mode must be one of {', '.join(UPSAMPLING_MODES)}, "
+                         f"got {mode!r}")
+    layers = [m for m in model.modules() if isinstance(m, BilinearUpsampling)]
+    for layer in layers:
+        layer.mode = mode
+    return len(layers)
+
+
+def upsampling_modes(model: nn.Module) -> set[str]:
+    """The modes of ``model``'s :class:`BilinearUpsampling` layers."""
+    return {m.mode for m in model.modules() if isinstance(m, BilinearUpsampling)}
 
 
 def normalise_maps(maps: torch.Tensor, eps: float = 1e-7) -> torch.Tensor:

@@ -16,6 +16,10 @@ Inputs are the :class:`dreyeve.preprocess.clips.ClipDataset` sample dicts (batch
 ``<m>_resized`` and ``<m>_cropped`` (B, C, 16, s, s), ``<m>_last`` (B, C, 1, F, F); at the
 paper's sizes s = 112, F = 448. Outputs: ``full`` (B, 1, F, F) and, in training, ``crop``
 (B, 1, s, s). Loss: KLD on both outputs, weights 1 and 1 (:func:`dreyeve.models.losses.kld_loss`).
+
+Upsampling (x8 in COARSE, x4 before REFINE): torch's bilinear, ``align_corners=False``, in every
+profile's training; the original's Theano sampling once its Keras weights are loaded
+(:class:`~dreyeve.models.layers.BilinearUpsampling`, :func:`~dreyeve.models.layers.set_upsampling`).
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ import torch
 from torch import nn
 
 from .layers import (
+    BilinearUpsampling,
     C3DEncoder,
     Refine,
     last_frame,
@@ -33,7 +38,6 @@ from .layers import (
     output_conv,
     preset_frames,
     scaled_input,
-    upsample_to,
 )
 from .losses import kld_loss
 from .presets import MODALITY_CHANNELS, Preset, get_preset
@@ -64,11 +68,12 @@ class Coarse(nn.Module):
         self.preset = preset
         self.encoder = C3DEncoder(in_channels=in_channels, widths=preset.encoder_widths,
                                   frames=preset.frames_seen, kind=preset.encoder)
+        self.upsample = BilinearUpsampling()  # the original's <branch>_8x_upsampling
         self.head = output_conv(self.encoder.out_channels)
 
     def features(self, clip: torch.Tensor) -> torch.Tensor:
         encoded = self.encoder(preset_frames(clip, self.preset))
-        return upsample_to(encoded, clip.shape[-2:])
+        return self.upsample(encoded, clip.shape[-2:])
 
     def forward(self, clip: torch.Tensor) -> torch.Tensor:
         return torch.relu(self.head(self.features(clip)))
@@ -86,6 +91,7 @@ class Branch(nn.Module):
         channels = _channels(modality)
         self.coarse = Coarse(preset=preset, in_channels=channels)  # its head: the resized one
         self.crop_head = output_conv(self.coarse.encoder.out_channels)
+        self.upsample = BilinearUpsampling()  # the original's <branch>_4x_upsampling
         self.refine = Refine(in_channels=1 + channels, widths=preset.refine_widths)
 
     def forward(self, batch: Mapping[str, torch.Tensor], *,
@@ -93,7 +99,7 @@ class Branch(nn.Module):
         crop = self.training if crop is None else crop
         last = last_frame(self._input(batch, "last"))
         coarse = self.coarse(self._input(batch, "resized"))
-        stacked = torch.cat([upsample_to(coarse, last.shape[-2:]), last], dim=1)
+        stacked = torch.cat([self.upsample(coarse, last.shape[-2:]), last], dim=1)
         out = {"full": self.refine(stacked)}
         if crop:
             features = self.coarse.features(self._input(batch, "cropped"))
