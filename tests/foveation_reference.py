@@ -21,6 +21,7 @@ from dreyeve.foveation.constants import (
     BLENDING_BLOCKS,
     CRITERION,
     EXPAND_1_0_5,
+    EXPAND_SYMMETRIC,
     REGION_BLOCK_PX,
     ROUNDING_MATLAB,
     SIGMA_0,
@@ -100,7 +101,11 @@ def reduce_ref(a):
 
 
 def expand_ref(src, dest_h, dest_w, variant):
-    """The C++ ExpandOdd on a row-major buffer (y rows, x columns), pixel by pixel."""
+    """The C++ ExpandOdd on a row-major buffer (y rows, x columns), pixel by pixel: the later
+    source's lines, or (``"1.0.5"``) the older lines it keeps commented out, literally (the
+    odd/odd pixel from the pixels above, left, right and below-right), or this project's earlier
+    ``"symmetric"`` reading (below in place of below-right). :func:`foveate_ref` calls it on
+    the transposed planes, as the MEX file's column-major buffers make the C++ see them."""
     s = src.tolist()
     sh, sw = len(s), len(s[0])
     d = [[0] * dest_w for _ in range(dest_h)]
@@ -120,11 +125,16 @@ def expand_ref(src, dest_h, dest_w, variant):
         for x in range(1, dest_w - 2, 2):
             a, b = s1[x // 2], s1[(x + 1) // 2]
             c, e = s2[x // 2], s2[(x + 1) // 2]
-            if variant == EXPAND_1_0_5:
+            if variant == EXPAND_SYMMETRIC:  # the right neighbour, not the diagonal
                 d2[x + 1] = (a + b + c + e + 2) // 4
                 d1[x + 1] = (a + b + d0[x + 1] + d2[x + 1] + 2) // 4
                 d2[x] = (a + c + d2[x - 1] + d2[x + 1] + 2) // 4
                 d1[x] = (d0[x] + d1[x - 1] + d1[x + 1] + d2[x] + 2) // 4
+            elif variant == EXPAND_1_0_5:
+                d2[x + 1] = (a + b + c + e + 2) // 4
+                d1[x + 1] = (a + b + d0[x + 1] + d2[x + 1] + 2) // 4
+                d2[x] = (a + c + d2[x - 1] + d2[x + 1] + 2) // 4
+                d1[x] = (d0[x] + d1[x - 1] + d1[x + 1] + d2[x + 1] + 2) // 4
             else:
                 d1[x] = a
                 d2[x + 1] = (a + b + c + e + 2) // 4

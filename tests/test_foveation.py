@@ -30,7 +30,8 @@ from dreyeve.foveation import (
 from dreyeve.foveation.codec import block_support
 from dreyeve.foveation.pyramid import expand, pyramid, reduce_planes, support_threshold
 
-BUILDS = [pytest.param(5, "1.0.5", id="1.0.5-5-levels"), pytest.param(8, "source", id="source-8")]
+BUILDS = [pytest.param(5, "1.0.5", id="1.0.5-5-levels"), pytest.param(8, "source", id="source-8"),
+          pytest.param(5, "symmetric", id="symmetric-5")]
 
 
 def _texture(shape, seed=0, sigma=1.0):
@@ -234,25 +235,97 @@ def test_reduce_rounds_and_clamps():
     assert reduce_planes(b[None])[0].tolist() == [[151]]
 
 
-@pytest.mark.parametrize("variant", ["1.0.5", "source"])
+@pytest.mark.parametrize("variant", ["1.0.5", "source", "symmetric"])
 @pytest.mark.parametrize("dest", [(12, 16), (13, 17), (12, 17)])
 def test_expand_matches_the_scan_loops(variant, dest):
     rng = np.random.default_rng(7)
     src = rng.integers(0, 256, (dest[0] // 2, dest[1] // 2), dtype=np.uint8)
     fast = expand(src[None], dest, variant)[0]
-    # the reference runs the C++ loops on the column-major (transposed) buffer and on the
-    # row-major one: the closed form equals both
+    # the reference runs the C++ loops on the column-major (transposed) buffer, as the MEX file
+    # hands it over; only the 1.0.5 build's loops give another image on the row-major buffer
     assert np.array_equal(fast, expand_ref(src.T.copy(), dest[1], dest[0], variant).T)
-    assert np.array_equal(fast, expand_ref(src, dest[0], dest[1], variant))
+    row_major = expand_ref(src, dest[0], dest[1], variant)
+    assert np.array_equal(fast, row_major) == (variant != "1.0.5")
     flat = expand(np.full((1, *src.shape), 77, np.uint8), dest, variant)
     assert np.all(flat == 77)
 
 
-def test_the_two_expands_differ():
+#: The compiled SVIS 1.0.5 MEX file's ``SVIS::ExpandOdd`` (the original experiment's
+#: ``svismex.mexa64``, run once through stub MATLAB libraries, docs/decisions.md 2026-12-23) on a
+#: (4, 5) source into an (8, 11) destination, both in the C++'s own buffer layout (x fast).
+MEX_EXPAND_SOURCE = [[147, 124, 145, 133, 110], [111, 134, 117, 107, 75],
+                     [134, 148, 144, 162, 138], [173, 101, 59, 124, 182]]
+MEX_EXPAND_RESULT = [[139, 139, 131, 130, 136, 135, 134, 122, 115, 115, 115],
+                     [139, 139, 131, 130, 136, 135, 134, 122, 115, 115, 115],
+                     [125, 125, 129, 129, 130, 130, 126, 118, 106, 106, 106],
+                     [124, 124, 127, 130, 129, 128, 121, 116, 102, 102, 102],
+                     [128, 128, 132, 138, 136, 133, 133, 131, 121, 121, 121],
+                     [135, 135, 138, 131, 135, 133, 140, 142, 143, 143, 143],
+                     [155, 155, 139, 125, 113, 110, 122, 140, 152, 152, 152],
+                     [155, 155, 139, 125, 113, 110, 122, 140, 152, 152, 152]]
+
+
+def test_the_1_0_5_expand_is_the_compiled_builds():
+    """The C++ buffer is the MATLAB image's transpose (width = the image's rows): our image is
+    the source's transpose, and so is the result."""
+    source = np.array(MEX_EXPAND_SOURCE, np.uint8)
+    result = np.array(MEX_EXPAND_RESULT, np.uint8)
+    assert np.array_equal(expand_ref(source, 8, 11, "1.0.5"), result)
+    ours = expand(source.T.copy()[None], (11, 8), "1.0.5")[0]
+    assert np.array_equal(ours, result.T)
+    assert not np.array_equal(expand(source.T.copy()[None], (11, 8), "symmetric")[0], result.T)
+
+
+def _mex_frame(shape, seed):
+    """(H, W, 3) uint8: 3/4 uniform noise plus 1/4 a horizontal ramp, integers only."""
+    rng = np.random.default_rng(seed)
+    noise = rng.integers(0, 256, (*shape, 3), dtype=np.uint16)
+    ramp = (np.arange(shape[1], dtype=np.uint16) * 255 // max(shape[1] - 1, 1))[None, :, None]
+    return ((3 * noise + ramp) // 4).astype(np.uint8)
+
+
+def _mex_fixations(kind, shape, seed):
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    if kind == "scattered":
+        return np.c_[rng.integers(0, w + 1, 25), rng.integers(0, h + 1, 25)]
+    return np.c_[rng.integers(w // 2 - 40, w // 2 + 40, 25),
+                 rng.integers(h // 2 - 20, h // 2 + 20, 25)]
+
+
+#: sha256 (first 32 hex digits) of the compiled 1.0.5 MEX file's codec output (each channel
+#: through ``sviscodec``/``svissetresmap``/``svisencode(c, rows / 2, cols / 2)`` as the
+#: original's ``filter_given_resmap.m`` calls them, with our resolution map) on
+#: ``_mex_frame(shape, seed)`` with 25 fixations of ``_mex_fixations``.
+MEX_CODEC_SHA256 = {
+    ((540, 960), 3, "scattered"): "f858bd694a3a472da82fed1a1becbf44",
+    ((540, 960), 3, "clustered"): "1861fb1d128b3fc93fe3edb29af0a418",
+    ((67, 101), 4, "scattered"): "213e6b709a8d27a154f27b2b7a62f212",
+    ((67, 101), 4, "clustered"): "1a3dd0951d84fc6cec15acff0a1e46e1",
+}
+
+
+@pytest.mark.parametrize(("shape", "seed", "kind"), list(MEX_CODEC_SHA256))
+def test_the_default_foveation_is_the_compiled_builds_output(shape, seed, kind):
+    import hashlib
+
+    out = foveate(_mex_frame(shape, seed), _mex_fixations(kind, shape, seed))
+    assert hashlib.sha256(out.tobytes()).hexdigest()[:32] == MEX_CODEC_SHA256[(shape, seed, kind)]
+
+
+def test_the_expands_differ():
     rng = np.random.default_rng(8)
     src = rng.integers(0, 256, (1, 8, 8), dtype=np.uint8)
     old, new = expand(src, (16, 16), "1.0.5"), expand(src, (16, 16), "source")
     assert not np.array_equal(old, new)
+    assert not np.array_equal(old, expand(src, (16, 16), "symmetric"))
+    # the build's result depends on the orientation: the transposed source is not expanded
+    # into the transposed result (the symmetric reading and the later source's are)
+    assert not np.array_equal(expand(src.transpose(0, 2, 1).copy(), (16, 16), "1.0.5"),
+                              old.transpose(0, 2, 1))
+    for variant in ("symmetric", "source"):
+        assert np.array_equal(expand(src.transpose(0, 2, 1).copy(), (16, 16), variant),
+                              expand(src, (16, 16), variant).transpose(0, 2, 1))
     assert np.array_equal(new[0, 1:15:2, 1:15:2], src[0, :7, :7])  # source pixel j at 2j + 1
 
 

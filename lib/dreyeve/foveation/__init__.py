@@ -8,7 +8,8 @@ maps.
 the experiment's foveated clips and their manifest; ``pyramid`` holds the
 pyramid, the expand variants and the blending tables; ``constants`` the toolbox's constants,
 ``validate`` the argument checks and ``plots`` the figures.
-Defaults reproduce the compiled 1.0.5 build the experiment used (5 levels, its odd expand).
+Defaults reproduce the compiled 1.0.5 build the experiment used (5 levels, its odd expand on
+MATLAB's column-major buffers), bit for bit.
 """
 
 from .codec import foveate, foveate_map
@@ -17,6 +18,7 @@ from .constants import (
     BLENDING_DENSE,
     EXPAND_1_0_5,
     EXPAND_SOURCE,
+    EXPAND_SYMMETRIC,
     LEVELS_1_0_5,
     LEVELS_SOURCE,
 )
@@ -41,7 +43,8 @@ from .stimuli import (
 )
 
 __all__ = [
-    "BLENDING_BLOCKS", "BLENDING_DENSE", "EXPAND_1_0_5", "EXPAND_SOURCE", "LEVELS_1_0_5",
+    "BLENDING_BLOCKS", "BLENDING_DENSE", "EXPAND_1_0_5", "EXPAND_SOURCE", "EXPAND_SYMMETRIC",
+    "LEVELS_1_0_5",
     "LEVELS_SOURCE", "SOURCES", "StimulusSet", "StimulusSettings", "base_map", "blending_table",
     "clip_kept_resolution", "foveate", "foveate_map", "half_resolution_px", "kept_resolution", "kept_resolution_by_source",
     "kept_resolution_ratio", "make_stimuli", "pyramid_shapes", "read_manifest",

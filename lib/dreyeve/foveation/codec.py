@@ -251,16 +251,19 @@ def foveate(image: np.ndarray, fixations: ArrayLike, *, levels: int = LEVELS_1_0
     """Foveate an RGB frame at a set of fixations, as the DR(eye)VE perceptual experiment did.
 
     The defaults reproduce the compiled SVIS 1.0.5 build the experiment ran: 5 levels, its odd
-    expand, halfres 2.3 deg over a 230.8 deg map, MATLAB rounding (``svisresmap.m``, used by
-    both builds), block-restricted blending.
+    expand on MATLAB's column-major buffers, halfres 2.3 deg over a 230.8 deg map, MATLAB
+    rounding (``svisresmap.m``, used by both builds), block-restricted blending; with the
+    resolution map of :func:`~dreyeve.foveation.resolution_map` the output equals the compiled
+    MEX file's bit for bit (tests/test_foveation.py).
 
     Args:
         image: (height, width, 3) uint8 RGB; the top pyramid level must be at least 2x2.
         fixations: (N, 2) 0-based (x, y) fovea centres in pixels, ``0 <= x <= width``,
             ``0 <= y <= height`` (others raise ValueError; real values are rounded).
         levels: pyramid levels, level 0 the frame: 5 (the 1.0.5 build) or 8 (the later source).
-        expand: upsampling, ``"1.0.5"`` (the experiment's build) or ``"source"`` (the later
-            public source).
+        expand: upsampling, ``"1.0.5"`` (the experiment's build, bit for bit) or ``"source"``
+            (the later public source); ``"symmetric"``: this project's earlier reading of the
+            1.0.5 build, no build's output (kept for comparison).
         halfres: eccentricity (degrees) where resolution halves.
         maparc: degrees spanned by the frame's columns.
         rounding: ``"matlab"`` or ``"truncate"``, the resolution map's conversion to uint8.

@@ -24,10 +24,14 @@ FULL = 255
 #: Pyramid levels of the compiled 1.0.5 build (the experiment) and of the later public source.
 LEVELS_1_0_5 = 5
 LEVELS_SOURCE = 8
-#: Upsampling variants: the 1.0.5 build's odd expand and the later source's.
+#: Upsampling variants: the 1.0.5 build's odd expand (on MATLAB's column-major buffers) and
+#: the later source's; "symmetric" is this project's earlier reading of the 1.0.5 lines (the
+#: odd/odd pixel averaged from its four edge neighbours, the same in either orientation),
+#: which no build ran: kept only to show what the correction changed (notebook 10).
 EXPAND_1_0_5 = "1.0.5"
 EXPAND_SOURCE = "source"
-EXPAND_VARIANTS = (EXPAND_1_0_5, EXPAND_SOURCE)
+EXPAND_SYMMETRIC = "symmetric"
+EXPAND_VARIANTS = (EXPAND_1_0_5, EXPAND_SOURCE, EXPAND_SYMMETRIC)
 
 #: Conversion of the resolution map to uint8: MATLAB's rounding (``svisresmap.m``, halves away
 #: from zero) or the C++ ``CreateResmap``'s truncation.

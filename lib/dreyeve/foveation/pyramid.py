@@ -17,11 +17,18 @@ neighbours, i.e. replicates the interior outwards. Inside, with S the source and
 * the 1.0.5 build (the lines the later source keeps commented out): D[2p+2, 2q+2] is the rounded
   mean of the four source pixels around it; D[2p+2, 2q+1] the rounded mean of its two vertical
   source neighbours and its two horizontal even/even neighbours; D[2p+1, 2q+2] likewise
-  transposed; D[2p+1, 2q+1] the rounded mean of the four pixels just computed around it. Where a
-  neighbour lies on row or column 0 it is the source pixel the toolbox copied there first
-  (``D[i, 0] = S[i // 2, 0]``, ``D[0, j] = S[0, j // 2]``). The toolbox wrote these in its scan
-  order over MATLAB's column-major buffer, but each value depends only on values written before
-  it in either order, so the result is the same for both orientations and has this closed form.
+  transposed; D[2p+1, 2q+1] the rounded mean of four pixels already written: its left, upper and
+  lower neighbours and its lower-right diagonal D[2p+2, 2q+2]. The C++ line reads "the pixel
+  above, left, right and below-right" in its own buffer, whose fast axis is the MATLAB image's
+  rows (the MEX hands over the column-major data as a width = rows image): seen in the image,
+  "left" and "right" of the C++ are "above" and "below", and "above" is "left". The result
+  therefore depends on the orientation (a transposed frame does not give the transposed
+  result). Where a neighbour lies on row or column 0 it is the source pixel the toolbox copied
+  there first (``D[i, 0] = S[i // 2, 0]``, ``D[0, j] = S[0, j // 2]``); each value depends only
+  on values written before it, so this closed form equals the scan loops. Checked bit for bit
+  against the compiled 1.0.5 MEX file of the original experiment (``docs/decisions.md``,
+  2026-12-23). ``"symmetric"``: the right neighbour D[2p+1, 2q+2] in place of the diagonal, this
+  project's earlier reading, orientation-free and no build's output.
 
 ``cv2.merge`` writes the phases as alternate columns straight into the destination's rows.
 
@@ -38,7 +45,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from .constants import CRITERION, EXPAND_1_0_5, FULL, SIGMA_0
+from .constants import CRITERION, EXPAND_1_0_5, EXPAND_SOURCE, FULL, SIGMA_0
 from .validate import check_image, check_levels
 
 
@@ -192,8 +199,8 @@ def _interleave_into(rows: np.ndarray, a: np.ndarray, b: np.ndarray) -> None:
 
 def expand(src: np.ndarray, shape: tuple[int, int], variant: str) -> np.ndarray:
     """Upsample (C, h, w) uint8 planes to (C, *shape) with ``shape`` = (2h or 2h + 1,
-    2w or 2w + 1) by the toolbox's odd expand of the 1.0.5 build or of the later source;
-    needs h, w >= 2."""
+    2w or 2w + 1) by the toolbox's odd expand of the 1.0.5 build or of the later source (or
+    this project's earlier "symmetric" reading of the 1.0.5 one); needs h, w >= 2."""
     c, h, w = src.shape
     hd, wd = shape
     s00 = src[:, :-1, :-1]
@@ -201,7 +208,7 @@ def expand(src: np.ndarray, shape: tuple[int, int], variant: str) -> np.ndarray:
     t = _sum(vpair[:, :, :-1], vpair[:, :, 1:])
     t += 2
     e8 = _shift_u8(t, 2)  # D[2p+2, 2q+2]
-    if variant == EXPAND_1_0_5:
+    if variant != EXPAND_SOURCE:
         t = vpair[:, :, :-1] + e8  # D[2p+2, 2q+1]: with D[2p+2, 2q] on its left
         t[:, :, 1:] += e8[:, :, :-1]
         t[:, :, 0] += src[:, 1:, 0]
@@ -212,7 +219,9 @@ def expand(src: np.ndarray, shape: tuple[int, int], variant: str) -> np.ndarray:
         t[:, 0] += src[:, 0, 1:]
         t += 2
         vt8 = _shift_u8(t, 2)
-        t = _sum(hz8, vt8)  # D[2p+1, 2q+1]: with D[2p+1, 2q] left and D[2p, 2q+1] above
+        # D[2p+1, 2q+1]: below (hz8) and below-right (e8; "symmetric": right, vt8), with
+        # D[2p+1, 2q] left and D[2p, 2q+1] above
+        t = _sum(hz8, e8 if variant == EXPAND_1_0_5 else vt8)
         t[:, :, 1:] += vt8[:, :, :-1]
         t[:, :, 0] += src[:, :-1, 0]
         t[:, 1:] += hz8[:, :-1]
