@@ -483,3 +483,17 @@ def test_inputs_are_validated_with_clear_errors():
     # real coordinates round to the nearest pixel, halves away from zero
     assert np.array_equal(resolution_map((64, 96), [[10.5, 3.49]]),
                           resolution_map((64, 96), [[11, 3]]))
+
+
+def test_variant_change_counts_the_moved_pixels():
+    from dreyeve.foveation import variant_change
+
+    img = _texture((64, 96), seed=3, sigma=0.5)
+    fix = _fixations("scattered", (64, 96), seed=3)
+    same = variant_change(img, fix, expand="1.0.5", against="1.0.5")
+    assert same == {"changed": 0.0, "over_3": 0.0, "left_over_3": 0.0, "max": 0.0,
+                    "mean_abs": 0.0}
+    moved = variant_change(img, fix)  # the build against the earlier symmetric reading
+    d = np.abs(foveate(img, fix).astype(int) - foveate(img, fix, expand="symmetric"))
+    assert moved["changed"] == np.mean(d > 0) > 0
+    assert moved["max"] == d.max() and moved["over_3"] == np.mean(d > 3)

@@ -12,7 +12,7 @@ Defaults reproduce the compiled 1.0.5 build the experiment used (5 levels, its o
 MATLAB's column-major buffers), bit for bit.
 """
 
-from .codec import foveate, foveate_map
+from .codec import foveate, foveate_map, variant_change
 from .constants import (
     BLENDING_BLOCKS,
     BLENDING_DENSE,
@@ -48,5 +48,5 @@ __all__ = [
     "LEVELS_SOURCE", "SOURCES", "StimulusSet", "StimulusSettings", "base_map", "blending_table",
     "clip_kept_resolution", "foveate", "foveate_map", "half_resolution_px", "kept_resolution", "kept_resolution_by_source",
     "kept_resolution_ratio", "make_stimuli", "pyramid_shapes", "read_manifest",
-    "resolution_map", "select_clips", "top_fixations",
+    "resolution_map", "select_clips", "top_fixations", "variant_change",
 ]

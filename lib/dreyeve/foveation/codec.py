@@ -30,6 +30,7 @@ from .constants import (
     BLENDING_BLOCKS,
     BLENDINGS,
     EXPAND_1_0_5,
+    EXPAND_SYMMETRIC,
     EXPAND_VARIANTS,
     FULL,
     HALFRES_DEG,
@@ -276,3 +277,28 @@ def foveate(image: np.ndarray, fixations: ArrayLike, *, levels: int = LEVELS_1_0
     r = resolution_map(image.shape[:2], fixations, halfres=halfres, maparc=maparc,
                        rounding=rounding)
     return foveate_map(image, r, levels=levels, expand=expand, blending=blending)
+
+
+#: Grey levels beyond which :func:`variant_change` counts a pixel as moved visibly.
+VISIBLE_CHANGE = 3
+#: Columns at the left border :func:`variant_change` also reports on.
+BORDER_COLUMNS = 8
+
+
+def variant_change(image: np.ndarray, fixations: ArrayLike, *, expand: str = EXPAND_1_0_5,
+                   against: str = EXPAND_SYMMETRIC, **options) -> dict[str, float]:
+    """How far foveation with ``expand`` moves a frame's pixels from foveation with ``against``
+    (same fixations and other ``options`` of :func:`foveate`).
+
+    Returns:
+        ``changed``: share of the pixel values (all channels) that differ; ``over_3``: share
+        differing by more than :data:`VISIBLE_CHANGE` grey levels; ``left_over_3``: that share
+        in the first :data:`BORDER_COLUMNS` columns; ``max`` and ``mean_abs``: the largest and
+        mean absolute difference (grey levels).
+    """
+    a = foveate(image, fixations, expand=expand, **options).astype(np.int16)
+    b = foveate(image, fixations, expand=against, **options).astype(np.int16)
+    d = np.abs(a - b)
+    return {"changed": float(np.mean(d > 0)), "over_3": float(np.mean(d > VISIBLE_CHANGE)),
+            "left_over_3": float(np.mean(d[:, :BORDER_COLUMNS] > VISIBLE_CHANGE)),
+            "max": float(d.max()), "mean_abs": float(d.mean())}
