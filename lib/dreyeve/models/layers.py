@@ -198,14 +198,15 @@ def theano_upsample(x: torch.Tensor, ratio: int | Sequence[int]) -> torch.Tensor
 class BilinearUpsampling(nn.Module):
     """Bilinear upsampling by ``scale`` (or, with ``scale=None``, to the ``size`` passed to
     ``forward``) in one of :data:`UPSAMPLING_MODES`. The mode is also a persistent buffer
-    (``theano``, a boolean), so it travels with the weights through ``state_dict``: a model
+    (``theano``, a uint8 0 or 1: gloo broadcasts it under DDP), so it travels with the weights
+    through ``state_dict``: a model
     that loaded the original's weights keeps sampling as Theano did after a checkpoint, a
     cache or a fine-tuning start (:func:`set_upsampling`)."""
 
     def __init__(self, *, scale: int | None = None, mode: str = "torch"):
         super().__init__()
         self.scale = scale
-        self.register_buffer("theano", torch.tensor(False))
+        self.register_buffer("theano", torch.tensor(0, dtype=torch.uint8))
         self.mode = mode
 
     @property
@@ -218,7 +219,7 @@ class BilinearUpsampling(nn.Module):
             raise ValueError(f"upsampling mode must be one of {', '.join(UPSAMPLING_MODES)}, "
                              f"got {value!r}")
         self._mode = value
-        self.theano.fill_(value == "theano")
+        self.theano.fill_(int(value == "theano"))
 
     def _load_from_state_dict(self, *args, **kwargs) -> None:
         super()._load_from_state_dict(*args, **kwargs)
