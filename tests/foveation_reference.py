@@ -9,6 +9,10 @@ code, so the C++ "x" runs down the image's rows: here every plane is transposed 
 the expand runs the C++ scan loops pixel by pixel on Python lists; the blending regions are found
 by the toolbox's block search and blended rectangle by rectangle. Slow (seconds per 540x960 frame)
 and meant for tests and the benchmark only.
+
+The 1.0.5 expand is the later source's commented-out lines taken literally; run on the
+transposed planes this reference gave the compiled 1.0.5 MEX file's output bit for bit (540x960
+frames, scattered and clustered fixations; docs/decisions.md, 2026-12-23).
 """
 
 from __future__ import annotations
