@@ -11,8 +11,8 @@ expand) and blending (blocks, dense) it times the fast path (best of ``--repeats
 ``--frames`` frames) and the reference (best of 2 passes over ``--ref-frames`` frames), checks
 that both give the same pixels, and prints frames/s, the ratio and whether the fast path meets
 100 frames/s. For the 1.0.5 build it also times, in the same run, the previous default
-(``expand="symmetric"``, the earlier reading of the build's expand) and prints the new/old
-speed ratio. Thread counts are left as they are (OpenCV's pool; NumPy single-threaded).
+(``expand="symmetric"``, the earlier reading of the build's expand), alternating the two
+passes, and prints the new/old speed ratio. Thread counts are left as they are (OpenCV's pool; NumPy single-threaded).
 """
 
 from __future__ import annotations
@@ -87,13 +87,17 @@ def main() -> None:
                 print(f"{build:18s} {which:10s} {blending:8s} {1 / fast:9.1f} {1 / ref:8.2f} "
                       f"{ref / fast:6.0f}  {'yes' if same else 'NO ':4s}  "
                       f"{'yes' if 1 / fast >= TARGET_FPS else 'no'}")
-                if opts["expand"] == "1.0.5":
-                    kw_old = dict(kw, expand="symmetric")
-                    old = best_time(lambda kw=kw_old, col=col: [
-                        foveate(f[0], f[col], **kw) for f in frames[:args.frames]],
-                        args.repeats) / args.frames
-                    print(f"{'  previous default':18s} {which:10s} {blending:8s} {1 / old:9.1f} "
-                          f"{'':8s} {'':6s}  new/old speed {old / fast:.2f}")
+                if opts["expand"] == "1.0.5":  # new and old alternately, best of each
+                    new, old = float("inf"), float("inf")
+                    for _ in range(args.repeats):
+                        new = min(new, best_time(lambda kw=kw, col=col: [
+                            foveate(f[0], f[col], **kw) for f in frames[:args.frames]], 1))
+                        old = min(old, best_time(lambda kw=kw, col=col: [
+                            foveate(f[0], f[col], **dict(kw, expand="symmetric"))
+                            for f in frames[:args.frames]], 1))
+                    print(f"{'  previous default':18s} {which:10s} {blending:8s} "
+                          f"{args.frames / old:9.1f} {'':8s} {'':6s}  new/old speed "
+                          f"{old / new:.2f} (new {args.frames / new:.1f} fps, timed alternately)")
 
 
 if __name__ == "__main__":
