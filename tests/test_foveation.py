@@ -4,6 +4,8 @@ argument checks."""
 
 from __future__ import annotations
 
+import os
+
 import cv2
 import numpy as np
 import pytest
@@ -497,3 +499,30 @@ def test_variant_change_counts_the_moved_pixels():
     d = np.abs(foveate(img, fix).astype(int) - foveate(img, fix, expand="symmetric"))
     assert moved["changed"] == np.mean(d > 0) > 0
     assert moved["max"] == d.max() and moved["over_3"] == np.mean(d > 3)
+
+
+@pytest.mark.skipif(not os.environ.get("DREYEVE_SVIS_MEX"),
+                    reason="DREYEVE_SVIS_MEX names no copy of the original's svismex.mexa64")
+def test_foveate_is_the_mex_files_output_bit_for_bit():
+    """Against the compiled 1.0.5 MEX file itself (``tests/svis_mex.py``): its ExpandOdd on
+    random buffers of many sizes, and the whole codec on noise frames and on frames with flat
+    regions and hard edges, even and odd sizes, scattered and clustered fixations."""
+    from svis_mex import SvisMex
+
+    mex = SvisMex(os.environ["DREYEVE_SVIS_MEX"])
+    rng = np.random.default_rng(12)
+    for _ in range(40):
+        h, w = (int(v) for v in rng.integers(4, 40, 2))
+        src = rng.integers(0, 256, (h // 2, w // 2), dtype=np.uint8)
+        assert np.array_equal(expand(src.T.copy()[None], (w, h), "1.0.5")[0].T,
+                              mex.expand_odd(src, (h, w)))
+    for shape, seed in (((540, 960), 3), ((67, 101), 4), ((270, 480), 5)):
+        frames = [_mex_frame(shape, seed)]
+        blocks = np.kron(rng.integers(0, 256, (shape[0] // 9 + 1, shape[1] // 13 + 1, 3)),
+                         np.ones((9, 13, 1)))[:shape[0], :shape[1]].astype(np.uint8)
+        frames.append(blocks)  # flat patches with hard edges
+        for img in frames:
+            for kind in ("scattered", "clustered"):
+                fix = _mex_fixations(kind, shape, seed)
+                ours = foveate(img, fix)
+                assert np.array_equal(ours, mex.foveate_map(img, resolution_map(shape, fix)))
