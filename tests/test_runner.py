@@ -427,3 +427,32 @@ def test_kernels_are_not_interrupted_on_the_way_to_a_clean_shutdown():
         asyncio.run(manager.interrupt_kernel())  # an interrupt asked for still goes through
     manager.shutting_down = True
     asyncio.run(manager._async_interrupt_kernel())  # the one before a shutdown does not
+
+
+@pytest.mark.slow
+def test_a_live_terminal_shows_cells_the_stage_bar_and_the_last_run(project, capfd):
+    """In a terminal: the cell of how many, the time beside the last run's, the tqdm bar of the
+    stage the kernel is in (even one the report does not show), then the block cleared and one
+    result line; stderr stays empty."""
+    make_notebook(project["notebooks_dir"] / "01_second.ipynb",
+                  params='scale: float = 1.0  # a scale',
+                  body="import time\nfrom dreyeve.study.progress import progress_bar\n"
+                       "for _ in progress_bar(range(4), desc='slow stage', enabled=False):\n"
+                       "    time.sleep(0.7)")
+    runner.run("mini", ["01"], ensure_data=False, progress=True, live=True, **project)
+    first, err = capfd.readouterr()
+    assert err == ""
+    runner.run("mini", ["01"], ensure_data=False, progress=True, live=True, **project)
+    second, err = capfd.readouterr()
+    assert err == ""
+    screens = [part.replace("\x1b[K", "").replace("\x1b[1A", "").replace("\x1b[J", "")
+               for part in second.split("\r")]
+    assert any(re.match(r"\[mini 1/1\] 01_second: cell 3/4, \d+\.\d s \(last run \d+\.\d s\)",
+                        screen) for screen in screens), screens
+    assert re.search(r"\n  slow stage: +\d+%\|.*\| [1-3]/4 \[", second), second
+    assert "(no earlier run to compare)" in first
+    last = screens[-1]  # the block cleared, then the result line alone
+    assert re.fullmatch(r"\[mini 1/1\] 01_second: ok in \d+\.\d s, report \S*01_second\.html\n",
+                        last), last
+    executed = nbformat.read(project["reports_root"] / "mini" / "01_second.ipynb", as_version=4)
+    assert "slow stage" not in printed(executed)  # the report shows no disabled bar

@@ -16,10 +16,13 @@ and after every notebook it updates ``manifest.json`` (per notebook: status ``ok
 duration, parameters, the id of the run that made it; plus git commit, package versions and
 dataset identity) and ``index.html``, the results page (:mod:`dreyeve.study.results`).
 Notebooks write their figures to ``figures/`` and tables to ``tables/`` themselves
-(:mod:`dreyeve.study.report`). The terminal shows two lines per notebook, ``[ci 3/11]
-02_fixation_maps ...`` and ``[ci 3/11] 02_fixation_maps: ok in 1 min 40 s, report
-reports/ci/02_fixation_maps.html``; what the notebook prints goes to its reports, and its kernel
-is started so that it has nothing routine to say on the terminal (:func:`_kernel_manager_class`).
+(:mod:`dreyeve.study.report`). The terminal ends each notebook with one result line,
+``[ci 3/11] 02_fixation_maps: ok in 1 min 40 s, report reports/ci/02_fixation_maps.html``; while
+it runs, a terminal shows which cell of how many runs, the time so far beside the last run's
+(from the manifest) and the tqdm bar of the notebook's current stage, and a pipe or a file gets
+one start line ``[ci 3/11] 02_fixation_maps ...`` (:mod:`dreyeve.study.runner_terminal`). What
+the notebook prints goes to its reports, and its kernel is started so that it has nothing
+routine to say on the terminal (:func:`_kernel_manager_class`).
 
 One runner at a time per profile: a runner holds ``reports/<profile>/.runner.lock``
 (``fcntl.flock``, released by the kernel when its process ends, however it ends) from before the
@@ -62,8 +65,9 @@ import nbformat
 
 from .. import paths
 from ..data import DatasetError
-from . import parallel, profiles, report, results
+from . import parallel, profiles, report, results, runner_terminal
 from .atomic import atomic_write_text
+from .progress import MIRROR_ENV_VAR
 
 PARAMETERS_TAG = "parameters"
 #: Held with ``flock`` by the runner working on a profile (in ``reports/<profile>/``).
@@ -452,6 +456,24 @@ def _replace_reports(out_dir: Path, work_dir: Path, profile: str, name: str,
     return manifest
 
 
+@contextlib.contextmanager
+def _mirrored_progress(folder: Path | None) -> Iterator[None]:
+    """While the block runs, the kernels started record their progress bars in ``folder``
+    (:data:`dreyeve.study.progress.MIRROR_ENV_VAR`, inherited through the environment)."""
+    if folder is None:
+        yield
+        return
+    before = os.environ.get(MIRROR_ENV_VAR)
+    os.environ[MIRROR_ENV_VAR] = str(folder)
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop(MIRROR_ENV_VAR, None)
+        else:
+            os.environ[MIRROR_ENV_VAR] = before
+
+
 def _is_reports_write_failure(exc: OSError, out_dir: Path) -> bool:
     if exc.errno in _WRITE_ERRNOS:
         return True
@@ -459,8 +481,8 @@ def _is_reports_write_failure(exc: OSError, out_dir: Path) -> bool:
 
 
 def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
-                    kernel_name: str, progress: bool,
-                    dataset: dict[str, Any] | None) -> dict[str, Any]:
+                    kernel_name: str, progress: bool, dataset: dict[str, Any] | None,
+                    live: bool | None = None) -> dict[str, Any]:
     """:func:`execute_plan`'s work, the caller holding the profile's lock."""
     import papermill
 
@@ -470,11 +492,16 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
                 "dataset": dataset or {}}
     manifest = None
     kernel_manager_class = _kernel_manager_class()
+    live = progress and (sys.stdout.isatty() if live is None else live)
+    status: runner_terminal.NotebookStatus | None = None
+    estimates = runner_terminal.last_durations(_load_manifest(out_dir / "manifest.json",
+                                                              profile))
     try:
         for number, plan in enumerate(plans, start=1):
             step = f"[{profile} {number}/{len(plans)}] {plan.name}"
-            if progress:
-                print(f"{step} ...", flush=True)
+            mirror_dir = work_dir / plan.name / "progress" if live else None
+            status = runner_terminal.NotebookStatus(step, estimate_s=estimates.get(plan.name),
+                                                    live=live, mirror_dir=mirror_dir)
             scratch_dir = work_dir / plan.name
             executed = scratch_dir / f"{plan.name}{REPORT_SUFFIXES['executed']}"
             started = time.perf_counter()
@@ -489,10 +516,16 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
             error: BaseException | None = None
             try:
                 scratch_dir.mkdir()
-                papermill.execute_notebook(
-                    str(plan.path), str(executed), parameters=plan.parameters,
-                    kernel_name=kernel_name, cwd=str(plan.path.parent), progress_bar=False,
-                    report_mode=False, kernel_manager_class=kernel_manager_class)
+                if mirror_dir is not None:
+                    mirror_dir.mkdir()
+                if progress:
+                    status.start()
+                with _mirrored_progress(mirror_dir):
+                    papermill.execute_notebook(
+                        str(plan.path), str(executed), parameters=plan.parameters,
+                        kernel_name=kernel_name, cwd=str(plan.path.parent), progress_bar=False,
+                        report_mode=False, kernel_manager_class=kernel_manager_class,
+                        engine_name=runner_terminal.engine(status if progress else None))
             except papermill.PapermillExecutionError as exc:
                 error = exc
                 entry["error"] = f"{exc.ename}: {exc.evalue}"
@@ -507,6 +540,7 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
             entry["duration_s"] = round(time.perf_counter() - started, 2)
             rendered: dict[str, Path] = {}
             if executed.exists():  # papermill saves its output cell by cell: complete only now
+                status.rendering()
                 try:
                     rendered = _render_reports(executed, run_id, profile)
                 except OSError as exc:
@@ -517,12 +551,15 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
                                         run_info)
             if progress:
                 shown = out_dir / entry["html"] if "html" in entry else None
-                print(f"{step}: {entry['status']} in {results.format_duration(entry['duration_s'])}"
-                      + (f", report {_shown(shown)}" if shown else ""), flush=True)
+                status.finish(f"{step}: {entry['status']} in "
+                              f"{results.format_duration(entry['duration_s'])}"
+                              + (f", report {_shown(shown)}" if shown else ""))
             if error is not None:
                 raise NotebookFailed(plan.name, out_dir / f"{plan.name}.ipynb",
                                      entry["error"]) from error
     finally:
+        if status is not None:
+            status.stop()
         shutil.rmtree(work_dir, ignore_errors=True)
     return manifest if manifest is not None else _load_manifest(out_dir / "manifest.json",
                                                                 profile)
@@ -531,7 +568,7 @@ def _execute_locked(profile: str, plans: list[NotebookPlan], out_dir: Path, *,
 def execute_plan(profile: str, plans: list[NotebookPlan], *,
                  reports_root: Path | None = None, kernel_name: str = "python3",
                  progress: bool = True, dataset: dict[str, Any] | None = None,
-                 wait: bool = True) -> dict[str, Any]:
+                 wait: bool = True, live: bool | None = None) -> dict[str, Any]:
     """Execute the planned notebooks in order, holding the profile's lock
     (:func:`profile_lock`); stop at the first failure.
 
@@ -546,13 +583,13 @@ def execute_plan(profile: str, plans: list[NotebookPlan], *,
     out_dir = (reports_root or paths.REPORTS_DIR) / profile
     with profile_lock(out_dir, wait=wait):
         return _execute_locked(profile, plans, out_dir, kernel_name=kernel_name,
-                               progress=progress, dataset=dataset)
+                               progress=progress, dataset=dataset, live=live)
 
 
 def run(profile: str, notebooks: list[str] | None = None, *,
         notebooks_dir: Path | None = None, params_dir: Path | None = None,
         reports_root: Path | None = None, ensure_data: bool = True,
-        progress: bool = True, wait: bool = True) -> dict[str, Any]:
+        progress: bool = True, wait: bool = True, live: bool | None = None) -> dict[str, Any]:
     """Validate, make the dataset if needed, execute, render. See the module docstring.
 
     Everything is validated before the profile's lock is taken; the dataset is made and the
@@ -577,7 +614,7 @@ def run(profile: str, notebooks: list[str] | None = None, *,
         if ensure_data:
             profiles.ensure_dataset(params, progress=progress)
         return _execute_locked(profile, plans, out_dir, kernel_name="python3",
-                               progress=progress, dataset=_dataset_identity(params))
+                               progress=progress, dataset=_dataset_identity(params), live=live)
 
 
 def main(argv: list[str] | None = None) -> int:
