@@ -15,6 +15,9 @@ from dreyeve import data
 from dreyeve.data import CITYSCAPES_CLASSES, TRUTH_DIR
 from dreyeve.preprocess import segmentation as seg
 
+sys.path.insert(0, os.path.dirname(__file__))
+import segmentation_reference as reference  # noqa: E402 - beside this file
+
 ID = {name: i for i, name in enumerate(CITYSCAPES_CLASSES)}
 N_TRUTH_FRAMES = 8
 
@@ -197,6 +200,93 @@ def test_degraded_miou_is_that_of_a_real_network():
     assert per_class["pole"] < per_class["road"] and per_class["rider"] < per_class["car"]
     assert miou_at(seg.Degradation(strength=0.0))[0] == 1.0
     assert miou_at(seg.Degradation(strength=2.0))[0] < value
+
+
+@pytest.mark.parametrize("size, settings", [
+    ((270, 480), seg.Degradation()),
+    ((90, 160), seg.Degradation(seed=3, strength=2.0)),
+    ((135, 240), seg.Degradation(seed=1, strength=0.5, smoothing=0.0)),
+])
+def test_degraded_matches_the_reference_to_float32_rounding(size, settings):
+    """The fast degradation (components reused, thresholds per component, only the three
+    named classes of each pixel computed) against the one dense pass per step it replaced."""
+    rng = np.random.default_rng(11)
+    for frame in (0, 13, 26):
+        labels = street_scene(rng, size)
+        fast = seg.degrade(labels, settings, run=4, frame=frame)
+        slow = reference.degrade(labels, settings, run=4, frame=frame)
+        assert fast.shape == slow.shape and fast.dtype == slow.dtype == np.float32
+        np.testing.assert_allclose(fast, slow, rtol=0, atol=2e-6)
+        margin = np.diff(np.sort(slow, axis=0)[-2:], axis=0)[0]
+        clear = margin > 1e-5
+        np.testing.assert_array_equal(fast.argmax(axis=0)[clear], slow.argmax(axis=0)[clear])
+        for out_size in ((64, 64), (32, 32), (size[0] // 3, size[1] // 2)):
+            np.testing.assert_allclose(seg.resize_probabilities(fast, out_size),
+                                       reference.resize_probabilities(slow, out_size),
+                                       rtol=0, atol=2e-6)
+
+
+def test_the_sources_resize_as_the_reference(world):
+    """The degraded source (its maps resized by rows, then columns) and the oracle (its shares
+    counted from the labels, no one-hot maps made): the reference's dense maps resized, to
+    float32 rounding, at every size."""
+    root, labels = world
+    degraded = seg.segmentation_source("degraded", root, seed=2)
+    oracle = seg.segmentation_source("oracle", root)
+    frames = [0, 3, 7]
+    for size in ((32, 32), (90, 160), (45, 100), (120, 200), (90, 40)):
+        dense = [reference.resize_probabilities(reference.degrade(
+            labels[f], degraded.settings, run=1, frame=f), size) for f in frames]
+        np.testing.assert_allclose(degraded.probabilities(1, frames, size), np.stack(dense),
+                                   rtol=0, atol=2e-6)
+        dense = [reference.resize_probabilities(reference.one_hot(labels[f]), size)
+                 for f in frames]
+        np.testing.assert_allclose(oracle.probabilities(1, frames, size), np.stack(dense),
+                                   rtol=0, atol=2e-6)
+
+
+def test_area_weights_are_opencvs():
+    for n_in, n_out in ((270, 64), (480, 64), (10, 3), (7, 7), (100, 1)):
+        targets, weights = seg.area_weights(n_in, n_out)
+        matrix = np.zeros((n_out, n_in))
+        for slot in (0, 1):
+            np.add.at(matrix, (targets[:, slot], np.arange(n_in)), weights[:, slot])
+        np.testing.assert_allclose(matrix.sum(axis=1), 1.0)
+        image = np.random.default_rng(n_in).random((n_in, 3)).astype(np.float32)
+        np.testing.assert_allclose(matrix @ image, cv2.resize(image, (3, n_out),
+                                                               interpolation=cv2.INTER_AREA),
+                                   rtol=0, atol=1e-6)
+
+
+def test_the_pieces_match_the_reference():
+    rng = np.random.default_rng(5)
+    labels = street_scene(rng)
+    np.testing.assert_array_equal(seg.component_areas(labels),
+                                  reference.component_areas(labels))
+    for area in (0.0, 40.0, 400.0):
+        np.testing.assert_array_equal(seg.absorb_small_objects(labels, area),
+                                      reference.absorb_small_objects(labels, area))
+    distance, neighbour = seg.boundary_neighbours(labels)
+    distance_ref, neighbour_ref = reference.boundary_neighbours(labels)
+    np.testing.assert_array_equal(distance, distance_ref)
+    np.testing.assert_array_equal(neighbour, neighbour_ref)
+    assert neighbour.dtype == neighbour_ref.dtype == np.int64
+    fields = [seg.smooth_field(labels.shape, 35.0, (0, 1, k, 0)) for k in (1, 2)]
+    rate = rng.uniform(0, 0.3, labels.shape)
+    for ours, theirs in zip(seg.confused_partner(labels, *fields, rate),
+                            reference.confused_partner(labels, *fields, rate), strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+
+
+def test_oracle_probabilities_are_the_one_hot_truth_resized():
+    rng = np.random.default_rng(2)
+    labels = street_scene(rng)
+    for size in ((64, 64), (270, 480), (300, 500), (45, 480)):
+        np.testing.assert_allclose(seg.one_hot_resized(labels, size),
+                                   reference.resize_probabilities(reference.one_hot(labels),
+                                                                  size), rtol=0, atol=2e-6)
+    np.testing.assert_array_equal(seg.one_hot_resized(labels, labels.shape),
+                                  reference.one_hot(labels))
 
 
 def test_small_objects_are_absorbed_by_their_surroundings():

@@ -56,8 +56,10 @@ importable from here.
 from __future__ import annotations
 
 from .arrays import (
+    area_weights,
     normalise_probabilities,
     one_hot,
+    one_hot_resized,
     resize_labels,
     resize_probabilities,
     run_number,
@@ -104,11 +106,13 @@ from .sources import (
 
 __all__ = [
     "SEGMENTATION_DIR", "DILATION10_SIZE", "CONFUSION_PAIRS", "SOURCE_KINDS", "RENAMED_KINDS",
-    "SCORE_MODES", "RunLike", "ProbabilitySource", "run_number", "one_hot",
-    "normalise_probabilities", "resize_probabilities", "resize_labels", "scores_to_probabilities",
+    "SCORE_MODES", "RunLike", "ProbabilitySource", "run_number", "one_hot", "one_hot_resized",
+    "normalise_probabilities", "resize_probabilities", "area_weights",
+    "resize_labels", "scores_to_probabilities",
     "confusion_matrix", "iou_from_confusion", "miou", "Degradation", "smooth_field",
     "absorb_small_objects", "component_areas", "confused_partner", "boundary_neighbours",
-    "degrade", "probability_file_path", "read_probability_file", "save_probabilities",
+    "degrade", "probability_file_path", "read_probability_file",
+    "save_probabilities",
     "OracleSource", "DegradedSource", "FileSource", "ModelSource", "check_kind",
     "segmentation_source", "quality_against_truth",
 ]

@@ -21,7 +21,7 @@ from ...study.cache import code_version
 from .arrays import (
     _check_size,
     _frame_list,
-    one_hot,
+    one_hot_resized,
     resize_labels,
     resize_probabilities,
     run_number,
@@ -119,7 +119,7 @@ class OracleSource(_Source):
         labels = self.truth_labels(run, frames)
         out = np.empty((len(labels), _N_CLASSES, *size), np.float32)
         for i, frame_labels in enumerate(labels):
-            out[i] = resize_probabilities(one_hot(frame_labels), size)
+            out[i] = one_hot_resized(frame_labels, size)
         return out
 
     def labels(self, run: RunLike, frames: Sequence[int], size: tuple[int, int]) -> np.ndarray:
