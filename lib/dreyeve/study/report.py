@@ -12,6 +12,7 @@ Every write goes through :mod:`dreyeve.study.atomic`.
 from __future__ import annotations
 
 import ast
+import json
 import platform
 import subprocess
 import sys
@@ -90,20 +91,25 @@ def package_versions(names: Iterable[str] = KEY_PACKAGES) -> dict[str, str]:
 
 
 def declared_parameter_names(notebook: str | Path) -> list[str]:
-    """Names assigned in the ``parameters``-tagged cell of ``notebooks/<notebook>.ipynb``."""
-    import nbformat
+    """Names assigned in the ``parameters``-tagged cell of ``notebooks/<notebook>.ipynb``.
 
+    The notebook is read as the JSON it is (nbformat 4: ``cells``, each with ``metadata.tags``
+    and ``source``, a string or a list of lines), not through ``nbformat``, whose import (its
+    schema validator) costs every notebook's closing cell seconds; the runner has validated
+    the notebook before it ran."""
     path = Path(notebook)
     if not path.suffix:
         path = paths.NOTEBOOKS_DIR / f"{notebook}.ipynb"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such notebook")
-    nb = nbformat.read(path, as_version=4)
-    cells = [c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", [])]
+    nb = json.loads(path.read_text(encoding="utf-8"))
+    cells = [c for c in nb.get("cells", [])
+             if "parameters" in (c.get("metadata") or {}).get("tags", [])]
     if len(cells) != 1:
         raise ValueError(f"{path}: expected one cell tagged 'parameters', found {len(cells)}")
+    source = cells[0].get("source", "")
     names = []
-    for node in ast.parse(cells[0].source).body:
+    for node in ast.parse(source if isinstance(source, str) else "".join(source)).body:
         if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
             names.append(node.target.id)
         elif isinstance(node, ast.Assign):
