@@ -456,3 +456,31 @@ def test_a_live_terminal_shows_cells_the_stage_bar_and_the_last_run(project, cap
                         last), last
     executed = nbformat.read(project["reports_root"] / "mini" / "01_second.ipynb", as_version=4)
     assert "slow stage" not in printed(executed)  # the report shows no disabled bar
+
+
+def test_the_live_block_reads_the_last_run_and_the_recorded_bar(tmp_path, monkeypatch):
+    """The status line and the stage bar as drawn, without a kernel: the last ok duration
+    from a manifest, the bar a process recorded through dreyeve.study.progress."""
+    import io
+
+    from dreyeve.study import progress, runner_terminal
+
+    manifest = {"notebooks": {"00_a": {"status": "ok", "duration_s": 75.0},
+                              "01_b": {"status": "failed", "duration_s": 3.0}}}
+    assert runner_terminal.last_durations(manifest) == {"00_a": 75.0}
+    monkeypatch.setenv(progress.MIRROR_ENV_VAR, str(tmp_path))
+    monkeypatch.setattr(progress, "MIRROR_INTERVAL_S", 0.0)  # record every display
+    bar = progress.progress_bar(total=8, desc="registering", enabled=False, mininterval=0)
+    bar.update(3)
+    bar.refresh()
+    stream = io.StringIO()
+    status = runner_terminal.NotebookStatus("[ci 1/2] 00_a", estimate_s=75.0, live=True,
+                                            mirror_dir=tmp_path, stream=stream)
+    status.cell(4, 10)
+    first, second = status.lines()
+    assert re.fullmatch(r"\[ci 1/2\] 00_a: cell 4/10, \d+\.\d s \(last run 1 min 15 s\)", first)
+    assert re.match(r"  registering: +38%\|.*\| 3/8 \[", second), second
+    bar.close()
+    assert status.lines() == [status.lines()[0]]  # a closed bar is no longer drawn
+    status.finish("[ci 1/2] 00_a: ok in 1 min 14 s")
+    assert stream.getvalue().endswith("[ci 1/2] 00_a: ok in 1 min 14 s\n")

@@ -89,9 +89,10 @@ def _mirrored_class(base: type) -> type:
             return shown
 
         def close(self) -> None:
-            if not self.disable:
+            was_open = not self.disable
+            super().close()  # its last display records the bar open once more
+            if was_open:
                 self._mirror(closed=True)
-            super().close()
 
     return Mirrored
 
