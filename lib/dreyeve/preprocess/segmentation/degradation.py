@@ -362,22 +362,30 @@ def _assemble(kept: np.ndarray, partner: np.ndarray, neighbour: np.ndarray,
     kept = kept.reshape(-1)
     partner = partner.reshape(-1)
     neighbour = neighbour.reshape(-1)
-    own_weight = own_weight.reshape(-1).astype(np.float64)
-    partner_weight = partner_weight.reshape(-1).astype(np.float64)
-    across = across.reshape(-1).astype(np.float64)
+    own_weight = own_weight.reshape(-1).astype(np.float32)
+    partner_weight = partner_weight.reshape(-1).astype(np.float32)
+    across = across.reshape(-1).astype(np.float32)
     same_pk = partner == kept  # a partner of -1 (none) is never the pixel's class
     same_nk = neighbour == kept
     same_np = neighbour == partner
-    # Each named class's float64 total, as a dense accumulation would form it (x * False: +0).
-    own_total = own_weight + partner_weight * same_pk + across * same_nk
-    partner_total = partner_weight + across * same_np
+    # Each named class's total, as a dense accumulation in float64 would form it: a class named
+    # once holds its float32 weight exactly; where two coincide, the float64 sum (few pixels).
+    own_total = own_weight.copy()
+    partner_total = partner_weight.copy()
+    both = np.flatnonzero(same_pk | same_nk)
+    own_total[both] = (own_weight[both].astype(np.float64)
+                       + partner_weight[both].astype(np.float64) * same_pk[both]
+                       + across[both].astype(np.float64) * same_nk[both]).astype(np.float32)
+    both = np.flatnonzero(same_np)
+    partner_total[both] = (partner_weight[both].astype(np.float64)
+                           + across[both].astype(np.float64)).astype(np.float32)
     has_partner = (partner >= 0) & ~same_pk
     has_neighbour = ~(same_nk | same_np)
     base = np.float32(smoothing / _N_CLASSES)
     keep_share = 1.0 - smoothing
-    own_p = keep_share * own_total.astype(np.float32) + base
-    partner_p = np.where(has_partner, keep_share * partner_total.astype(np.float32) + base, base)
-    neighbour_p = np.where(has_neighbour, keep_share * across.astype(np.float32) + base, base)
+    own_p = keep_share * own_total + base
+    partner_p = np.where(has_partner, keep_share * partner_total + base, base)
+    neighbour_p = np.where(has_neighbour, keep_share * across + base, base)
     named = has_partner.view(np.uint8) + has_neighbour.view(np.uint8)
     pixel_sum = ((np.float32(_N_CLASSES - 1) - named) * base + own_p
                  + partner_p * has_partner + neighbour_p * has_neighbour)
