@@ -427,3 +427,60 @@ def test_kernels_are_not_interrupted_on_the_way_to_a_clean_shutdown():
         asyncio.run(manager.interrupt_kernel())  # an interrupt asked for still goes through
     manager.shutting_down = True
     asyncio.run(manager._async_interrupt_kernel())  # the one before a shutdown does not
+
+
+@pytest.mark.slow
+def test_a_live_terminal_shows_cells_the_stage_bar_and_the_last_run(project, capfd):
+    """In a terminal: the cell of how many, the time beside the last run's, the tqdm bar of the
+    stage the kernel is in (even one the report does not show), then the block cleared and one
+    result line; stderr stays empty."""
+    make_notebook(project["notebooks_dir"] / "01_second.ipynb",
+                  params='scale: float = 1.0  # a scale',
+                  body="import time\nfrom dreyeve.study.progress import progress_bar\n"
+                       "for _ in progress_bar(range(4), desc='slow stage', enabled=False):\n"
+                       "    time.sleep(0.7)")
+    runner.run("mini", ["01"], ensure_data=False, progress=True, live=True, **project)
+    first, err = capfd.readouterr()
+    assert err == ""
+    runner.run("mini", ["01"], ensure_data=False, progress=True, live=True, **project)
+    second, err = capfd.readouterr()
+    assert err == ""
+    screens = [part.replace("\x1b[K", "").replace("\x1b[1A", "").replace("\x1b[J", "")
+               for part in second.split("\r")]
+    assert any(re.match(r"\[mini 1/1\] 01_second: cell 3/4, \d+\.\d s \(last run \d+\.\d s\)",
+                        screen) for screen in screens), screens
+    assert re.search(r"\n  slow stage: +\d+%\|.*\| [1-3]/4 \[", second), second
+    assert "(no earlier run to compare)" in first
+    last = screens[-1]  # the block cleared, then the result line alone
+    assert re.fullmatch(r"\[mini 1/1\] 01_second: ok in \d+\.\d s, report \S*01_second\.html\n",
+                        last), last
+    executed = nbformat.read(project["reports_root"] / "mini" / "01_second.ipynb", as_version=4)
+    assert "slow stage" not in printed(executed)  # the report shows no disabled bar
+
+
+def test_the_live_block_reads_the_last_run_and_the_recorded_bar(tmp_path, monkeypatch):
+    """The status line and the stage bar as drawn, without a kernel: the last ok duration
+    from a manifest, the bar a process recorded through dreyeve.study.progress."""
+    import io
+
+    from dreyeve.study import progress, runner_terminal
+
+    manifest = {"notebooks": {"00_a": {"status": "ok", "duration_s": 75.0},
+                              "01_b": {"status": "failed", "duration_s": 3.0}}}
+    assert runner_terminal.last_durations(manifest) == {"00_a": 75.0}
+    monkeypatch.setenv(progress.MIRROR_ENV_VAR, str(tmp_path))
+    monkeypatch.setattr(progress, "MIRROR_INTERVAL_S", 0.0)  # record every display
+    bar = progress.progress_bar(total=8, desc="registering", enabled=False, mininterval=0)
+    bar.update(3)
+    bar.refresh()
+    stream = io.StringIO()
+    status = runner_terminal.NotebookStatus("[ci 1/2] 00_a", estimate_s=75.0, live=True,
+                                            mirror_dir=tmp_path, stream=stream)
+    status.cell(4, 10)
+    first, second = status.lines()
+    assert re.fullmatch(r"\[ci 1/2\] 00_a: cell 4/10, \d+\.\d s \(last run 1 min 15 s\)", first)
+    assert re.match(r"  registering: +38%\|.*\| 3/8 \[", second), second
+    bar.close()
+    assert status.lines() == [status.lines()[0]]  # a closed bar is no longer drawn
+    status.finish("[ci 1/2] 00_a: ok in 1 min 14 s")
+    assert stream.getvalue().endswith("[ci 1/2] 00_a: ok in 1 min 14 s\n")
