@@ -151,7 +151,9 @@ def test_simulated_participants_answer_through_the_server(tmp_path):
     exports = []
     for k in range(2):
         db = tmp_path / f"sim{k}.sqlite"
-        with QuestionnaireServer(folder, f"sqlite:///{db}", admin_token="t", seed=5) as server:
+        # the second token starts with "-", as secrets.token_urlsafe's does one time in 64
+        token = ("t", "-t")[k]
+        with QuestionnaireServer(folder, f"sqlite:///{db}", admin_token=token, seed=5) as server:
             sent = run_participants(server.base_url, manifest, model, 15, seed=7,
                                     concurrency=6, resend_share=0.3, progress=False)
             export = server.export()

@@ -269,7 +269,9 @@ class QuestionnaireServer:
 
         self.script = paths.REPO_ROOT / SERVER_SCRIPT
         self.args = ["--stimuli", str(stimuli), "--database-url", database_url,
-                     "--host", "127.0.0.1", "--port", "0", "--admin-token", admin_token,
+                     "--host", "127.0.0.1", "--port", "0",
+                     # one argument: a token may start with "-" (token_urlsafe draws one in 64)
+                     f"--admin-token={admin_token}",
                      *(["--seed", str(seed)] if seed is not None else []),
                      *(["--registration-limit", registration_limit]
                        if registration_limit is not None else []), *extra_args]
