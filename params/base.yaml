@@ -215,3 +215,18 @@ reid_triplets_per_epoch: 3200      # triplets drawn per epoch
 reid_negatives: sequence           # sequence (the thesis's per-video negatives) or any (any other tracklet)
 reid_theta: 0.9                    # the matching threshold on unit-norm distances (thesis 3,500 in its network's scale)
 reid_bootstrap: 1000               # bootstrap resamples of every 95% interval
+
+# 15_novel_views: Sec. 4.4's Warp and Learn (planar patches, symmetric homographies, sketches, the ICN; vehicles.novelview)
+novelview_image_px: 64             # side (px) of the images every network sees and outputs (thesis 128; 64 for 2 CPU cores)
+novelview_width: 8                 # first-level channels of the ICN (U-Net), the competitor and the feature network (then 2x, 4x, 4x)
+novelview_epochs: 6                # ICN epochs over the training views (thesis 20)
+novelview_ablation_epochs: 3       # epochs of each retrained ablation (no sketch, no prior), compared with ours after as many
+novelview_encdec_epochs: 6         # epochs of the pure-learning competitor (one random target view per source per epoch)
+novelview_feature_epochs: 4        # epochs of the metrics' from-scratch feature network
+novelview_batch_size: 16           # examples per optimiser step (thesis 8)
+novelview_lr: 0.001                # Adam's learning rate (thesis 2e-4 over 20 epochs of 4,081 images)
+novelview_adv_weight: 0.02         # weight of the PatchGAN's least-squares term beside the L1 loss (thesis: 8 beside VGG-19)
+novelview_source_azimuths: [30.0, 150.0, 210.0, 330.0]  # source views of each test model (oblique, Pascal-like)
+novelview_elevation: 10.0          # elevation of the sources and of Table 4.5's twelve targets
+novelview_bootstrap: 1000          # bootstrap resamples of every 95% interval
+novelview_examples: 3              # test models in Fig. 4.26's rotation and rows of the failure cases

@@ -124,3 +124,15 @@ reid_cnn_width: 8                  # a narrow CNN trains in seconds
 reid_epochs: 2                     # a couple of epochs prove the fit runs
 reid_triplets_per_epoch: 640       # ten steps per epoch
 reid_bootstrap: 200                # rough intervals are enough for a smoke run
+
+# 15_novel_views
+novelview_image_px: 32             # tiny images: every fit takes seconds
+novelview_width: 4                 # narrow networks: the fits are only exercised
+novelview_epochs: 2                # a couple of epochs prove the fit runs
+novelview_ablation_epochs: 1       # one epoch per ablation
+novelview_encdec_epochs: 2         # as the ICN
+novelview_feature_epochs: 2        # as the ICN
+novelview_batch_size: 8            # the ci world has a few dozen training views
+novelview_bootstrap: 200           # rough intervals are enough for a smoke run
+novelview_examples: 2              # two rows per figure
+novelview_source_azimuths: [30.0, 210.0]  # two sources per test model halve the evaluation

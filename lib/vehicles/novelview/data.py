@@ -217,12 +217,12 @@ class SketchRenderer:
                                    near=0.5, far=500.0)
         return np.where(out.silhouette[..., None], out.normals, 0).astype(np.float32)
 
-    def rgb(self, cad: Cad, view: tuple[float, float, float], light: Lighting = Lighting()
+    def rgb(self, cad: Cad, view: tuple[float, float, float], light: Lighting | None = None
             ) -> np.ndarray:
         """``(S, S, 3)`` uint8: the model rendered as the world renders it (for figures)."""
         self._scene(cad)
         return self.renderer.render(geo.view_pose(view, cad.length, cad.centre), self.intr,
-                                    light, near=0.5, far=500.0, normals=False).rgb
+                                    light or Lighting(), near=0.5, far=500.0, normals=False).rgb
 
 
 def sketches(cads: dict[str, Cad], requests: pd.DataFrame, intr: Intrinsics) -> np.ndarray:
@@ -261,8 +261,8 @@ class Ablation:
 
 
 def seed(image_lab: np.ndarray, src_kp: np.ndarray, cad: Cad, src_view: tuple, dst_view: tuple,
-         sketch: np.ndarray, intr: Intrinsics, *, dewarp: bool, ablation: Ablation = Ablation()
-         ) -> tuple[np.ndarray, np.ndarray]:
+         sketch: np.ndarray, intr: Intrinsics, *, dewarp: bool, ablation: Ablation = Ablation(),
+         dst_cad: Cad | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The ICN's input for one example.
 
     Args:
@@ -274,17 +274,19 @@ def seed(image_lab: np.ndarray, src_kp: np.ndarray, cad: Cad, src_view: tuple, d
             destination at inference, the source in training).
         dewarp: warp to ``dst_view`` and back into the source (training, Eq. 4.20); else warp
             to ``dst_view`` (inference, Eq. 4.19).
+        dst_cad: the CAD of the destination (shape transfer, Fig. 4.35); default ``cad``.
     Returns:
         ``(21, S, S)`` float32 input and ``(P, S, S)`` bool masks of the patches.
     """
     s = image_lab.shape[0]
-    dst_kp = cad.keypoints(dst_view, intr)
+    dst_cad = dst_cad or cad
+    dst_kp = dst_cad.keypoints(dst_view, intr)
     if dewarp and not ablation.dewarp:  # the No-dewarp ablation: the source's own patches
         masks = geo.plane_masks(src_kp, s) & cad.visible(src_view, intr)[:, None, None]
         patches = np.where(masks[..., None], image_lab[None], 0).astype(np.float32)
     else:
         carries = geo.plan_carries(src_kp, dst_kp, cad.visible(src_view, intr),
-                                   cad.visible(dst_view, intr), symmetry=ablation.symmetry)
+                                   dst_cad.visible(dst_view, intr), symmetry=ablation.symmetry)
         if dewarp:
             patches, masks = geo.dewarp_patches(image_lab, src_kp, carries)
         else:

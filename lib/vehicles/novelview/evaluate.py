@@ -21,7 +21,17 @@ from dreyeve.study import statements as decide
 
 from ..scenes.rigs import TABLE_4_5_AZIMUTHS
 from . import metrics
-from .data import WHITE_LAB, Ablation, Cad, Views, from_lab, seed, silhouette, to_lab
+from .data import (
+                   WHITE_LAB,
+                   Ablation,
+                   Cad,
+                   SketchRenderer,
+                   Views,
+                   from_lab,
+                   seed,
+                   silhouette,
+                   to_lab,
+)
 
 #: Table 4.5 (l.1513-1523), FID for car by azimuth, the thesis's values: method -> 12 values.
 TABLE_4_5_THESIS: dict[str, tuple[float, ...]] = {
@@ -43,6 +53,13 @@ METHODS: dict[str, str] = {
     "no_sketch": "ours without the sketch",
     "no_prior": "ours without the appearance prior",
     "no_symmetry": "ours without the symmetric warping",
+    "ours_short": "ours after the ablations' epochs (their equal-budget reference)",
+}
+#: The seeds each ICN-based method gets at inference.
+INFERENCE_ABLATIONS: dict[str, Ablation] = {
+    "ours": Ablation(), "no_symmetry": Ablation(symmetry=False),
+    "no_sketch": Ablation(sketch=False), "no_prior": Ablation(prior=False),
+    "ours_short": Ablation(),
 }
 #: Per-image metrics and whether lower is better.
 IMAGE_METRICS: dict[str, bool] = {"l1": True, "ssim": False, "perceptual": True}
@@ -102,6 +119,55 @@ def patches_only(inputs: np.ndarray, masks: np.ndarray) -> np.ndarray:
         sel = masks[:, p]
         out[sel] = planes[:, p][sel]
     return from_lab(out)
+
+
+def generate(method: str, net, views: Views, pairs: pd.DataFrame, cads: dict[str, Cad],
+             target_sketches: np.ndarray, intr, *, chunk: int = 256) -> np.ndarray:
+    """``(N, S, S, 3)`` uint8 RGB: ``method``'s output for every pair (:data:`METHODS`; ``net``
+    the method's network: an ICN, the competitor, or None for the patches alone)."""
+    from .train import run_encdec, run_icn
+
+    out = []
+    for start in range(0, len(pairs), chunk):
+        rows = np.arange(start, min(start + chunk, len(pairs)))
+        if method == "encdec":
+            p = pairs.iloc[rows]
+            src, tgt = p["src"].to_numpy(), p["tgt"].to_numpy()
+            out.append(from_lab(run_encdec(net, views.images[src], views.azimuth[src],
+                                           views.elevation[src], views.azimuth[tgt],
+                                           views.elevation[tgt])))
+            continue
+        ablation = INFERENCE_ABLATIONS.get(method, Ablation())
+        x, masks, sils = seeds_for(views, pairs, cads, target_sketches, intr, ablation, rows)
+        out.append(patches_only(x, masks) if method == "patches"
+                   else from_lab(run_icn(net, x, sils)))
+    return np.concatenate(out)
+
+
+def single_views(net, image: np.ndarray, keypoints: np.ndarray, cad: Cad, src_view: tuple,
+                 dst_views: list[tuple], intr, *, dst_cad: Cad | None = None,
+                 ablation: Ablation = Ablation()) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """One source image seen from each of ``dst_views`` (figures): the ICN's outputs and the
+    warped patches alone, uint8 RGB each; ``dst_cad`` shapes the destination (shape
+    transfer)."""
+    from .train import run_icn
+
+    dst_cad = dst_cad or cad
+    with SketchRenderer(intr) as r:
+        sk = np.stack([r.sketch(dst_cad, v) for v in dst_views])
+    lab = to_lab(image)
+    seeds = [seed(lab, keypoints, cad, src_view, v, sk[k], intr, dewarp=False,
+                  ablation=ablation, dst_cad=dst_cad) for k, v in enumerate(dst_views)]
+    x = np.stack([a for a, _ in seeds])
+    masks = np.stack([m for _, m in seeds])
+    sils = silhouette(sk) if ablation.sketch else np.ones(sk.shape[:3], bool)
+    return list(from_lab(run_icn(net, x, sils))), list(patches_only(x, masks))
+
+
+def true_views(cad: Cad, dst_views: list[tuple], intr) -> list[np.ndarray]:
+    """The model of ``cad`` rendered at ``dst_views`` (one default light), uint8 RGB each."""
+    with SketchRenderer(intr) as r:
+        return [r.rgb(cad, v) for v in dst_views]
 
 
 def score(pred: np.ndarray, true: np.ndarray, feature_acts) -> pd.DataFrame:
@@ -210,7 +276,8 @@ def statements(per_pair: pd.DataFrame, table: pd.DataFrame, fd: pd.DataFrame, *,
     azimuth" needs that at all twelve. "Peaks at 0 and 180 degrees" holds when those two
     azimuths carry the two largest values; on L1 it is decided when the smaller of the two
     peaks' intervals lies above every other azimuth's; the Frechet distance has no interval and
-    decides nothing."""
+    decides nothing. The retrained ablations are compared with ``ours_short`` (ours after as
+    many epochs) when the run has it, "no symmetry" (the same network) with ours."""
     th = thesis_table()
     rows = []
     methods = set(per_pair["method"])
@@ -253,8 +320,9 @@ def statements(per_pair: pd.DataFrame, table: pd.DataFrame, fd: pd.DataFrame, *,
                       ("no_sketch", "the 2.5-D sketch guides the shape (Fig. 4.27, l.1541)"),
                       ("no_symmetry", "symmetry-aware warping helps (Sec. 4.4.2)")):
         if abl in methods:
-            beats("ours", abl, "l1", f"ours beats {METHODS[abl]} on L1: {text}", "qualitative",
-                  False)
+            ref = "ours_short" if abl != "no_symmetry" and "ours_short" in methods else "ours"
+            beats(ref, abl, "l1", f"{METHODS[ref].split(' (')[0]} beats {METHODS[abl]} on L1: "
+                  f"{text}", "qualitative", False)
     th_peak = _peaks_at_front_back(th.loc["ours_real", th.columns[:-1]])
     fd_ours = fd.loc["ours", fd.columns[:-1]]
     rows.append(("our FID-style distance peaks at 0 and 180 degrees (Table 4.5)",

@@ -70,13 +70,13 @@ def frechet_distance(a: np.ndarray, b: np.ndarray) -> float:
     if len(a) < 2 or len(b) < 2:
         return float("nan")
     ma, mb = a.mean(axis=0), b.mean(axis=0)
-    ca, cb = np.cov(a, rowvar=False), np.cov(b, rowvar=False)
-    root = linalg.sqrtm(ca @ cb)
-    if not np.all(np.isfinite(root)):  # a near-singular product: regularise both covariances
-        eps = 1e-6 * np.eye(len(ca))
-        root = linalg.sqrtm((ca + eps) @ (cb + eps))
+    ca, cb = np.atleast_2d(np.cov(a, rowvar=False)), np.atleast_2d(np.cov(b, rowvar=False))
+    # Tr (C C_w)^(1/2) = Tr (C^(1/2) C_w C^(1/2))^(1/2): symmetric, stable when singular
+    w, v = linalg.eigh(ca)
+    root_a = (v * np.sqrt(np.clip(w, 0, None))) @ v.T
+    inner = linalg.eigvalsh(root_a @ cb @ root_a)
     value = float(np.sum((ma - mb) ** 2) + np.trace(ca) + np.trace(cb)
-                  - 2 * np.trace(np.real(root)))
+                  - 2 * np.sum(np.sqrt(np.clip(inner, 0, None))))
     return max(value, 0.0)
 
 

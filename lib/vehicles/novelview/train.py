@@ -48,19 +48,23 @@ class TrainSettings:
         adv_weight: weight of the adversarial term (the ICN; 0: none).
         disc_width: the PatchGAN's first channel count.
         ablation: the ICN's seeds (:class:`.data.Ablation`).
+        snapshots: epochs after which the ICN's weights are kept too (an equal-budget reference
+            for shorter fits: the first epochs of two fits with one seed draw the same batches
+            and viewpoints).
         seed: seed of the initialisation, the batches and the random viewpoints.
-        threads: CPU threads (not a key part).
+        threads: CPU threads (not a key part; 1 is the fastest on a shared 2-core machine).
     """
 
-    width: int = 16
+    width: int = 8
     epochs: int = 10
     batch_size: int = 16
     lr: float = 1e-3
     adv_weight: float = 0.02
     disc_width: int = 16
     ablation: Ablation = field(default_factory=Ablation)
+    snapshots: tuple[int, ...] = ()
     seed: int = 0
-    threads: int = 2
+    threads: int = 1
 
     def key_part(self) -> dict:
         d = dataclasses.asdict(self)
@@ -135,7 +139,8 @@ def masked_output(out, sil):
 def fit_icn(views: Views, cads: dict[str, Cad], sketches: np.ndarray, intr, s: TrainSettings,
             *, progress: bool = True):
     """Train the ICN on ``views`` (module docstring); ``sketches[i]`` is the CAD's sketch at
-    view ``i``. Returns the network (eval mode) and the mean generator loss per epoch."""
+    view ``i``. Returns the network (eval mode), the mean generator loss per epoch and the
+    state dicts after the epochs of ``s.snapshots``."""
     import torch
 
     from .nets import ICN, PatchDiscriminator
@@ -146,9 +151,9 @@ def fit_icn(views: Views, cads: dict[str, Cad], sketches: np.ndarray, intr, s: T
     opt_g = torch.optim.Adam(net.parameters(), lr=s.lr, betas=(0.5, 0.999))
     opt_d = torch.optim.Adam(disc.parameters(), lr=s.lr, betas=(0.5, 0.999))
     rng = np.random.default_rng([s.seed, 41])
-    curve = []
+    curve, snapshots = [], {}
     bar = progress_bar(range(s.epochs), desc="fit ICN", enabled=progress, leave=False)
-    for _ in bar:
+    for epoch in bar:
         net.train()
         losses = []
         order = rng.permutation(len(views))
@@ -170,14 +175,17 @@ def fit_icn(views: Views, cads: dict[str, Cad], sketches: np.ndarray, intr, s: T
                 opt_d.step()
             losses.append(float(loss.detach()))
         curve.append(float(np.mean(losses)))
+        if epoch + 1 in s.snapshots:
+            snapshots[epoch + 1] = {k: v.detach().clone() for k, v in net.state_dict().items()}
     bar.close()
     net.eval()
-    return net, curve
+    return net, curve, snapshots
 
 
 def icn(views: Views, cads: dict[str, Cad], sketches: np.ndarray, intr, s: TrainSettings, *,
         progress: bool = True):
-    """The ICN fitted on ``views`` (cached); returns the network and its loss per epoch."""
+    """The ICN fitted on ``views`` (cached); returns the network, its loss per epoch and, per
+    epoch of ``s.snapshots``, the network as it was then."""
     from .nets import ICN
 
     key = make_key(code=code_version(), kind="icn", settings=s.key_part(),
@@ -186,11 +194,20 @@ def icn(views: Views, cads: dict[str, Cad], sketches: np.ndarray, intr, s: Train
                    size=int(intr.width), focal=float(intr.fx))
 
     def compute() -> dict:
-        net, curve = fit_icn(views, cads, sketches, intr, s, progress=progress)
-        return _state_of(net, curve)
+        net, curve, snaps = fit_icn(views, cads, sketches, intr, s, progress=progress)
+        state = _state_of(net, curve)
+        for epoch, weights in snaps.items():
+            state.update({f"snapshot{epoch}/{k}": v.cpu().numpy() for k, v in weights.items()})
+        return state
 
     state = cached_value("novelview/icn", key, compute, codec=STATE_CODEC)
-    return _load_into(ICN(width=s.width), state), state["__loss__"].tolist()
+    final = {k: v for k, v in state.items() if not k.startswith("snapshot")}
+    snapshots = {}
+    for epoch in s.snapshots:
+        prefix = f"snapshot{epoch}/"
+        snapshots[epoch] = _load_into(ICN(width=s.width), {
+            k[len(prefix):]: v for k, v in state.items() if k.startswith(prefix)})
+    return _load_into(ICN(width=s.width), final), state["__loss__"].tolist(), snapshots
 
 
 def run_icn(net, inputs: np.ndarray, sils: np.ndarray, batch: int = 64) -> np.ndarray:
