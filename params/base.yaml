@@ -219,10 +219,10 @@ reid_bootstrap: 1000               # bootstrap resamples of every 95% interval
 # 15_novel_views: Sec. 4.4's Warp and Learn (planar patches, symmetric homographies, sketches, the ICN; vehicles.novelview)
 novelview_image_px: 64             # side (px) of the images every network sees and outputs (thesis 128; 64 for 2 CPU cores)
 novelview_width: 8                 # first-level channels of the ICN (U-Net), the competitor and the feature network (then 2x, 4x, 4x)
-novelview_epochs: 6                # ICN epochs over the training views (thesis 20)
-novelview_ablation_epochs: 3       # epochs of each retrained ablation (no sketch, no prior), compared with ours after as many
-novelview_encdec_epochs: 6         # epochs of the pure-learning competitor (one random target view per source per epoch)
-novelview_feature_epochs: 4        # epochs of the metrics' from-scratch feature network
+novelview_epochs: 4                # ICN epochs over the training views (thesis 20)
+novelview_ablation_epochs: 1       # epochs of each retrained ablation (no sketch, no prior), compared with ours after as many
+novelview_encdec_epochs: 8         # epochs of the pure-learning competitor (cheaper per epoch than the ICN; one random target view per source per epoch)
+novelview_feature_epochs: 3        # epochs of the metrics' from-scratch feature network
 novelview_batch_size: 16           # examples per optimiser step (thesis 8)
 novelview_lr: 0.001                # Adam's learning rate (thesis 2e-4 over 20 epochs of 4,081 images)
 novelview_adv_weight: 0.02         # weight of the PatchGAN's least-squares term beside the L1 loss (thesis: 8 beside VGG-19)

@@ -129,7 +129,6 @@ reid_bootstrap: 200                # rough intervals are enough for a smoke run
 novelview_image_px: 32             # tiny images: every fit takes seconds
 novelview_width: 4                 # narrow networks: the fits are only exercised
 novelview_epochs: 2                # a couple of epochs prove the fit runs
-novelview_ablation_epochs: 1       # one epoch per ablation
 novelview_encdec_epochs: 2         # as the ICN
 novelview_feature_epochs: 2        # as the ICN
 novelview_batch_size: 8            # the ci world has a few dozen training views

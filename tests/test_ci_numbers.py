@@ -321,7 +321,8 @@ REFUTED_BY_THE_WORLD = {
 #: (Chapter 4's systems): a decidable row there is a finding about the method, printed with its
 #: verdict, not a property of the world to assert. Chapter 3's worlds are built to the thesis's
 #: findings (drivers, scenes, gaze), so their decidable rows must hold.
-FINDINGS_TABLES = frozenset({"birdseye_statements", "pose_statements", "reid_statements"})
+FINDINGS_TABLES = frozenset({"birdseye_statements", "novelview_statements", "pose_statements",
+                             "reid_statements"})
 
 
 def test_decidable_statements_hold_and_the_open_ones_are_counted(ci_reports, capsys):

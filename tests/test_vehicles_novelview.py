@@ -218,3 +218,41 @@ def test_frechet_distance_of_shifted_gaussians_is_the_squared_shift():
     assert metrics.frechet_distance(x, x) == pytest.approx(0.0, abs=1e-6)
     assert metrics.frechet_distance(x, x + [2.0, 0.0, 0.0]) == pytest.approx(4.0, rel=1e-6)
     assert np.isnan(metrics.frechet_distance(x[:1], x))
+
+
+def test_icn_fit_is_cached_and_reloaded(tmp_path, renders, monkeypatch):
+    """Cache-or-train: a second call with the same data, settings and code loads the weights
+    (training again would raise), and they are the fitted ones."""
+    import torch
+
+    from conftest import private_data
+    from vehicles.novelview import train as train_mod
+    from vehicles.novelview.data import SketchRenderer, Views
+
+    cad, views, images = renders
+    size = 32
+    intr = Intrinsics.centred(size, size, 300.0 * size / SIZE)
+    names = ["a", "b", "left", "right"]
+    small = np.stack([cv2.resize(images[n], (size, size), interpolation=cv2.INTER_AREA)
+                      for n in names])
+    vs = Views(images=small, keypoints=np.stack([cad.keypoints(views[n], intr) for n in names]),
+               model_id=np.full(4, 1), family=np.full(4, "sedan"), split=np.full(4, "train"),
+               azimuth=np.array([views[n][0] for n in names]),
+               elevation=np.array([views[n][1] for n in names]), factor=np.full(4, 3.0))
+    with SketchRenderer(intr) as r:
+        sk = np.stack([r.sketch(cad, views[n]) for n in names])
+    s = train_mod.TrainSettings(width=2, epochs=2, batch_size=2, snapshots=(1,))
+    with private_data(tmp_path / "data"):
+        net, curve, snaps = train_mod.icn(vs, {"sedan": cad}, sk, intr, s, progress=False)
+
+        def refuse(*args, **kwargs):
+            raise AssertionError("trained again instead of loading the cache")
+
+        monkeypatch.setattr(train_mod, "fit_icn", refuse)
+        again, curve2, snaps2 = train_mod.icn(vs, {"sedan": cad}, sk, intr, s, progress=False)
+    assert len(curve) == 2 and curve == curve2 and set(snaps2) == {1}
+    for a, b in zip(net.state_dict().values(), again.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    assert any(not torch.equal(a, b) for a, b in zip(net.state_dict().values(),
+                                                     snaps2[1].state_dict().values(),
+                                                     strict=True))

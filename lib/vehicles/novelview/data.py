@@ -95,8 +95,10 @@ def load_views(world, size: int) -> Views:
     table = world.turntable_views.reset_index(drop=True)
     rig_size = world.settings.turntable.image_size
     kp = world.keypoints[world.keypoints["rig"] == "novelview"]
-    kp = kp.set_index(["image", "keypoint"])[["u", "v"]]
-    images, points = [], []
+    u = kp.pivot(index="image", columns="keypoint", values="u")[list(KEYPOINT_NAMES)]
+    v = kp.pivot(index="image", columns="keypoint", values="v")[list(KEYPOINT_NAMES)]
+    images = []
+    stems = [name.split("/")[-1][:-4] for name in table["image"]]
     for name in table["image"]:
         path = world.root / "novelview" / name
         bgr = cv2.imread(str(path))
@@ -106,12 +108,12 @@ def load_views(world, size: int) -> Views:
         if rgb.shape[0] != size:
             rgb = cv2.resize(rgb, (size, size), interpolation=cv2.INTER_AREA)
         images.append(rgb)
-        stem = name.split("/")[-1][:-4]
-        points.append(kp.loc[stem].loc[list(KEYPOINT_NAMES)].to_numpy() * size / rig_size)
+    points = np.stack([u.loc[stems].to_numpy(), v.loc[stems].to_numpy()], axis=-1) \
+        * size / rig_size
     lengths = world.models.set_index("model_id")["length_m"]
     families = world.models.set_index("model_id")["family"]
     ids = table["model_id"].to_numpy()
-    return Views(images=np.stack(images), keypoints=np.stack(points).astype(np.float64),
+    return Views(images=np.stack(images), keypoints=points.astype(np.float64),
                  model_id=ids, family=families.loc[ids].to_numpy().astype(str),
                  split=table["split"].to_numpy().astype(str),
                  azimuth=table["azimuth"].to_numpy(float),

@@ -121,27 +121,43 @@ def patches_only(inputs: np.ndarray, masks: np.ndarray) -> np.ndarray:
     return from_lab(out)
 
 
-def generate(method: str, net, views: Views, pairs: pd.DataFrame, cads: dict[str, Cad],
-             target_sketches: np.ndarray, intr, *, chunk: int = 256) -> np.ndarray:
-    """``(N, S, S, 3)`` uint8 RGB: ``method``'s output for every pair (:data:`METHODS`; ``net``
-    the method's network: an ICN, the competitor, or None for the patches alone)."""
+def generate(methods: list[str], nets: dict, views: Views, pairs: pd.DataFrame,
+             cads: dict[str, Cad], target_sketches: np.ndarray, intr, *, chunk: int = 256
+             ) -> dict[str, np.ndarray]:
+    """Every method's output for every pair, ``(N, S, S, 3)`` uint8 RGB per method
+    (:data:`METHODS`; ``nets[m]`` the method's network: an ICN or the competitor; the patches
+    alone need none). The seeds are built once per symmetry setting and a method's ablation
+    zeroes its channels (as its training did)."""
     from .train import run_encdec, run_icn
 
-    out = []
+    out: dict[str, list[np.ndarray]] = {m: [] for m in methods}
     for start in range(0, len(pairs), chunk):
         rows = np.arange(start, min(start + chunk, len(pairs)))
-        if method == "encdec":
-            p = pairs.iloc[rows]
-            src, tgt = p["src"].to_numpy(), p["tgt"].to_numpy()
-            out.append(from_lab(run_encdec(net, views.images[src], views.azimuth[src],
-                                           views.elevation[src], views.azimuth[tgt],
-                                           views.elevation[tgt])))
-            continue
-        ablation = INFERENCE_ABLATIONS.get(method, Ablation())
-        x, masks, sils = seeds_for(views, pairs, cads, target_sketches, intr, ablation, rows)
-        out.append(patches_only(x, masks) if method == "patches"
-                   else from_lab(run_icn(net, x, sils)))
-    return np.concatenate(out)
+        built: dict[bool, tuple] = {}
+        for method in methods:
+            if method == "encdec":
+                p = pairs.iloc[rows]
+                src, tgt = p["src"].to_numpy(), p["tgt"].to_numpy()
+                out[method].append(from_lab(run_encdec(
+                    nets[method], views.images[src], views.azimuth[src], views.elevation[src],
+                    views.azimuth[tgt], views.elevation[tgt])))
+                continue
+            ab = INFERENCE_ABLATIONS.get(method, Ablation())
+            if ab.symmetry not in built:
+                built[ab.symmetry] = seeds_for(views, pairs, cads, target_sketches, intr,
+                                               Ablation(symmetry=ab.symmetry), rows)
+            x, masks, sils = built[ab.symmetry]
+            if method == "patches":
+                out[method].append(patches_only(x, masks))
+                continue
+            if not (ab.sketch and ab.prior):
+                x = x.copy()
+                x[:, 0:3] *= ab.sketch
+                x[:, 3:6] *= ab.prior
+            if not ab.sketch:
+                sils = np.ones_like(sils)
+            out[method].append(from_lab(run_icn(nets[method], x, sils)))
+    return {m: np.concatenate(v) for m, v in out.items()}
 
 
 def single_views(net, image: np.ndarray, keypoints: np.ndarray, cad: Cad, src_view: tuple,
