@@ -228,16 +228,45 @@ class SketchRenderer:
 
 
 def sketches(cads: dict[str, Cad], requests: pd.DataFrame, intr: Intrinsics) -> np.ndarray:
-    """``(N, S, S, 3)`` the sketch of every request (``family, azimuth, elevation, factor``
-    columns), each distinct one rendered once."""
-    keys = list(zip(requests["family"], requests["azimuth"], requests["elevation"],
-                    requests["factor"], strict=True))
+    """``(N, S, S, 3)`` the sketch of every request (``cad`` or ``family``: a key of ``cads``;
+    ``azimuth, elevation, factor``), each distinct one rendered once."""
+    which = requests["cad"] if "cad" in requests else requests["family"]
+    keys = list(zip(which, requests["azimuth"], requests["elevation"], requests["factor"],
+                    strict=True))
     done: dict[tuple, np.ndarray] = {}
     with SketchRenderer(intr) as r:
         for key in sorted(set(keys), key=str):
             done[key] = r.sketch(cads[key[0]], (float(key[1]), float(key[2]), float(key[3])))
     return np.stack([done[k] for k in keys]) if keys else np.zeros(
         (0, intr.height, intr.width, 3), np.float32)
+
+
+def image_silhouette(images: np.ndarray) -> np.ndarray:
+    """bool ``(..., S, S)``: the vehicle in renders on white (any channel under 250)."""
+    return np.any(np.asarray(images) < 250, axis=-1)
+
+
+def retrieve_cads(views: Views, sources: np.ndarray, pool: np.ndarray) -> np.ndarray:
+    """For each source view, the model of ``pool`` (view indices) whose view from the same
+    viewpoint overlaps the source's silhouette most (IoU): the CAD "that best resembles" the
+    input (l.1457), found from the source image alone.
+
+    Returns:
+        ``(len(sources),)`` model ids (-1 where the pool has no view from that viewpoint).
+    """
+    sil = image_silhouette(views.images)
+    out = np.full(len(sources), -1)
+    for k, i in enumerate(sources):
+        same = pool[np.isclose(views.azimuth[pool], views.azimuth[i])
+                    & np.isclose(views.elevation[pool], views.elevation[i])
+                    & np.isclose(views.factor[pool], views.factor[i])
+                    & (views.model_id[pool] != views.model_id[i])]
+        if len(same) == 0:
+            continue
+        inter = (sil[same] & sil[i]).sum(axis=(1, 2))
+        union = (sil[same] | sil[i]).sum(axis=(1, 2))
+        out[k] = int(views.model_id[same[np.argmax(inter / np.maximum(union, 1))]])
+    return out
 
 
 def silhouette(sketch: np.ndarray) -> np.ndarray:

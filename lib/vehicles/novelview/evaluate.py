@@ -54,12 +54,13 @@ METHODS: dict[str, str] = {
     "no_prior": "ours without the appearance prior",
     "no_symmetry": "ours without the symmetric warping",
     "ours_short": "ours after the ablations' epochs (their equal-budget reference)",
+    "ours_retrieved": "ours with the CAD retrieved by the source's silhouette",
 }
 #: The seeds each ICN-based method gets at inference.
 INFERENCE_ABLATIONS: dict[str, Ablation] = {
     "ours": Ablation(), "no_symmetry": Ablation(symmetry=False),
     "no_sketch": Ablation(sketch=False), "no_prior": Ablation(prior=False),
-    "ours_short": Ablation(),
+    "ours_short": Ablation(), "ours_retrieved": Ablation(),
 }
 #: Per-image metrics and whether lower is better.
 IMAGE_METRICS: dict[str, bool] = {"l1": True, "ssim": False, "perceptual": True}
@@ -91,16 +92,17 @@ def eval_pairs(views: Views, source_azimuths: list[float], elevation: float) -> 
 
 
 def seeds_for(views: Views, pairs: pd.DataFrame, cads: dict[str, Cad], target_sketches,
-              intr, ablation: Ablation, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray,
-                                                                   np.ndarray]:
-    """Inference seeds of ``pairs.iloc[rows]`` (warped to the target view): ``(B, 21, S, S)``,
-    the patches' masks ``(B, P, S, S)`` and the output silhouettes ``(B, S, S)``."""
+              intr, ablation: Ablation, rows: np.ndarray, cad_column: str = "family"
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Inference seeds of ``pairs.iloc[rows]`` (warped to the target view, the CAD
+    ``cads[pair[cad_column]]``): ``(B, 21, S, S)``, the patches' masks ``(B, P, S, S)`` and the
+    output silhouettes ``(B, S, S)``."""
     xs, ms, sils = [], [], []
     for r in rows:
         p = pairs.iloc[int(r)]
         i, j = int(p["src"]), int(p["tgt"])
         lab = to_lab(views.images[i])
-        x, m = seed(lab, views.keypoints[i], cads[views.family[i]], views.view(i),
+        x, m = seed(lab, views.keypoints[i], cads[p[cad_column]], views.view(i),
                     views.view(j), target_sketches[r], intr, dewarp=False, ablation=ablation)
         xs.append(x)
         ms.append(m)
@@ -122,12 +124,14 @@ def patches_only(inputs: np.ndarray, masks: np.ndarray) -> np.ndarray:
 
 
 def generate(methods: list[str], nets: dict, views: Views, pairs: pd.DataFrame,
-             cads: dict[str, Cad], target_sketches: np.ndarray, intr, *, chunk: int = 256
-             ) -> dict[str, np.ndarray]:
+             cads: dict[str, Cad], target_sketches: np.ndarray, intr, *, chunk: int = 256,
+             retrieved_sketches: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Every method's output for every pair, ``(N, S, S, 3)`` uint8 RGB per method
     (:data:`METHODS`; ``nets[m]`` the method's network: an ICN or the competitor; the patches
     alone need none). The seeds are built once per symmetry setting and a method's ablation
-    zeroes its channels (as its training did)."""
+    zeroes its channels (as its training did). ``ours_retrieved`` runs ``nets["ours"]`` with the
+    CAD of ``pairs["retrieved"]`` (a key of ``cads``) and its sketches
+    ``retrieved_sketches``."""
     from .train import run_encdec, run_icn
 
     out: dict[str, list[np.ndarray]] = {m: [] for m in methods}
@@ -141,6 +145,11 @@ def generate(methods: list[str], nets: dict, views: Views, pairs: pd.DataFrame,
                 out[method].append(from_lab(run_encdec(
                     nets[method], views.images[src], views.azimuth[src], views.elevation[src],
                     views.azimuth[tgt], views.elevation[tgt])))
+                continue
+            if method == "ours_retrieved":
+                x, _, sils = seeds_for(views, pairs, cads, retrieved_sketches, intr, Ablation(),
+                                       rows, cad_column="retrieved")
+                out[method].append(from_lab(run_icn(nets["ours"], x, sils)))
                 continue
             ab = INFERENCE_ABLATIONS.get(method, Ablation())
             if ab.symmetry not in built:
@@ -326,6 +335,9 @@ def statements(per_pair: pd.DataFrame, table: pd.DataFrame, fd: pd.DataFrame, *,
     for metric in ("l1", "ssim"):
         beats("ours", "encdec", metric, f"ours beats the pure-learning model on {metric} "
               "(Table 4.5, l.1535)", vunet, False)
+        if "ours_retrieved" in methods:
+            beats("ours_retrieved", "encdec", metric, "ours with the retrieved CAD beats the "
+                  f"pure-learning model on {metric} (Table 4.5, l.1535)", vunet, False)
         beats("ours", "encdec", metric, f"ours beats the pure-learning model on {metric} at "
               "every azimuth (Table 4.5)", vunet, True)
     beats("ours", "patches", "l1", "the network improves on the warped patches alone "

@@ -10,9 +10,11 @@ import numpy as np
 import pandas as pd
 
 METHOD_COLOURS = {"ours": "tab:red", "patches": "tab:orange", "encdec": "tab:blue",
-                  "no_sketch": "tab:purple", "no_prior": "tab:brown", "no_symmetry": "tab:pink"}
+                  "no_sketch": "tab:purple", "no_prior": "tab:brown", "no_symmetry": "tab:pink",
+                  "ours_short": "tab:olive", "ours_retrieved": "tab:green"}
 METHOD_LABELS = {"ours": "ours", "patches": "patches alone", "encdec": "encoder-decoder",
-                 "no_sketch": "no sketch", "no_prior": "no prior", "no_symmetry": "no symmetry"}
+                 "no_sketch": "no sketch", "no_prior": "no prior", "no_symmetry": "no symmetry",
+                  "ours_short": "ours (short)", "ours_retrieved": "ours (retrieved CAD)"}
 
 
 def image_grid(rows: dict[str, list[np.ndarray]], column_titles: list[str], *,
