@@ -225,9 +225,10 @@ def test_icn_fit_is_cached_and_reloaded(tmp_path, renders, monkeypatch):
     (training again would raise), and they are the fitted ones."""
     import torch
 
-    from conftest import private_data
     from vehicles.novelview import train as train_mod
     from vehicles.novelview.data import SketchRenderer, Views
+
+    from conftest import private_data
 
     cad, views, images = renders
     size = 32

@@ -292,7 +292,7 @@ class Ablation:
 
 
 def seed(image_lab: np.ndarray, src_kp: np.ndarray, cad: Cad, src_view: tuple, dst_view: tuple,
-         sketch: np.ndarray, intr: Intrinsics, *, dewarp: bool, ablation: Ablation = Ablation(),
+         sketch: np.ndarray, intr: Intrinsics, *, dewarp: bool, ablation: Ablation | None = None,
          dst_cad: Cad | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The ICN's input for one example.
 
@@ -310,6 +310,7 @@ def seed(image_lab: np.ndarray, src_kp: np.ndarray, cad: Cad, src_view: tuple, d
         ``(21, S, S)`` float32 input and ``(P, S, S)`` bool masks of the patches.
     """
     s = image_lab.shape[0]
+    ablation = ablation or Ablation()
     dst_cad = dst_cad or cad
     dst_kp = dst_cad.keypoints(dst_view, intr)
     if dewarp and not ablation.dewarp:  # the No-dewarp ablation: the source's own patches

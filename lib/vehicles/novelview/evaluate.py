@@ -171,12 +171,13 @@ def generate(methods: list[str], nets: dict, views: Views, pairs: pd.DataFrame,
 
 def single_views(net, image: np.ndarray, keypoints: np.ndarray, cad: Cad, src_view: tuple,
                  dst_views: list[tuple], intr, *, dst_cad: Cad | None = None,
-                 ablation: Ablation = Ablation()) -> tuple[list[np.ndarray], list[np.ndarray]]:
+                 ablation: Ablation | None = None) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """One source image seen from each of ``dst_views`` (figures): the ICN's outputs and the
     warped patches alone, uint8 RGB each; ``dst_cad`` shapes the destination (shape
     transfer)."""
     from .train import run_icn
 
+    ablation = ablation or Ablation()
     dst_cad = dst_cad or cad
     with SketchRenderer(intr) as r:
         sk = np.stack([r.sketch(dst_cad, v) for v in dst_views])

@@ -210,11 +210,20 @@ def icn(views: Views, cads: dict[str, Cad], sketches: np.ndarray, intr, s: Train
     return _load_into(ICN(width=s.width), final), state["__loss__"].tolist(), snapshots
 
 
+def inference_threads(threads: int = 1) -> None:
+    """CPU threads of the inference passes (1: the fastest on a shared 2-core machine, as for the
+    fits; a cached fit sets none)."""
+    import torch
+
+    torch.set_num_threads(threads)
+
+
 def run_icn(net, inputs: np.ndarray, sils: np.ndarray, batch: int = 64) -> np.ndarray:
     """``(N, S, S, 3)`` float32 LAB outputs of the ICN on seeds ``(N, 21, S, S)``, white outside
     the silhouettes ``(N, S, S)``."""
     import torch
 
+    inference_threads()
     out = []
     with torch.no_grad():
         for i in range(0, len(inputs), batch):
@@ -310,6 +319,7 @@ def run_encdec(net, images: np.ndarray, src_az: np.ndarray, src_el: np.ndarray,
 
     from .nets import view_code
 
+    inference_threads()
     f = torch.float32
     out = []
     with torch.no_grad():
@@ -393,6 +403,7 @@ def activations(net, images: np.ndarray, batch: int = 128) -> list[np.ndarray]:
     ``(N, S, S, 3)``."""
     import torch
 
+    inference_threads()
     parts: list[list[np.ndarray]] = []
     with torch.no_grad():
         for i in range(0, len(images), batch):
@@ -412,4 +423,4 @@ def timed(fn, *args, **kwargs):
 
 
 __all__ = ["STATE_CODEC", "TrainSettings", "activations", "encdec", "feature_net", "icn",
-           "icn_batch", "run_encdec", "run_icn", "timed", "views_digest"]
+           "icn_batch", "inference_threads", "run_encdec", "run_icn", "timed", "views_digest"]
