@@ -132,6 +132,6 @@ novelview_epochs: 2                # a couple of epochs prove the fit runs
 novelview_encdec_epochs: 2         # as the ICN
 novelview_feature_epochs: 2        # as the ICN
 novelview_batch_size: 8            # the ci world has a few dozen training views
+novelview_source_azimuths: [30.0, 210.0]  # two sources per test model halve the evaluation
 novelview_bootstrap: 200           # rough intervals are enough for a smoke run
 novelview_examples: 2              # two rows per figure
-novelview_source_azimuths: [30.0, 210.0]  # two sources per test model halve the evaluation

@@ -220,6 +220,7 @@ def test_frechet_distance_of_shifted_gaussians_is_the_squared_shift():
     assert np.isnan(metrics.frechet_distance(x[:1], x))
 
 
+@pytest.mark.slow
 def test_icn_fit_is_cached_and_reloaded(tmp_path, renders, monkeypatch):
     """Cache-or-train: a second call with the same data, settings and code loads the weights
     (training again would raise), and they are the fitted ones."""
