@@ -267,7 +267,7 @@ def noisy(masks: np.ndarray, pixels: int) -> np.ndarray:
 
 def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.ndarray,
                      family_pred: np.ndarray, truth, s, *, observed: np.ndarray | None = None,
-                     device=None, progress: bool = True) -> dict:
+                     post=None, device=None, progress: bool = True) -> dict:
     """Refine from the encoder's poses and score before and after against the truth.
 
     Args:
@@ -278,9 +278,12 @@ def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.nd
         truth: :class:`~vehicles.pose.data.PoseViews` of the examples (masks, poses, family).
         s: :class:`~vehicles.pose.refine.RefineSettings`.
         observed: the masks refinement aligns to (default: the true masks).
+        post: the frozen nano-CNN (:func:`.refine.read_out`), or None.
     Returns:
-        ``before`` and ``after`` (:func:`scores` tables), ``trajectory`` (the refinement's
-        arrays), ``steps`` (:func:`error_by_step`).
+        ``before`` and ``after`` (:func:`scores` tables; ``after`` at the step refinement
+        returns, :func:`.refine.chosen`), ``trajectory`` (the refinement's arrays), ``steps``
+        (:func:`error_by_step` of the whole trajectory), ``accepted`` (the share of examples
+        whose returned pose is not the start).
     """
     import torch
 
@@ -288,7 +291,7 @@ def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.nd
     from .refine import refined, silhouettes
 
     obs = truth.masks if observed is None else observed
-    traj = refined(meshes, angles, translations, obs, truth.K, s, device=device,
+    traj = refined(meshes, angles, translations, obs, truth.K, s, post=post, device=device,
                    progress=progress)
     size = truth.masks.shape[-1]
     rot_true, t_true = truth.poses[:, :3, :3], truth.poses[:, :3, 3]
@@ -296,9 +299,10 @@ def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.nd
     def rotations(a: np.ndarray) -> np.ndarray:
         return euler_zyx(torch.as_tensor(a, dtype=torch.float64)).numpy()
 
-    out = {"trajectory": traj}
-    for name, step in (("before", 0), ("after", -1)):
-        a, t = traj["angles"][:, step], traj["translations"][:, step]
+    out = {"trajectory": traj, "accepted": float(np.mean(traj["best"] > 0))}
+    rows = np.arange(len(angles))
+    for name, step in (("before", np.zeros(len(angles), int)), ("after", traj["best"])):
+        a, t = traj["angles"][rows, step], traj["translations"][rows, step]
         sil = silhouettes(meshes, a, t, truth.K, size, device=device)
         out[name] = scores(rot_true, t_true, rotations(a), t, truth.family, family_pred,
                            truth.masks, sil)

@@ -79,3 +79,34 @@ def pose_of(angles: torch.Tensor, translation: torch.Tensor) -> torch.Tensor:
 
 def trainable_parameters(net: nn.Module) -> int:
     return sum(p.numel() for p in net.parameters() if p.requires_grad)
+
+
+#: The nano-CNN of Sec. 4.3.4 (l.1339): (filters, kernel) per layer, each followed by a ReLU.
+NANO_LAYERS: tuple[tuple[int, int], ...] = ((10, 5), (10, 5), (10, 3), (1, 3))
+
+
+class NanoCNN(nn.Module):
+    """The renderer's post-processing of Sec. 4.3.4: ``c10 5x5, c10 5x5, c10 3x3, c1 3x3``, each
+    a convolution followed by a ReLU ("same" zero padding, ours: the thesis does not say), on
+    the raw output ``g`` ``(B, 1, H, W)`` -> ``(B, 1, H, W)``. Fully convolutional, so one net
+    serves every resolution. Trained apart once (:mod:`.post`), then frozen."""
+
+    def __init__(self, layers: tuple[tuple[int, int], ...] = NANO_LAYERS) -> None:
+        super().__init__()
+        mods: list[nn.Module] = []
+        c_in = 1
+        for c, k in layers:
+            mods += [nn.Conv2d(c_in, c, k, padding=k // 2), nn.ReLU()]
+            c_in = c
+        self.net = nn.Sequential(*mods)
+
+    def forward(self, raw: torch.Tensor) -> torch.Tensor:
+        return self.net(raw)
+
+
+def frozen(net: nn.Module) -> nn.Module:
+    """``net`` in eval mode with every parameter's gradient off (returned for chaining)."""
+    net.eval()
+    for p in net.parameters():
+        p.requires_grad_(False)
+    return net
