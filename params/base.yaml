@@ -158,9 +158,15 @@ pose_batch_size: 64                # images per step (thesis 64)
 pose_triangles: 1000               # widest triangles the renderer draws (thesis 1000)
 pose_refine_steps: 30              # refinement steps (thesis 30)
 pose_refine_px: 64                 # render resolution of the refinement (Table 4.3)
-pose_refine_lr: 0.005              # refinement's Adam step (radians; translation in 10-unit steps)
+pose_refine_lr: 0.01               # refinement's Adam step (radians; normalised image units; log depth)
 pose_refine_tau: 0.5               # squash tanh(g / tau) of the raw output before the comparison
-pose_refine_blur_px: 0.0           # Gaussian blur (px) of both silhouettes before the comparison (0: none)
+pose_render_mesh_triangles: 1000   # triangles of each model's render mesh (quadric decimation; 0: the mesh as it is)
+pose_refine_parameters: object     # object (object-centred: turn in place, slide, log depth) or camera (ZYX angles, position)
+pose_refine_blur_px: 2.0           # Gaussian blur (px) of both silhouettes at the first step (coarse to fine)
+pose_refine_blur_final_px: 0.5     # the blur at the last step (linear in between)
+pose_refine_safeguard: true        # return the step of lowest unblurred alignment error (step 0 included)
+pose_nano_steps: 300               # Adam steps of the nano-CNN's fit (trained apart once, then frozen)
+pose_nano_examples: 400            # training-model rig images the nano-CNN is fitted on
 pose_refine_examples: 48           # test images refined and scored in Table 4.3 (drawn by the seed)
 pose_resolutions: [16, 32, 64, 128]  # Table 4.4's render resolutions (thesis 16..256)
 pose_resolution_examples: 12       # test images refined per resolution in Table 4.4
@@ -172,6 +178,8 @@ pose_fidelity_examples: 4          # test images of Fig. 4.19(a, b) and Fig. 4.2
 pose_triangle_counts: [100, 300, 1000, 3000, 0]  # Fig. 4.21's widest-triangle counts (0: all)
 pose_bootstrap: 1000               # bootstrap resamples of every 95% interval
 pose_overlay_examples: 3           # examples drawn in Fig. 4.18
+pose_scene_objects: 4              # test images put together into the scene of Fig. 4.20
+pose_voxel_side: 32                # occupancy grid side of the PTN-like voxel renderer (thesis 32)
 
 # 13_birdseye: Sec. 4.2's bird's-eye mapping (SVA pairs, filter, homography / grid / MLP / SDPN; vehicles.birdseye)
 birdseye_parts: 8                  # parts of the pairs, vehicle_sva_runs runs each (part 0: notebook 11's pairs; thesis 300 runs in all)

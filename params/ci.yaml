@@ -91,6 +91,9 @@ pose_patience: 2                   # as few as the epochs
 pose_triangles: 300                # fewer triangles per render
 pose_refine_steps: 6               # a few steps prove the refinement runs
 pose_refine_px: 32                 # small renders
+pose_render_mesh_triangles: 300    # render meshes as small as the triangles drawn
+pose_nano_steps: 20                # a few steps prove the nano-CNN's fit runs
+pose_nano_examples: 24             # a few training images
 pose_refine_examples: 6            # the ci world's test images
 pose_resolutions: [16, 32]         # two resolutions make a table
 pose_resolution_examples: 3        # a few images per resolution
@@ -101,6 +104,7 @@ pose_fidelity_examples: 2          # two images
 pose_triangle_counts: [100, 0]     # two counts
 pose_bootstrap: 200                # rough intervals are enough for a smoke run
 pose_overlay_examples: 2           # two examples
+pose_scene_objects: 2              # a two-vehicle scene
 
 # 13_birdseye
 birdseye_parts: 3                  # three one-run parts: one run for each split

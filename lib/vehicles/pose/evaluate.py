@@ -170,15 +170,20 @@ def statements(table: pd.DataFrame, g: dict[str, tuple[float, float, float]],
 
 
 def renderer_fidelity(views, meshes: dict[int, np.ndarray], resolutions: list[int],
-                      triangles: int, *, repeats: int = 3) -> pd.DataFrame:
-    """Fig. 4.19(a, b) for this renderer: per resolution the IoU of its in/out test (``g >
-    0``, with the ``triangles`` widest and with all triangles) against pyvista's hard silhouette
-    of the same model and pose, and the seconds per render (forward; forward and backward) of
-    both, on ``views`` (their own models' meshes, ``meshes``: model id -> triangles).
+                      triangles: int, *, render_meshes: dict[int, np.ndarray] | None = None,
+                      voxel_side: int = 32, post=None, repeats: int = 3) -> pd.DataFrame:
+    """Fig. 4.19(a, b): per resolution the IoU against pyvista's hard silhouette of the same
+    model and pose of this renderer's in/out test (``g > 0``; with the ``triangles`` widest of
+    the model's mesh, with all its triangles, and with its render mesh, :mod:`.render_mesh`)
+    and of the PTN-like voxel renderer (:mod:`.voxels`, ``voxel_side^3``, ray-max > 0.5), and
+    the seconds per render of each (forward; forward and backward; pyvista's hard render; the
+    voxel renderer; the frozen nano-CNN on the raw output), on ``views`` (their own models'
+    meshes, ``meshes``: model id -> triangles).
 
     Returns:
         one row per resolution: ``resolution``, ``examples``, ``iou_widest``, ``iou_all``,
-        ``s_forward``, ``s_backward``, ``s_pyvista``.
+        ``iou_render_mesh``, ``iou_voxel``, ``s_forward``, ``s_backward``, ``s_pyvista``,
+        ``s_voxel``, ``s_voxel_backward``, ``s_nano``.
     """
     import time
 
@@ -187,14 +192,26 @@ def renderer_fidelity(views, meshes: dict[int, np.ndarray], resolutions: list[in
     from vehicles.scenes.camera import Intrinsics
     from vehicles.scenes.render import Instance, Renderer
 
+    from . import voxels
     from .rasterizer import render, scaled_K, widest_triangles
 
     size = views.masks.shape[-1]
+    grids = {int(m): torch.tensor(voxels.occupancy(meshes[int(m)], voxel_side))
+             for m in np.unique(views.model_id)}
+
+    def timed(fn) -> float:
+        started = time.perf_counter()
+        fn()
+        return time.perf_counter() - started
+
     rows = []
     for res in resolutions:
         k = scaled_K(views.K, res / size)
+        kt = torch.tensor(k, dtype=torch.float32)
         intr = Intrinsics(res, res, k[0, 0], k[1, 1], k[0, 2], k[1, 2])
-        ious_w, ious_a, t_fwd, t_bwd, t_pv = [], [], [], [], []
+        ious: dict[str, list[float]] = {"widest": [], "all": [], "render_mesh": [], "voxel": []}
+        times: dict[str, list[float]] = {n: [] for n in ("forward", "backward", "pyvista",
+                                                         "voxel", "voxel_backward", "nano")}
         with Renderer(res, res) as r:
             for m, pose in zip(views.model_id, views.poses, strict=True):
                 tri = meshes[int(m)]
@@ -203,34 +220,51 @@ def renderer_fidelity(views, meshes: dict[int, np.ndarray], resolutions: list[in
                                       np.full((len(tri), 3), 200, np.uint8), 1)])
                 started = time.perf_counter()
                 truth = r.render(pose, intr, near=0.1, far=100.0, normals=False).silhouette
-                t_pv.append(time.perf_counter() - started)
-                kt = torch.tensor(k, dtype=torch.float32)
+                times["pyvista"].append(time.perf_counter() - started)
                 p = torch.tensor(pose[None], dtype=torch.float32, requires_grad=True)
                 wide = torch.tensor(widest_triangles(tri, triangles), dtype=torch.float32)
+                grid = grids[int(m)]
                 for _ in range(repeats):
-                    started = time.perf_counter()
-                    g = render(wide, p, kt, res, res)
-                    t_fwd.append(time.perf_counter() - started)
-                    started = time.perf_counter()
-                    render(wide, p, kt, res, res).sum().backward()
-                    t_bwd.append(time.perf_counter() - started)
-                ious_w.append(float(iou(truth, g[0].detach().numpy() > 0)))
+                    with torch.no_grad():
+                        times["forward"].append(timed(lambda: render(wide, p, kt, res, res)))
+                        times["voxel"].append(timed(lambda: voxels.render(grid, p, kt, res,
+                                                                          res)))
+                    times["backward"].append(timed(
+                        lambda: render(wide, p, kt, res, res).sum().backward()))
+                    times["voxel_backward"].append(timed(
+                        lambda: voxels.render(grid, p, kt, res, res).sum().backward()))
                 with torch.no_grad():
+                    g = render(wide, p, kt, res, res)
+                    if post is not None:
+                        for _ in range(repeats):
+                            times["nano"].append(timed(lambda: post(g[:, None])))
+                    ious["widest"].append(float(iou(truth, g[0].numpy() > 0)))
                     full = render(torch.tensor(tri, dtype=torch.float32), p, kt, res, res)
-                ious_a.append(float(iou(truth, full[0].numpy() > 0)))
-        rows.append({"resolution": res, "examples": len(views), "iou_widest": np.mean(ious_w),
-                     "iou_all": np.mean(ious_a), "s_forward": np.median(t_fwd),
-                     "s_backward": np.median(t_bwd), "s_pyvista": np.median(t_pv)})
+                    ious["all"].append(float(iou(truth, full[0].numpy() > 0)))
+                    if render_meshes is not None:
+                        rm = torch.tensor(widest_triangles(render_meshes[int(m)], triangles),
+                                          dtype=torch.float32)
+                        ious["render_mesh"].append(float(iou(
+                            truth, render(rm, p, kt, res, res)[0].numpy() > 0)))
+                    vox = voxels.render(grid, p, kt, res, res)
+                    ious["voxel"].append(float(iou(truth, vox[0].numpy() > 0.5)))
+        row = {"resolution": res, "examples": len(views)}
+        row.update({f"iou_{n}": (np.mean(v) if v else np.nan) for n, v in ious.items()})
+        row.update({f"s_{n}": (np.median(v) if v else np.nan) for n, v in times.items()})
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
-def triangle_counts(views, meshes: dict[int, np.ndarray], counts: list[int]) -> pd.DataFrame:
+def triangle_counts(views, meshes: dict[int, np.ndarray], counts: list[int], *,
+                    render_meshes: dict[int, np.ndarray] | None = None) -> pd.DataFrame:
     """Fig. 4.21 in numbers: per count of widest triangles (0: all) the mean IoU of the
-    renderer's in/out test against the world's mask at the mask's size, and the share of the
-    mesh's area kept.
+    renderer's in/out test against the world's mask at the mask's size and the share of the
+    mesh's area kept, for the model's mesh and (``render_meshes``) for its render mesh
+    (:mod:`.render_mesh`; the share is then of the full mesh's area).
 
     Returns:
-        one row per count: ``triangles``, ``examples``, ``iou``, ``area_share``.
+        one row per count: ``triangles``, ``examples``, ``iou``, ``area_share``,
+        ``iou_render_mesh``, ``area_share_render_mesh``.
     """
     import torch
 
@@ -240,17 +274,23 @@ def triangle_counts(views, meshes: dict[int, np.ndarray], counts: list[int]) -> 
     k = torch.tensor(views.K, dtype=torch.float32)
     rows = []
     for n in counts:
-        ious, shares = [], []
+        out: dict[str, list[float]] = {"iou": [], "area_share": [], "iou_render_mesh": [],
+                                       "area_share_render_mesh": []}
         for m, pose, mask in zip(views.model_id, views.poses, views.masks, strict=True):
             tri = meshes[int(m)]
-            kept = widest_triangles(tri, n)
-            shares.append(triangle_areas(kept).sum() / triangle_areas(tri).sum())
-            with torch.no_grad():
-                g = render(torch.tensor(kept, dtype=torch.float32),
-                           torch.tensor(pose[None], dtype=torch.float32), k, size, size)
-            ious.append(float(iou(mask, g[0].numpy() > 0)))
-        rows.append({"triangles": n, "examples": len(views), "iou": np.mean(ious),
-                     "area_share": np.mean(shares)})
+            total = triangle_areas(tri).sum()
+            sources = [("", tri)]
+            if render_meshes is not None:
+                sources.append(("_render_mesh", render_meshes[int(m)]))
+            for suffix, mesh in sources:
+                kept = widest_triangles(mesh, n)
+                out[f"area_share{suffix}"].append(triangle_areas(kept).sum() / total)
+                with torch.no_grad():
+                    g = render(torch.tensor(kept, dtype=torch.float32),
+                               torch.tensor(pose[None], dtype=torch.float32), k, size, size)
+                out[f"iou{suffix}"].append(float(iou(mask, g[0].numpy() > 0)))
+        rows.append({"triangles": n, "examples": len(views),
+                     **{c: (np.mean(v) if v else np.nan) for c, v in out.items()}})
     return pd.DataFrame(rows)
 
 
@@ -309,3 +349,13 @@ def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.nd
     out["steps"] = error_by_step(rot_true, rotations(traj["angles"]), t_true,
                                  traj["translations"])
     return out
+
+
+def pose_of(angles: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """``(3, 4)`` [R t] of ZYX angles (radians) and a translation (numpy)."""
+    import torch
+
+    from .geometry import pose_matrix
+
+    return pose_matrix(torch.as_tensor(np.asarray(angles), dtype=torch.float64),
+                       torch.as_tensor(np.asarray(translation), dtype=torch.float64)).numpy()
