@@ -48,6 +48,7 @@ def main(argv=None) -> int:
     p.add_argument("--batch", type=int, default=8)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--dense", action="store_true")
+    p.add_argument("--tile", type=int, default=0, help="tile side (px); 0: the default")
     p.add_argument("--voxel-side", type=int, default=32)
     p.add_argument("--depth-samples", type=int, default=64)
     a = p.parse_args(argv)
@@ -61,6 +62,7 @@ def main(argv=None) -> int:
     poses = np.stack([look_at(np.array([d * np.cos(t), d * np.sin(t), 1.5]), np.zeros(3))
                       for t, d in zip(angles, dist, strict=True)])
     dev = device()
+    tile = {"tile": a.tile} if a.tile > 0 else {}
     tri_t = torch.tensor(tri, dtype=torch.float32, device=dev)
     grid = torch.tensor(voxels.occupancy(tri_all, a.voxel_side), device=dev)
     nano = frozen(NanoCNN()).to(dev)
@@ -76,7 +78,7 @@ def main(argv=None) -> int:
             with torch.no_grad():
                 for i in range(0, a.views, a.batch):
                     pose = torch.tensor(poses[i:i + a.batch], dtype=torch.float32, device=dev)
-                    render(tri_t, pose, k, size, size, dense=a.dense)
+                    render(tri_t, pose, k, size, size, dense=a.dense, **tile)
             if dev.type == "cuda":
                 torch.cuda.synchronize()
 
@@ -84,7 +86,7 @@ def main(argv=None) -> int:
             for i in range(0, a.views, a.batch):
                 pose = torch.tensor(poses[i:i + a.batch], dtype=torch.float32, device=dev,
                                     requires_grad=True)
-                render(tri_t, pose, k, size, size, dense=a.dense).sum().backward()
+                render(tri_t, pose, k, size, size, dense=a.dense, **tile).sum().backward()
             if dev.type == "cuda":
                 torch.cuda.synchronize()
 

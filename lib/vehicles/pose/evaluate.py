@@ -325,14 +325,27 @@ def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.nd
         (:func:`error_by_step` of the whole trajectory), ``accepted`` (the share of examples
         whose returned pose is not the start).
     """
-    import torch
-
-    from .geometry import euler_zyx
-    from .refine import refined, silhouettes
+    from .refine import refined
 
     obs = truth.masks if observed is None else observed
     traj = refined(meshes, angles, translations, obs, truth.K, s, post=post, device=device,
                    progress=progress)
+    return score_trajectory(traj, meshes, family_pred, truth, s, device=device)
+
+
+def score_trajectory(traj: dict, meshes: np.ndarray, family_pred: np.ndarray, truth, s, *,
+                     rows: np.ndarray | None = None, device=None) -> dict:
+    """:func:`refine_and_score`'s scores of a refinement's trajectory (:func:`.refine.refined`'s
+    dict) with the step chosen by ``s`` (:func:`.refine.chosen`), on its ``rows`` only
+    (default: all; ``meshes``, ``family_pred`` and ``truth`` are those rows' already)."""
+    import torch
+
+    from .geometry import euler_zyx
+    from .refine import chosen, silhouettes
+
+    if rows is not None:
+        traj = {k: v[rows] for k, v in traj.items() if k != "best"}
+    traj = {**traj, "best": chosen(traj["align"], s)}
     size = truth.masks.shape[-1]
     rot_true, t_true = truth.poses[:, :3, :3], truth.poses[:, :3, 3]
 
@@ -340,9 +353,9 @@ def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.nd
         return euler_zyx(torch.as_tensor(a, dtype=torch.float64)).numpy()
 
     out = {"trajectory": traj, "accepted": float(np.mean(traj["best"] > 0))}
-    rows = np.arange(len(angles))
-    for name, step in (("before", np.zeros(len(angles), int)), ("after", traj["best"])):
-        a, t = traj["angles"][rows, step], traj["translations"][rows, step]
+    n = np.arange(len(traj["angles"]))
+    for name, step in (("before", np.zeros(len(n), int)), ("after", traj["best"])):
+        a, t = traj["angles"][n, step], traj["translations"][n, step]
         sil = silhouettes(meshes, a, t, truth.K, size, device=device)
         out[name] = scores(rot_true, t_true, rotations(a), t, truth.family, family_pred,
                            truth.masks, sil)

@@ -22,7 +22,7 @@ here learns: the renderer has zero parameters.
 
 Cost: :func:`raster_raw` tests every pixel against every triangle (the original's way),
 ``O(B T H W)`` per intermediate. :func:`raster_tiles` computes the same output on the pixels of
-the ``tile x tile`` tiles each triangle's bounding box touches only (``s`` is 0 elsewhere) and
+the ``tile x tile`` tiles (:data:`TILE`) each triangle's bounding box touches only (``s`` is 0 elsewhere) and
 takes F_norm's minimum as 0, which it is whenever a triangle leaves one pixel of the image
 uncovered; the tests check both agree. :func:`render` uses the tiles and splits the batch into
 chunks.
@@ -39,6 +39,10 @@ from .geometry import project
 EPS = 1e-8
 #: Elements (poses x triangles x pixels) per chunk of :func:`render`.
 CHUNK_ELEMENTS = 24_000_000
+#: Side (px) of the tiles of :func:`raster_tiles`: the triangles of a 1000-triangle mesh cover a
+#: few pixels each at 32-128 px, so small tiles waste the fewest pixels (2 was 1.5-4x faster
+#: than 8 per forward + backward there: benchmarks/bench_rasterizer.py --tile).
+TILE = 2
 
 
 def triangle_areas(triangles: np.ndarray) -> np.ndarray:
@@ -94,7 +98,7 @@ def raster_raw(v2d: torch.Tensor, height: int, width: int) -> torch.Tensor:
     return g.reshape(-1, height, width)
 
 
-def raster_tiles(v2d: torch.Tensor, height: int, width: int, tile: int = 8,
+def raster_tiles(v2d: torch.Tensor, height: int, width: int, tile: int = TILE,
                  sigma: float = 0.0) -> torch.Tensor:
     """:func:`raster_raw` on the tiles each triangle's bounding box touches (module
     docstring): ``(B, T, 3, 2)`` -> ``(B, H, W)``.
@@ -160,7 +164,7 @@ def raster_tiles(v2d: torch.Tensor, height: int, width: int, tile: int = 8,
 
 
 def render(triangles: torch.Tensor, poses: torch.Tensor, K: torch.Tensor, height: int,
-           width: int, *, dense: bool = False, sigma: float = 0.0,
+           width: int, *, dense: bool = False, sigma: float = 0.0, tile: int = TILE,
            chunk_elements: int = CHUNK_ELEMENTS) -> torch.Tensor:
     """The raw soft silhouette ``g`` ``(B, H, W)`` of ``triangles`` ``(T, 3, 3)`` (one mesh for
     every pose) or ``(B, T, 3, 3)`` (one per pose; pad with zero triangles, which draw nothing)
@@ -170,6 +174,7 @@ def render(triangles: torch.Tensor, poses: torch.Tensor, K: torch.Tensor, height
     Args:
         dense: every pixel against every triangle (:func:`raster_raw`) instead of the tiles.
         sigma: the smooth variant of :func:`raster_tiles` (not the thesis's renderer).
+        tile: the tiles' side (px), :data:`TILE`.
     """
     b = poses.shape[0]
     t = triangles.shape[-3]
@@ -180,7 +185,7 @@ def render(triangles: torch.Tensor, poses: torch.Tensor, K: torch.Tensor, height
         pts = tri.reshape(*tri.shape[:-3], t * 3, 3)
         v2d = project(pts, poses[i:i + per], K).reshape(-1, t, 3, 2)
         outs.append(raster_raw(v2d, height, width) if dense
-                    else raster_tiles(v2d, height, width, sigma=sigma))
+                    else raster_tiles(v2d, height, width, tile=tile, sigma=sigma))
     return torch.cat(outs) if outs else poses.new_zeros((0, height, width))
 
 

@@ -263,9 +263,9 @@ def silhouettes(meshes: np.ndarray, angles: np.ndarray, translations: np.ndarray
 def refined(meshes: np.ndarray, angles: np.ndarray, translations: np.ndarray, masks: np.ndarray,
             K: np.ndarray, s: RefineSettings, *, post=None, device=None, progress: bool = True
             ) -> dict[str, np.ndarray]:
-    """:func:`refine`, cached by its inputs, the settings, the nano-CNN's weights and this
-    room's code; the arrays are stacked as one ``(N, steps + 1, 8)`` entry (angles,
-    translation, loss, alignment error)."""
+    """:func:`refine`, cached by its inputs, the settings (but ``safeguard``, which only picks
+    a step of the same trajectory), the nano-CNN's weights and this room's code; the arrays are
+    stacked as one ``(N, steps + 1, 8)`` entry (angles, translation, loss, alignment error)."""
     import dataclasses
 
     from dreyeve.study.cache import array_digest, cached_array, make_key
@@ -274,7 +274,8 @@ def refined(meshes: np.ndarray, angles: np.ndarray, translations: np.ndarray, ma
 
     post_digest = "" if post is None else array_digest(np.concatenate(
         [p.detach().cpu().numpy().ravel() for p in post.parameters()]))
-    key = make_key(code=code_version(), settings=dataclasses.asdict(s), post=post_digest,
+    settings = {k: v for k, v in dataclasses.asdict(s).items() if k != "safeguard"}
+    key = make_key(code=code_version(), settings=settings, post=post_digest,
                    meshes=array_digest(np.asarray(meshes, np.float64)),
                    angles=array_digest(np.asarray(angles, np.float64)),
                    translations=array_digest(np.asarray(translations, np.float64)),
