@@ -151,8 +151,8 @@ pose_extra_views: 30               # extra grid-rig views rendered per training 
 pose_input_px: 64                  # side (px) of the mask the encoder sees (thesis: unspecified)
 pose_width_scale: 0.5              # multiplies the encoder's filters (32..512) and branch width (1024)
 pose_angles: cos_sin               # pose head: cos_sin (ours, full circle) or cos (the thesis's cosines)
-pose_epochs: 40                    # most encoder epochs; early stopping ends sooner
-pose_patience: 8                   # epochs without a better validation loss before stopping
+pose_epochs: 20                    # most encoder epochs; early stopping ends sooner (20: within the 8-minute budget)
+pose_patience: 4                   # epochs without a better validation loss before stopping
 pose_learning_rate: 0.001          # encoder's Adam learning rate (thesis 1e-5, "until convergence")
 pose_batch_size: 64                # images per step (thesis 64)
 pose_triangles: 1000               # widest triangles the renderer draws (thesis 1000)
@@ -165,12 +165,12 @@ pose_refine_parameters: object     # object (object-centred: turn in place, slid
 pose_refine_blur_px: 2.0           # Gaussian blur (px) of both silhouettes at the first step (coarse to fine)
 pose_refine_blur_final_px: 0.5     # the blur at the last step (linear in between)
 pose_refine_safeguard: true        # return the step of lowest unblurred alignment error (step 0 included)
-pose_nano_steps: 300               # Adam steps of the nano-CNN's fit (trained apart once, then frozen)
-pose_nano_examples: 400            # training-model rig images the nano-CNN is fitted on
+pose_nano_steps: 200               # Adam steps of the nano-CNN's fit (trained apart once, then frozen)
+pose_nano_examples: 200            # training-model rig images the nano-CNN is fitted on
 pose_refine_examples: 48           # test images refined and scored in Table 4.3 (drawn by the seed)
 pose_resolutions: [16, 32, 64, 128]  # Table 4.4's render resolutions (thesis 16..256)
 pose_resolution_examples: 12       # test images refined per resolution in Table 4.4
-pose_variant_examples: 12          # test images of the beyond-thesis variants
+pose_variant_examples: 8           # test images of the beyond-thesis variants and the ablation
 pose_smooth_px: 1.0                # sigma (px) of the smooth renderer variant (not the thesis's)
 pose_noise_px: [-2, 2]             # mask erosion (-) / dilation (+) of the noisy-mask variants (px)
 pose_fidelity_resolutions: [16, 32, 64, 128, 256]  # Fig. 4.19(a, b)'s resolutions
