@@ -7,13 +7,17 @@ Modules, in the order the study uses them:
 * :mod:`.rasterizer`: Eq. 4.14's soft rasterizer (three edge determinants per triangle, their
   clamped product, F_norm, the sum over the N widest triangles), batched over poses, on any
   torch device; its hard in/out test; the parameter-free squash the refinement compares.
+* :mod:`.render_mesh`: each model's surface simplified (quadric decimation) for the renderer.
+* :mod:`.voxels`: a voxel ray-max renderer in the manner of PTN (Fig. 4.19's baseline; ours).
 * :mod:`.metrics`: Eq. 4.15's geodesic distance, Acc at pi/6, silhouette IoU, translation error.
 * :mod:`.data`: the grid rig's masks and poses from notebook 11's world (and extra views of the
   training models), the family medoids' triangles.
-* :mod:`.nets`: the encoder of Fig. 4.15.
+* :mod:`.nets`: the encoder of Fig. 4.15 and the nano-CNN of Sec. 4.3.4.
+* :mod:`.post`: the nano-CNN's fit (apart, once; then frozen).
 * :mod:`.train`: the encoder's fit (Eqs. 4.11-4.12) and its cached predictions.
 * :mod:`.refine`: test-time refinement of the predicted pose (Sec. 4.3.3).
 * :mod:`.evaluate`: Tables 4.3-4.4 with bootstrap intervals, the statements.
+* :mod:`.scene`: Fig. 4.20's scene put back together from predicted poses.
 * :mod:`.plots`: the figures.
 
 Conventions: a pose is the 4x4 camera-to-world matrix of :mod:`vehicles.scenes.camera`

@@ -83,13 +83,19 @@ def trainable_parameters(net: nn.Module) -> int:
 
 #: The nano-CNN of Sec. 4.3.4 (l.1339): (filters, kernel) per layer, each followed by a ReLU.
 NANO_LAYERS: tuple[tuple[int, int], ...] = ((10, 5), (10, 5), (10, 3), (1, 3))
+#: The nano-CNN's last bias at initialisation (:class:`NanoCNN`).
+LAST_BIAS = 0.1
 
 
 class NanoCNN(nn.Module):
     """The renderer's post-processing of Sec. 4.3.4: ``c10 5x5, c10 5x5, c10 3x3, c1 3x3``, each
     a convolution followed by a ReLU ("same" zero padding, ours: the thesis does not say), on
     the raw output ``g`` ``(B, 1, H, W)`` -> ``(B, 1, H, W)``. Fully convolutional, so one net
-    serves every resolution. Trained apart once (:mod:`.post`), then frozen."""
+    serves every resolution. Trained apart once (:mod:`.post`), then frozen.
+
+    The last layer's bias starts at ``LAST_BIAS`` (ours): with PyTorch's default initialisation
+    the final ReLU can start closed on every pixel, and then no gradient ever reaches the net
+    (seen on the ci world: an all-zero output after the fit)."""
 
     def __init__(self, layers: tuple[tuple[int, int], ...] = NANO_LAYERS) -> None:
         super().__init__()
@@ -99,6 +105,8 @@ class NanoCNN(nn.Module):
             mods += [nn.Conv2d(c_in, c, k, padding=k // 2), nn.ReLU()]
             c_in = c
         self.net = nn.Sequential(*mods)
+        with torch.no_grad():
+            mods[-2].bias.fill_(LAST_BIAS)
 
     def forward(self, raw: torch.Tensor) -> torch.Tensor:
         return self.net(raw)

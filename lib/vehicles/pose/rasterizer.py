@@ -16,9 +16,9 @@ centre at ``(c + 0.5, r + 0.5)``, :mod:`vehicles.scenes.camera`'s convention), w
 ``g`` grows with the number of triangles over a pixel (front and back faces both count: there
 is no depth test), the raw output of Fig. 4.22. Two parameter-free read-outs of it are used:
 :func:`hard_mask` (``g > 0``, the union of the kept triangles' interiors: the silhouette scored
-by the metrics) and :func:`squash` (``tanh(g / tau)``, the soft silhouette the refinement
-compares with the observed mask; a fixed stand-in for the thesis's frozen nano-CNN). Nothing
-here learns: the renderer has zero parameters.
+by the metrics) and :func:`squash` (``tanh(g / tau)``, a parameter-free soft silhouette: the
+alternative to the frozen nano-CNN of :mod:`.nets` / :mod:`.post` that the refinement compares
+with the observed mask by default). Nothing here learns: the renderer has zero parameters.
 
 Cost: :func:`raster_raw` tests every pixel against every triangle (the original's way),
 ``O(B T H W)`` per intermediate. :func:`raster_tiles` computes the same output on the pixels of
