@@ -147,9 +147,9 @@ vehicle_sva_frames: 10             # frame pairs per run
 vehicle_rig_width_px: 320          # traffic and pair frame width (px, 16:9; thesis 1920)
 
 # 12_pose_rasterizer: Sec. 4.3's 6-DoF pose by differentiable rasterization (encoder, refinement; vehicles.pose)
-pose_extra_views: 30               # extra grid-rig views rendered per training model (0: the world's only)
+pose_extra_views: 20               # extra grid-rig views rendered per training model (0: the world's only)
 pose_input_px: 64                  # side (px) of the mask the encoder sees (thesis: unspecified)
-pose_width_scale: 0.5              # multiplies the encoder's filters (32..512) and branch width (1024)
+pose_width_scale: 0.375            # multiplies the encoder's filters (32..512) and branch width (1024)
 pose_angles: cos_sin               # pose head: cos_sin (ours, full circle) or cos (the thesis's cosines)
 pose_epochs: 20                    # most encoder epochs; early stopping ends sooner (20: within the 8-minute budget)
 pose_patience: 4                   # epochs without a better validation loss before stopping
@@ -165,8 +165,8 @@ pose_refine_parameters: object     # object (object-centred: turn in place, slid
 pose_refine_blur_px: 2.0           # Gaussian blur (px) of both silhouettes at the first step (coarse to fine)
 pose_refine_blur_final_px: 0.5     # the blur at the last step (linear in between)
 pose_refine_safeguard: true        # return the step of lowest unblurred alignment error (step 0 included)
-pose_nano_steps: 200               # Adam steps of the nano-CNN's fit (trained apart once, then frozen)
-pose_nano_examples: 200            # training-model rig images the nano-CNN is fitted on
+pose_nano_steps: 150               # Adam steps of the nano-CNN's fit (trained apart once, then frozen)
+pose_nano_examples: 120            # training-model rig images the nano-CNN is fitted on
 pose_refine_examples: 48           # test images refined and scored in Table 4.3 (drawn by the seed)
 pose_resolutions: [16, 32, 64, 128]  # Table 4.4's render resolutions (thesis 16..256)
 pose_resolution_examples: 12       # test images refined per resolution in Table 4.4

@@ -112,3 +112,17 @@ def test_scene_placements_put_every_camera_at_one_centre():
         assert np.degrees(np.arctan2(mi[1, 3], mi[0, 3])) == pytest.approx(az)
         assert np.allclose(mi[:3, :3] @ [0, 0, 1], [0, 0, 1])  # a turn about the vertical
     assert np.allclose(scene.predicted_placements(m, poses, poses[:, :3]), m)
+
+
+def test_the_nano_cnn_fit_brings_the_raw_output_towards_the_hard_silhouette():
+    from vehicles.pose import post
+
+    tri = _box()
+    rng = np.random.default_rng(4)
+    poses = np.stack([look_at(np.array([9.0 * np.cos(a), 9.0 * np.sin(a), 1.5]), np.zeros(3))
+                      for a in rng.uniform(0, 2 * np.pi, 6)])
+    masks = np.stack([rasterizer.hard_silhouette(tri, p, INTR.K, SIZE, SIZE) for p in poses])
+    s = post.NanoSettings(resolutions=(16,), steps=60, batch=6, learning_rate=1e-2)
+    net, hist = post.fit(np.repeat(tri[None], 6, 0), poses, masks, INTR.K, s, progress=False)
+    assert hist["loss_last"] < 0.5 * hist["loss_first"]
+    assert sum(p.requires_grad for p in net.parameters()) == 0 and not net.training
