@@ -173,6 +173,7 @@ pose_resolution_examples: 12       # test images refined per resolution in Table
 pose_variant_examples: 8           # test images of the beyond-thesis variants and the ablation
 pose_smooth_px: 1.0                # sigma (px) of the smooth renderer variant (not the thesis's)
 pose_noise_px: [-2, 2]             # mask erosion (-) / dilation (+) of the noisy-mask variants (px)
+pose_ablation: true                # also refine with each of our choices switched off in turn (the ablation rows)
 pose_fidelity_resolutions: [16, 32, 64, 128, 256]  # Fig. 4.19(a, b)'s resolutions
 pose_fidelity_examples: 4          # test images of Fig. 4.19(a, b) and Fig. 4.21
 pose_triangle_counts: [100, 300, 1000, 3000, 0]  # Fig. 4.21's widest-triangle counts (0: all)

@@ -92,13 +92,14 @@ pose_triangles: 300                # fewer triangles per render
 pose_refine_steps: 6               # a few steps prove the refinement runs
 pose_refine_px: 32                 # small renders
 pose_render_mesh_triangles: 300    # render meshes as small as the triangles drawn
-pose_nano_steps: 60                # a few steps prove the nano-CNN's fit runs
+pose_nano_steps: 30                # a few steps prove the nano-CNN's fit runs
 pose_nano_examples: 24             # a few training images
 pose_refine_examples: 6            # the ci world's test images
 pose_resolutions: [16, 32]         # two resolutions make a table
 pose_resolution_examples: 3        # a few images per resolution
 pose_variant_examples: 3           # a few images per variant
 pose_noise_px: [2]                 # one noisy-mask variant
+pose_ablation: false               # the ablation's settings are exercised by the unit tests; ci stays within 30 s
 pose_fidelity_resolutions: [16, 32, 64]  # small renders
 pose_fidelity_examples: 2          # two images
 pose_triangle_counts: [100, 0]     # two counts

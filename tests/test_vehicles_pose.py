@@ -127,13 +127,15 @@ def test_encoder_shapes_and_valid_poses():
 
 @pytest.mark.slow
 def test_refinement_moves_a_shifted_pose_towards_the_truth():
+    """The camera's own parameters (the first version's); the object-centred ones are tested in
+    test_vehicles_pose_parts.py."""
     tri = _box()
     truth = look_at(np.array([8.0, 5.0, 1.5]), np.array([0.5, 0.0, 0.0]))
     mask = rasterizer.hard_silhouette(tri, truth, INTR.K, SIZE, SIZE)
     a_true, t_true = angles_zyx(truth[:3, :3]), truth[:3, 3]
     start_t = t_true + np.array([0.6, -0.6, 0.0])
     s = RefineSettings(steps=25, resolution=SIZE, learning_rate=0.01, blur_px=2.0,
-                       blur_final_px=1.0)
+                       blur_final_px=1.0, parameters="camera")
     out = refine(tri[None], a_true[None], start_t[None], mask[None], INTR.K, s, progress=False)
     err = metrics.translation_error(t_true, out["translations"][0])
     assert err[-1] < 0.95 * err[0]

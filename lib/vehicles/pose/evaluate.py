@@ -122,13 +122,18 @@ def error_by_step(rot_true: np.ndarray, rotations: np.ndarray, t_true: np.ndarra
 
 
 def statements(table: pd.DataFrame, g: dict[str, tuple[float, float, float]],
-               t44: pd.DataFrame, steps: pd.DataFrame) -> pd.DataFrame:
+               t44: pd.DataFrame, steps: pd.DataFrame, fidelity: pd.DataFrame | None = None
+               ) -> pd.DataFrame:
     """Sec. 4.3.3's claims on our numbers (:data:`dreyeve.study.statements.STATEMENT_COLUMNS`).
 
     A gain "holds" when it goes the thesis's way, and is decided when its paired 95% interval
     excludes 0; the resolution trend holds when Kendall's tau of the IoU gain against the
     resolution is positive (decided by :func:`~dreyeve.study.statements.trend_decides`); the
-    steps claim holds when the mean error falls from the first to the last step."""
+    steps claim holds when the mean error falls from the first to the last step. With
+    ``fidelity`` (:func:`renderer_fidelity`), Fig. 4.19(a)'s: the mesh renderer (render
+    mesh) matches pyvista better than the voxel renderer at every resolution (decided from 30
+    images). Fig. 4.19(b)'s timing claim is left to ``benchmarks/bench_rasterizer.py``: this
+    table is replayed by nbval and holds no wall-clock figure."""
     enc, ref = "encoder", "encoder+refinement"
     th = TABLE_4_3_THESIS
     rows = []
@@ -166,6 +171,16 @@ def statements(table: pd.DataFrame, g: dict[str, tuple[float, float, float]],
                  f"{last['rot_deg_mean']:.2f} at step {int(last['step'])}",
                  bool(last["rot_deg_mean"] < first["rot_deg_mean"]),
                  st.intervals_decide(g["mve_deg"][1:], (0.0, 0.0), "MVE gain vs 0")))
+    if fidelity is not None and len(fidelity):
+        f = fidelity.sort_values("resolution")
+        mesh = f["iou_render_mesh"] if f["iou_render_mesh"].notna().all() else f["iou_widest"]
+        rows.append(("the mesh renderer matches the true silhouette better than the 32^3 voxel "
+                     "one at every resolution (Fig. 4.19(a), l.1311)",
+                     "PTN's IoU flat with resolution, the mesh renderer's higher (figure only)",
+                     ", ".join(f"{r} px {a:.3f} vs {b:.3f}" for r, a, b in
+                               zip(f["resolution"], mesh, f["iou_voxel"], strict=True)),
+                     bool((mesh > f["iou_voxel"]).all()),
+                     st.count_decides(int(f["examples"].min()), 30, "images")))
     return st.statements_table(rows)
 
 

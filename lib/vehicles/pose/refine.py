@@ -49,6 +49,9 @@ class RefineSettings:
         learning_rate: Adam's step (radians; normalised image units; log depth).
         tau: the squash's scale when there is no nano-CNN (:func:`.rasterizer.squash`).
         parameters: :data:`PARAMETERISATIONS` (module docstring).
+        rotation_step: ``parameters="object"`` only: multiplies the rotation's step (the
+            object's turn ``w`` is ``rotation_step`` times its Adam parameter), so that the
+            slide and the depth can move further than the turn.
         translation_unit: ``parameters="camera"`` only: scene units per translation parameter.
         blur_px: standard deviation (pixels of the render) of the Gaussian applied to both
             silhouettes before they are compared at the first step (0: the plain comparison).
@@ -66,6 +69,7 @@ class RefineSettings:
     learning_rate: float = 0.01
     tau: float = 0.5
     parameters: str = "object"
+    rotation_step: float = 1.0
     translation_unit: float = 10.0
     blur_px: float = 0.0
     blur_final_px: float = 0.0
@@ -121,9 +125,10 @@ def _skew(w):
 class _ObjectPose:
     """The object-centred parameters (module docstring) around starting poses."""
 
-    def __init__(self, rot0, t0):
+    def __init__(self, rot0, t0, rotation_step: float = 1.0):
         import torch
 
+        self.rotation_step = rotation_step
         self.rc0 = rot0.transpose(-1, -2)                       # R_c0 = R0^T
         tc0 = -(self.rc0 @ t0[..., None])[..., 0]               # object centre, camera axes
         depth = (-tc0[..., 2]).clamp_min(1e-3)
@@ -134,7 +139,8 @@ class _ObjectPose:
     def pose(self):
         import torch
 
-        w, uv, logd = self.params[..., :3], self.params[..., 3:5], self.params[..., 5]
+        w = self.params[..., :3] * self.rotation_step
+        uv, logd = self.params[..., 3:5], self.params[..., 5]
         rc = torch.linalg.matrix_exp(_skew(w)) @ self.rc0
         d = logd.exp()
         tc = torch.cat([uv * d[..., None], -d[..., None]], -1)
@@ -203,7 +209,7 @@ def refine(meshes: np.ndarray, angles: np.ndarray, translations: np.ndarray, mas
         a0 = torch.tensor(angles[rows], dtype=torch.float32, device=dev)
         t0 = torch.tensor(translations[rows], dtype=torch.float32, device=dev)
         if s.parameters == "object":
-            par = _ObjectPose(euler_zyx(a0), t0)
+            par = _ObjectPose(euler_zyx(a0), t0, s.rotation_step)
         else:
             par = _CameraPose(a0, t0, s.translation_unit)
         opt = torch.optim.Adam([par.params], lr=s.learning_rate)
