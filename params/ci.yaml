@@ -92,7 +92,7 @@ pose_triangles: 300                # fewer triangles per render
 pose_refine_steps: 6               # a few steps prove the refinement runs
 pose_refine_px: 32                 # small renders
 pose_render_mesh_triangles: 300    # render meshes as small as the triangles drawn
-pose_nano_steps: 30                # a few steps prove the nano-CNN's fit runs
+pose_nano_steps: 15                # a few steps prove the nano-CNN's fit runs
 pose_nano_examples: 24             # a few training images
 pose_refine_examples: 6            # the ci world's test images
 pose_resolutions: [16, 32]         # two resolutions make a table
