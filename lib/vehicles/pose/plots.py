@@ -46,9 +46,12 @@ def fidelity(table: pd.DataFrame):
     x = table["resolution"]
     a.plot(x, table["iou_widest"], "o-", label="widest triangles")
     a.plot(x, table["iou_all"], "s--", label="all triangles")
+    if "iou_render_mesh" in table:
+        a.plot(x, table["iou_render_mesh"], "x-.", label="render mesh (widest)")
     if "iou_voxel" in table:
         a.plot(x, table["iou_voxel"], "^:", label="voxel ray-max (PTN-like, 32^3)")
     a.set(xscale="log", xlabel="resolution (px)", ylabel="IoU vs pyvista", title="(a)")
+    a.minorticks_off()
     a.set_xticks(x, [str(v) for v in x])
     a.legend(fontsize=7)
     for col, style, label in (("s_forward", "o-", "forward"), ("s_backward", "s-",
@@ -60,6 +63,7 @@ def fidelity(table: pd.DataFrame):
             b.plot(x, table[col] * 1000, style, label=label)
     b.set(xscale="log", yscale="log", xlabel="resolution (px)", ylabel="ms per render",
           title="(b)")
+    b.minorticks_off()
     b.set_xticks(x, [str(v) for v in x])
     b.legend(fontsize=7)
     fig.tight_layout()
