@@ -122,13 +122,18 @@ def error_by_step(rot_true: np.ndarray, rotations: np.ndarray, t_true: np.ndarra
 
 
 def statements(table: pd.DataFrame, g: dict[str, tuple[float, float, float]],
-               t44: pd.DataFrame, steps: pd.DataFrame) -> pd.DataFrame:
+               t44: pd.DataFrame, steps: pd.DataFrame, fidelity: pd.DataFrame | None = None
+               ) -> pd.DataFrame:
     """Sec. 4.3.3's claims on our numbers (:data:`dreyeve.study.statements.STATEMENT_COLUMNS`).
 
     A gain "holds" when it goes the thesis's way, and is decided when its paired 95% interval
     excludes 0; the resolution trend holds when Kendall's tau of the IoU gain against the
     resolution is positive (decided by :func:`~dreyeve.study.statements.trend_decides`); the
-    steps claim holds when the mean error falls from the first to the last step."""
+    steps claim holds when the mean error falls from the first to the last step. With
+    ``fidelity`` (:func:`renderer_fidelity`), Fig. 4.19(a)'s: the mesh renderer (render
+    mesh) matches pyvista better than the voxel renderer at every resolution (decided from 30
+    images). Fig. 4.19(b)'s timing claim is left to ``benchmarks/bench_rasterizer.py``: this
+    table is replayed by nbval and holds no wall-clock figure."""
     enc, ref = "encoder", "encoder+refinement"
     th = TABLE_4_3_THESIS
     rows = []
@@ -166,19 +171,34 @@ def statements(table: pd.DataFrame, g: dict[str, tuple[float, float, float]],
                  f"{last['rot_deg_mean']:.2f} at step {int(last['step'])}",
                  bool(last["rot_deg_mean"] < first["rot_deg_mean"]),
                  st.intervals_decide(g["mve_deg"][1:], (0.0, 0.0), "MVE gain vs 0")))
+    if fidelity is not None and len(fidelity):
+        f = fidelity.sort_values("resolution")
+        mesh = f["iou_render_mesh"] if f["iou_render_mesh"].notna().all() else f["iou_widest"]
+        rows.append(("the mesh renderer matches the true silhouette better than the 32^3 voxel "
+                     "one at every resolution (Fig. 4.19(a), l.1311)",
+                     "PTN's IoU flat with resolution, the mesh renderer's higher (figure only)",
+                     ", ".join(f"{r} px {a:.3f} vs {b:.3f}" for r, a, b in
+                               zip(f["resolution"], mesh, f["iou_voxel"], strict=True)),
+                     bool((mesh > f["iou_voxel"]).all()),
+                     st.count_decides(int(f["examples"].min()), 30, "images")))
     return st.statements_table(rows)
 
 
 def renderer_fidelity(views, meshes: dict[int, np.ndarray], resolutions: list[int],
-                      triangles: int, *, repeats: int = 3) -> pd.DataFrame:
-    """Fig. 4.19(a, b) for this renderer: per resolution the IoU of its in/out test (``g >
-    0``, with the ``triangles`` widest and with all triangles) against pyvista's hard silhouette
-    of the same model and pose, and the seconds per render (forward; forward and backward) of
-    both, on ``views`` (their own models' meshes, ``meshes``: model id -> triangles).
+                      triangles: int, *, render_meshes: dict[int, np.ndarray] | None = None,
+                      voxel_side: int = 32, post=None, repeats: int = 3) -> pd.DataFrame:
+    """Fig. 4.19(a, b): per resolution the IoU against pyvista's hard silhouette of the same
+    model and pose of this renderer's in/out test (``g > 0``; with the ``triangles`` widest of
+    the model's mesh, with all its triangles, and with its render mesh, :mod:`.render_mesh`)
+    and of the PTN-like voxel renderer (:mod:`.voxels`, ``voxel_side^3``, ray-max > 0.5), and
+    the seconds per render of each (forward; forward and backward; pyvista's hard render; the
+    voxel renderer; the frozen nano-CNN on the raw output), on ``views`` (their own models'
+    meshes, ``meshes``: model id -> triangles).
 
     Returns:
         one row per resolution: ``resolution``, ``examples``, ``iou_widest``, ``iou_all``,
-        ``s_forward``, ``s_backward``, ``s_pyvista``.
+        ``iou_render_mesh``, ``iou_voxel``, ``s_forward``, ``s_backward``, ``s_pyvista``,
+        ``s_voxel``, ``s_voxel_backward``, ``s_nano``.
     """
     import time
 
@@ -187,14 +207,26 @@ def renderer_fidelity(views, meshes: dict[int, np.ndarray], resolutions: list[in
     from vehicles.scenes.camera import Intrinsics
     from vehicles.scenes.render import Instance, Renderer
 
+    from . import voxels
     from .rasterizer import render, scaled_K, widest_triangles
 
     size = views.masks.shape[-1]
+    grids = {int(m): torch.tensor(voxels.occupancy(meshes[int(m)], voxel_side))
+             for m in np.unique(views.model_id)}
+
+    def timed(fn) -> float:
+        started = time.perf_counter()
+        fn()
+        return time.perf_counter() - started
+
     rows = []
     for res in resolutions:
         k = scaled_K(views.K, res / size)
+        kt = torch.tensor(k, dtype=torch.float32)
         intr = Intrinsics(res, res, k[0, 0], k[1, 1], k[0, 2], k[1, 2])
-        ious_w, ious_a, t_fwd, t_bwd, t_pv = [], [], [], [], []
+        ious: dict[str, list[float]] = {"widest": [], "all": [], "render_mesh": [], "voxel": []}
+        times: dict[str, list[float]] = {n: [] for n in ("forward", "backward", "pyvista",
+                                                         "voxel", "voxel_backward", "nano")}
         with Renderer(res, res) as r:
             for m, pose in zip(views.model_id, views.poses, strict=True):
                 tri = meshes[int(m)]
@@ -203,34 +235,51 @@ def renderer_fidelity(views, meshes: dict[int, np.ndarray], resolutions: list[in
                                       np.full((len(tri), 3), 200, np.uint8), 1)])
                 started = time.perf_counter()
                 truth = r.render(pose, intr, near=0.1, far=100.0, normals=False).silhouette
-                t_pv.append(time.perf_counter() - started)
-                kt = torch.tensor(k, dtype=torch.float32)
+                times["pyvista"].append(time.perf_counter() - started)
                 p = torch.tensor(pose[None], dtype=torch.float32, requires_grad=True)
                 wide = torch.tensor(widest_triangles(tri, triangles), dtype=torch.float32)
+                grid = grids[int(m)]
                 for _ in range(repeats):
-                    started = time.perf_counter()
-                    g = render(wide, p, kt, res, res)
-                    t_fwd.append(time.perf_counter() - started)
-                    started = time.perf_counter()
-                    render(wide, p, kt, res, res).sum().backward()
-                    t_bwd.append(time.perf_counter() - started)
-                ious_w.append(float(iou(truth, g[0].detach().numpy() > 0)))
+                    with torch.no_grad():
+                        times["forward"].append(timed(lambda: render(wide, p, kt, res, res)))
+                        times["voxel"].append(timed(lambda: voxels.render(grid, p, kt, res,
+                                                                          res)))
+                    times["backward"].append(timed(
+                        lambda: render(wide, p, kt, res, res).sum().backward()))
+                    times["voxel_backward"].append(timed(
+                        lambda: voxels.render(grid, p, kt, res, res).sum().backward()))
                 with torch.no_grad():
+                    g = render(wide, p, kt, res, res)
+                    if post is not None:
+                        for _ in range(repeats):
+                            times["nano"].append(timed(lambda: post(g[:, None])))
+                    ious["widest"].append(float(iou(truth, g[0].numpy() > 0)))
                     full = render(torch.tensor(tri, dtype=torch.float32), p, kt, res, res)
-                ious_a.append(float(iou(truth, full[0].numpy() > 0)))
-        rows.append({"resolution": res, "examples": len(views), "iou_widest": np.mean(ious_w),
-                     "iou_all": np.mean(ious_a), "s_forward": np.median(t_fwd),
-                     "s_backward": np.median(t_bwd), "s_pyvista": np.median(t_pv)})
+                    ious["all"].append(float(iou(truth, full[0].numpy() > 0)))
+                    if render_meshes is not None:
+                        rm = torch.tensor(widest_triangles(render_meshes[int(m)], triangles),
+                                          dtype=torch.float32)
+                        ious["render_mesh"].append(float(iou(
+                            truth, render(rm, p, kt, res, res)[0].numpy() > 0)))
+                    vox = voxels.render(grid, p, kt, res, res)
+                    ious["voxel"].append(float(iou(truth, vox[0].numpy() > 0.5)))
+        row = {"resolution": res, "examples": len(views)}
+        row.update({f"iou_{n}": (np.mean(v) if v else np.nan) for n, v in ious.items()})
+        row.update({f"s_{n}": (np.median(v) if v else np.nan) for n, v in times.items()})
+        rows.append(row)
     return pd.DataFrame(rows)
 
 
-def triangle_counts(views, meshes: dict[int, np.ndarray], counts: list[int]) -> pd.DataFrame:
+def triangle_counts(views, meshes: dict[int, np.ndarray], counts: list[int], *,
+                    render_meshes: dict[int, np.ndarray] | None = None) -> pd.DataFrame:
     """Fig. 4.21 in numbers: per count of widest triangles (0: all) the mean IoU of the
-    renderer's in/out test against the world's mask at the mask's size, and the share of the
-    mesh's area kept.
+    renderer's in/out test against the world's mask at the mask's size and the share of the
+    mesh's area kept, for the model's mesh and (``render_meshes``) for its render mesh
+    (:mod:`.render_mesh`; the share is then of the full mesh's area).
 
     Returns:
-        one row per count: ``triangles``, ``examples``, ``iou``, ``area_share``.
+        one row per count: ``triangles``, ``examples``, ``iou``, ``area_share``,
+        ``iou_render_mesh``, ``area_share_render_mesh``.
     """
     import torch
 
@@ -240,17 +289,23 @@ def triangle_counts(views, meshes: dict[int, np.ndarray], counts: list[int]) -> 
     k = torch.tensor(views.K, dtype=torch.float32)
     rows = []
     for n in counts:
-        ious, shares = [], []
+        out: dict[str, list[float]] = {"iou": [], "area_share": [], "iou_render_mesh": [],
+                                       "area_share_render_mesh": []}
         for m, pose, mask in zip(views.model_id, views.poses, views.masks, strict=True):
             tri = meshes[int(m)]
-            kept = widest_triangles(tri, n)
-            shares.append(triangle_areas(kept).sum() / triangle_areas(tri).sum())
-            with torch.no_grad():
-                g = render(torch.tensor(kept, dtype=torch.float32),
-                           torch.tensor(pose[None], dtype=torch.float32), k, size, size)
-            ious.append(float(iou(mask, g[0].numpy() > 0)))
-        rows.append({"triangles": n, "examples": len(views), "iou": np.mean(ious),
-                     "area_share": np.mean(shares)})
+            total = triangle_areas(tri).sum()
+            sources = [("", tri)]
+            if render_meshes is not None:
+                sources.append(("_render_mesh", render_meshes[int(m)]))
+            for suffix, mesh in sources:
+                kept = widest_triangles(mesh, n)
+                out[f"area_share{suffix}"].append(triangle_areas(kept).sum() / total)
+                with torch.no_grad():
+                    g = render(torch.tensor(kept, dtype=torch.float32),
+                               torch.tensor(pose[None], dtype=torch.float32), k, size, size)
+                out[f"iou{suffix}"].append(float(iou(mask, g[0].numpy() > 0)))
+        rows.append({"triangles": n, "examples": len(views),
+                     **{c: (np.mean(v) if v else np.nan) for c, v in out.items()}})
     return pd.DataFrame(rows)
 
 
@@ -267,7 +322,7 @@ def noisy(masks: np.ndarray, pixels: int) -> np.ndarray:
 
 def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.ndarray,
                      family_pred: np.ndarray, truth, s, *, observed: np.ndarray | None = None,
-                     device=None, progress: bool = True) -> dict:
+                     post=None, device=None, progress: bool = True) -> dict:
     """Refine from the encoder's poses and score before and after against the truth.
 
     Args:
@@ -278,30 +333,57 @@ def refine_and_score(meshes: np.ndarray, angles: np.ndarray, translations: np.nd
         truth: :class:`~vehicles.pose.data.PoseViews` of the examples (masks, poses, family).
         s: :class:`~vehicles.pose.refine.RefineSettings`.
         observed: the masks refinement aligns to (default: the true masks).
+        post: the frozen nano-CNN (:func:`.refine.read_out`), or None.
     Returns:
-        ``before`` and ``after`` (:func:`scores` tables), ``trajectory`` (the refinement's
-        arrays), ``steps`` (:func:`error_by_step`).
+        ``before`` and ``after`` (:func:`scores` tables; ``after`` at the step refinement
+        returns, :func:`.refine.chosen`), ``trajectory`` (the refinement's arrays), ``steps``
+        (:func:`error_by_step` of the whole trajectory), ``accepted`` (the share of examples
+        whose returned pose is not the start).
     """
+    from .refine import refined
+
+    obs = truth.masks if observed is None else observed
+    traj = refined(meshes, angles, translations, obs, truth.K, s, post=post, device=device,
+                   progress=progress)
+    return score_trajectory(traj, meshes, family_pred, truth, s, device=device)
+
+
+def score_trajectory(traj: dict, meshes: np.ndarray, family_pred: np.ndarray, truth, s, *,
+                     rows: np.ndarray | None = None, device=None) -> dict:
+    """:func:`refine_and_score`'s scores of a refinement's trajectory (:func:`.refine.refined`'s
+    dict) with the step chosen by ``s`` (:func:`.refine.chosen`), on its ``rows`` only
+    (default: all; ``meshes``, ``family_pred`` and ``truth`` are those rows' already)."""
     import torch
 
     from .geometry import euler_zyx
-    from .refine import refined, silhouettes
+    from .refine import chosen, silhouettes
 
-    obs = truth.masks if observed is None else observed
-    traj = refined(meshes, angles, translations, obs, truth.K, s, device=device,
-                   progress=progress)
+    if rows is not None:
+        traj = {k: v[rows] for k, v in traj.items() if k != "best"}
+    traj = {**traj, "best": chosen(traj["align"], s)}
     size = truth.masks.shape[-1]
     rot_true, t_true = truth.poses[:, :3, :3], truth.poses[:, :3, 3]
 
     def rotations(a: np.ndarray) -> np.ndarray:
         return euler_zyx(torch.as_tensor(a, dtype=torch.float64)).numpy()
 
-    out = {"trajectory": traj}
-    for name, step in (("before", 0), ("after", -1)):
-        a, t = traj["angles"][:, step], traj["translations"][:, step]
+    out = {"trajectory": traj, "accepted": float(np.mean(traj["best"] > 0))}
+    n = np.arange(len(traj["angles"]))
+    for name, step in (("before", np.zeros(len(n), int)), ("after", traj["best"])):
+        a, t = traj["angles"][n, step], traj["translations"][n, step]
         sil = silhouettes(meshes, a, t, truth.K, size, device=device)
         out[name] = scores(rot_true, t_true, rotations(a), t, truth.family, family_pred,
                            truth.masks, sil)
     out["steps"] = error_by_step(rot_true, rotations(traj["angles"]), t_true,
                                  traj["translations"])
     return out
+
+
+def pose_of(angles: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """``(3, 4)`` [R t] of ZYX angles (radians) and a translation (numpy)."""
+    import torch
+
+    from .geometry import pose_matrix
+
+    return pose_matrix(torch.as_tensor(np.asarray(angles), dtype=torch.float64),
+                       torch.as_tensor(np.asarray(translation), dtype=torch.float64)).numpy()
