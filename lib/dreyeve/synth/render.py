@@ -345,10 +345,11 @@ def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, hea
     boxes = _merge(world.boxes, world.agent_boxes(t))
     _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible)
     if extra_quads:
+        quad = _QuadDrawer(img, lab, depth, cam)
         for q in extra_quads:
             pc = (q["corners"] - cam.C) @ cam.R.T
-            _draw_quad(img, lab, depth, cam, pc, tex[q["tex"]], np.array(q["color"], np.float32),
-                       q.get("cls", 255), (q["size"][0], q["size"][1]), emissive=False)
+            quad.draw(pc, tex[q["tex"]], np.array(q["color"], np.float32), q.get("cls", 255),
+                      (q["size"][0], q["size"][1]), emissive=False)
     img *= np.array(look.tint, np.float32) * np.float32(look.ambient)
     return img, lab, depth
 
@@ -398,30 +399,36 @@ def _boxes_in_view(cam, boxes, world):
     return idx[np.argsort(-dist[idx], kind="stable")], dist, zc, radius
 
 
-def _draw_silhouette(img, lab, depth, cam, boxes, i: int, uv: np.ndarray, z: float, dist: float,
-                     tex, world, t: float, look, visible) -> None:
-    """Box ``i`` as one flat convex silhouette of its 8 projected corners ``uv`` (8, 2) px, in
-    its texture's mean colour (lit at night for lights and signs), at camera depth ``z``."""
-    h, w = cam.size
-    name = boxes["tex"][i]
-    cls = int(boxes["cls"][i])
+def _draw_silhouette(img, lab, depth, cam, name: str, cls: int, oid: int, color, uv: np.ndarray,
+                     z: float, dist: float, box_lo, box_hi, tex, world, t: float, look, visible) -> None:
+    """A box as one flat convex silhouette of its 8 projected corners ``uv`` (8, 2) px, in its
+    texture's mean colour (lit at night for lights and signs), at camera depth ``z``.
+    ``box_lo``, ``box_hi``: the corners' pixel bounds clipped to the image (lists)."""
     if name == "light":
-        name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
-    col = _mean_color(tex[name]) * boxes["color"][i] * 0.85
+        name = f"light_{world.light_state(oid, t)}"
+    col = _mean_color(tex[name]) * color * 0.85
     if look.night and (name.startswith("light") or name.startswith("sign")):
         col = col * 4.0
     hull = cv2.convexHull(np.round(uv * 16).astype(np.int32))
-    cv2.fillConvexPoly(img, hull, (float(col[0]), float(col[1]), float(col[2])), lineType=cv2.LINE_8, shift=4)
+    c0, c1, c2 = col.tolist()
+    cv2.fillConvexPoly(img, hull, (c0, c1, c2), lineType=cv2.LINE_8, shift=4)
     if lab is not None:
         cv2.fillConvexPoly(lab, hull, cls, lineType=cv2.LINE_8, shift=4)
     cv2.fillConvexPoly(depth, hull, z, lineType=cv2.LINE_8, shift=4)
     if visible is not None and cls >= 5 and cls not in (8, 9):
-        lo, hi = np.clip(uv.min(0), 0, (w - 1, h - 1)), np.clip(uv.max(0), 0, (w - 1, h - 1))
-        if hi[0] > lo[0] and hi[1] > lo[1]:
-            visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), dist))
+        _note_visible(visible, oid, cls, box_lo, box_hi, dist)
+
+
+def _note_visible(visible, oid, cls, lo, hi, dist) -> None:
+    if hi[0] > lo[0] and hi[1] > lo[1]:
+        visible.append((oid, cls, lo[0], lo[1], hi[0], hi[1], dist))
 
 
 def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
+    """Draw the boxes in view, farthest first (painter's order). Everything that does not
+    depend on what was drawn before (corners, faces, shading, pixel bounds, lamp positions) is
+    computed once for all boxes with numpy; the loop only issues the drawing calls, in the
+    order and with the values of one box at a time."""
     culled = _boxes_in_view(cam, boxes, world)
     if culled is None:
         return
@@ -457,38 +464,87 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     face_uv = uv_all[:, _FACES]  # (m, 5, 4, 2)
     face_lo = face_uv.min(2)
     face_hi = face_uv.max(2)
-    for j, i in enumerate(idx):
-        name = boxes["tex"][i]
-        if proj_r[j] < 6.0 and in_front[j]:
+    face_pc = pc[:, _FACES]  # (m, 5, 4, 3)
+    # Per-face gains (float32 colour times float64 shade, as one face at a time computed them).
+    colors32 = boxes["color"][idx].astype(np.float32)
+    face_gain = colors32[:, None, :] * shade[:, :, None]  # (m, 5, 3)
+    box_lo = np.clip(uv_all.min(1), 0, (w - 1, h - 1)).tolist()
+    box_hi = np.clip(uv_all.max(1), 0, (w - 1, h - 1)).tolist()
+    lamps = _lamp_table(cam, face_pc) if look.night else None
+    names = boxes["tex"]
+    cls_all = boxes["cls"][idx].tolist()
+    oid_all = boxes["oid"][idx].tolist()
+    colors = boxes["color"][idx]
+    small = ((proj_r < 6.0) & in_front).tolist()
+    lit_small = (proj_r > 1.5).tolist()
+    in_front_l = in_front.tolist()
+    facing_l = facing.tolist()
+    zc_l = zc[idx].tolist()
+    dist_l = dist[idx].tolist()
+    quad = _QuadDrawer(img, lab, depth, cam)
+    for j, i in enumerate(idx.tolist()):
+        name = names[i]
+        cls = int(cls_all[j])
+        faces = [fi for fi in range(5) if facing_l[j][fi]]
+        if small[j]:
             # Small box: one flat silhouette instead of textured faces.
-            _draw_silhouette(img, lab, depth, cam, boxes, i, uv_all[j], float(zc[i]), float(dist[i]),
-                             tex, world, t, look, visible)
-            if look.night and int(boxes["cls"][i]) in (13, 14, 15) and proj_r[j] > 1.5:
-                for fi in np.where(facing[j])[0]:
+            _draw_silhouette(img, lab, depth, cam, name, cls, int(oid_all[j]), colors[j], uv_all[j], zc_l[j],
+                             dist_l[j], box_lo[j], box_hi[j], tex, world, t, look, visible)
+            if look.night and cls in (13, 14, 15) and lit_small[j]:
+                for fi in faces:
                     if fi < 2:
-                        _draw_lamps(img, cam, pc[j, _FACES[fi]], front=(fi == 0))
+                        _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
             continue
-        cls = int(boxes["cls"][i])
         if name == "light":
-            name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
+            name = f"light_{world.light_state(int(oid_all[j]), t)}"
         texture = tex[name]
-        color = boxes["color"][i].astype(np.float32)
         emit = look.night and (name.startswith("light") or name.startswith("sign"))
         if visible is not None and cls >= 5 and cls not in (8, 9):
-            uvb = pc[j, :, :2] / np.maximum(pc[j, :, 2:3], NEAR) * (cam.K[0, 0], cam.K[1, 1]) + (cam.K[0, 2], cam.K[1, 2])
-            lo, hi = np.clip(uvb.min(0), 0, (w - 1, h - 1)), np.clip(uvb.max(0), 0, (w - 1, h - 1))
-            if hi[0] > lo[0] and hi[1] > lo[1]:
-                visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), float(dist[i])))
-        front = in_front[j]
-        for fi in np.where(facing[j])[0]:
+            _note_visible(visible, int(oid_all[j]), cls, box_lo[j], box_hi[j], dist_l[j])
+        front = in_front_l[j]
+        for fi in faces:
             if front:
-                _draw_quad(img, lab, depth, cam, pc[j, _FACES[fi]], texture, color * shade[j, fi], cls, dims[j, fi],
-                           emissive=emit, flat=(fi == 4), uv=face_uv[j, fi], lo=face_lo[j, fi], hi=face_hi[j, fi])
+                quad.draw(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emissive=emit,
+                          flat=(fi == 4), uv=face_uv[j, fi], lo=face_lo[j, fi], hi=face_hi[j, fi])
             else:
-                _draw_quad(img, lab, depth, cam, pc[j, _FACES[fi]], texture, color * shade[j, fi], cls, dims[j, fi],
-                           emissive=emit, flat=(fi == 4))
+                quad.draw(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emissive=emit,
+                          flat=(fi == 4))
             if look.night and cls in (13, 14, 15) and fi < 2:
-                _draw_lamps(img, cam, pc[j, _FACES[fi]], front=(fi == 0))
+                _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
+
+
+def _lamp_table(cam, face_pc: np.ndarray) -> list:
+    """For the front and back faces of every box (``face_pc`` (m, 5, 4, 3) camera coords), the
+    two lamps :func:`_draw_lamps` would draw: per box, per face 0 and 1, a list of (u, v, r)
+    (pixel centre and radius, ints), those in front of the camera and near the image only."""
+    a, c_, d = face_pc[:, :2, 0], face_pc[:, :2, 2], face_pc[:, :2, 3]
+    out = []
+    for p in (d + (c_ - d) * 0.15 + (a - d) * 0.3, d + (c_ - d) * 0.85 + (a - d) * 0.3):  # (m, 2, 3)
+        pz = p[..., 2]
+        ok = pz > NEAR
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = cam.K[0, 0] * p[..., 0] / pz + cam.K[0, 2]
+            v = cam.K[1, 1] * p[..., 1] / pz + cam.K[1, 2]
+            rr = cam.K[0, 0] * 0.12 / pz
+        ok &= (-5 < u) & (u < cam.size[1] + 5) & (-5 < v) & (v < cam.size[0] + 5)
+        out.append((ok.tolist(), u.tolist(), v.tolist(), rr.tolist()))
+    table = []
+    for j in range(face_pc.shape[0]):
+        per_face = []
+        for fi in range(2):
+            lamps = []
+            for ok, u, v, rr in out:
+                if ok[j][fi]:
+                    lamps.append((int(round(u[j][fi])), int(round(v[j][fi])), max(1, int(round(rr[j][fi])))))
+            per_face.append(lamps)
+        table.append(per_face)
+    return table
+
+
+def _draw_lamp_pair(img, lamps, front) -> None:
+    col = (6.0, 6.0, 5.0) if front else (5.0, 0.3, 0.2)
+    for u, v, r in lamps:
+        cv2.circle(img, (u, v), r, col, -1)
 
 
 def _draw_lamps(img, cam, quad_c, front):
@@ -529,61 +585,83 @@ def _mean_color(texture: np.ndarray) -> np.ndarray:
     return _MEANS[key]
 
 
+class _QuadDrawer:
+    """Draws planar quads into one view's img / lab / depth (see :func:`_draw_quad`), holding
+    what stays the same from quad to quad: the camera's constants and a mask buffer."""
+
+    def __init__(self, img, lab, depth, cam):
+        self.img, self.lab, self.depth = img, lab, depth
+        self.K = cam.K
+        self.h, self.w = cam.size
+        self._mask = np.empty((self.h, self.w), np.uint8)
+
+    def draw(self, pc, texture, color, cls, dims_m, emissive=False, flat=False, uv=None, lo=None, hi=None):
+        K = self.K
+        if uv is None:
+            z = pc[:, 2]
+            if max(z[0], z[1], z[2], z[3]) < NEAR:
+                return
+            poly = _clip_near(pc) if min(z[0], z[1], z[2], z[3]) < NEAR else pc
+            if len(poly) < 3:
+                return
+            uv = poly[:, :2] / poly[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
+            lo = uv.min(0)
+            hi = uv.max(0)
+        h, w = self.h, self.w
+        lo0, lo1 = lo.tolist()
+        hi0, hi1 = hi.tolist()
+        x0 = max(int(lo0), 0)
+        y0 = max(int(lo1), 0)
+        x1 = min(int(hi0) + 2, w)
+        y1 = min(int(hi1) + 2, h)
+        rw, rh = x1 - x0, y1 - y0
+        if rw < 1 or rh < 1:
+            return
+        pts = np.round((uv - (x0, y0)) * 16).astype(np.int32)
+        z0, z1, z2, z3 = pc[:, 2].tolist()
+        zmean = (z0 + z1 + z2 + z3) * 0.25
+        gain = color * (4.0 if emissive else 1.0)
+        if self.lab is not None:
+            cv2.fillConvexPoly(self.lab[y0:y1, x0:x1], pts, int(cls), lineType=cv2.LINE_8, shift=4)
+        cv2.fillConvexPoly(self.depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
+        if flat or rw * rh <= 150:
+            c0, c1, c2 = (_mean_color(texture) * gain).tolist()
+            cv2.fillConvexPoly(self.img[y0:y1, x0:x1], pts, (c0, c1, c2), lineType=cv2.LINE_8, shift=4)
+            return
+        mask = self._mask[:rh, :rw]
+        mask.fill(0)
+        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+        wm, hm = dims_m
+        th, tw = texture.shape[:2]
+        if th <= 64 or tw <= 64:
+            u_px, v_px = tw - 1, th - 1  # small textures (cars, signs, people) span the whole face
+        else:
+            u_px = min(tw - 1, max(2.0, wm * TEX_PX_PER_M))
+            v_px = min(th - 1, max(2.0, hm * TEX_PX_PER_M))
+        origin = pc[0]
+        B = np.empty((3, 3))
+        B[:, 0] = (pc[1] - origin) / u_px
+        B[:, 1] = (pc[3] - origin) / v_px
+        B[:, 2] = origin
+        M = K @ B
+        M[0] -= x0 * M[2]
+        M[1] -= y0 * M[2]
+        patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        if patch.ndim == 2:
+            patch = cv2.merge([patch, patch, patch])
+        g0, g1, g2 = gain.tolist()
+        patch = cv2.multiply(patch, (g0, g1, g2, 0.0))
+        cv2.copyTo(patch, mask, self.img[y0:y1, x0:x1])
+
+
 def _draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissive=False, flat=False,
                uv=None, lo=None, hi=None):
     """Texture-map one planar quad (camera-frame corners (4, 3): top-left, top-right,
     bottom-right, bottom-left) into img / lab / depth, painter's order (no depth test).
     Small or ``flat`` quads get the texture's mean colour instead of the texture. ``uv``, ``lo``,
     ``hi``: the corners' pixels and their bounds, when the caller has them (all z >= NEAR)."""
-    z = pc[:, 2]
-    K = cam.K
-    if uv is None:
-        if max(z[0], z[1], z[2], z[3]) < NEAR:
-            return
-        poly = _clip_near(pc) if min(z[0], z[1], z[2], z[3]) < NEAR else pc
-        if len(poly) < 3:
-            return
-        uv = poly[:, :2] / poly[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
-        lo = uv.min(0)
-        hi = uv.max(0)
-    h, w = cam.size
-    x0 = max(int(lo[0]), 0)
-    y0 = max(int(lo[1]), 0)
-    x1 = min(int(hi[0]) + 2, w)
-    y1 = min(int(hi[1]) + 2, h)
-    rw, rh = x1 - x0, y1 - y0
-    if rw < 1 or rh < 1:
-        return
-    pts = np.round((uv - (x0, y0)) * 16).astype(np.int32)
-    zmean = float(z[0] + z[1] + z[2] + z[3]) * 0.25
-    gain = color * (4.0 if emissive else 1.0)
-    if lab is not None:
-        cv2.fillConvexPoly(lab[y0:y1, x0:x1], pts, int(cls), lineType=cv2.LINE_8, shift=4)
-    cv2.fillConvexPoly(depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
-    if flat or rw * rh <= 150:
-        col = _mean_color(texture) * gain
-        cv2.fillConvexPoly(img[y0:y1, x0:x1], pts, (float(col[0]), float(col[1]), float(col[2])),
-                           lineType=cv2.LINE_8, shift=4)
-        return
-    mask = np.zeros((rh, rw), np.uint8)
-    cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
-    wm, hm = dims_m
-    th, tw = texture.shape[:2]
-    if th <= 64 or tw <= 64:
-        u_px, v_px = tw - 1, th - 1  # small textures (cars, signs, people) span the whole face
-    else:
-        u_px = min(tw - 1, max(2.0, wm * TEX_PX_PER_M))
-        v_px = min(th - 1, max(2.0, hm * TEX_PX_PER_M))
-    origin, U, V = pc[0], pc[1] - pc[0], pc[3] - pc[0]
-    M = K @ np.stack([U / u_px, V / v_px, origin], axis=1)
-    M[0] -= x0 * M[2]
-    M[1] -= y0 * M[2]
-    patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    if patch.ndim == 2:
-        patch = cv2.merge([patch, patch, patch])
-    patch = cv2.multiply(patch, (float(gain[0]), float(gain[1]), float(gain[2]), 0.0))
-    roi = img[y0:y1, x0:x1]
-    cv2.copyTo(patch, mask, roi)
+    _QuadDrawer(img, lab, depth, cam).draw(pc, texture, color, cls, dims_m, emissive=emissive, flat=flat,
+                                           uv=uv, lo=lo, hi=hi)
 
 
 def to_uint8(img: np.ndarray, gain: float = 1.0, gamma: float = 1 / 2.2) -> np.ndarray:
