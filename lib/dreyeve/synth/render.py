@@ -465,14 +465,29 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     face_lo = face_uv.min(2)
     face_hi = face_uv.max(2)
     face_pc = pc[:, _FACES]  # (m, 5, 4, 3)
+    # Each face's pixel rectangle (x0, y0, x1, y1), its corners relative to it in 1/16 px and its
+    # mean depth, as _QuadDrawer.draw computes them one face at a time (valid where in front).
+    # (Clamped to -1..w / h before the integer cast: a face clamped there is empty either way.)
+    rect = np.concatenate([np.clip(np.trunc(face_lo), 0, (w, h)), np.clip(np.trunc(face_hi) + 2, -1, (w, h))], -1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        rect_i = rect.astype(np.int64)
+        face_pts = np.round((face_uv - rect_i[:, :, None, :2]) * 16).astype(np.int32, order="C")
+    fz = face_pc[..., 2]
+    face_zmean = (((fz[..., 0] + fz[..., 1]) + fz[..., 2]) + fz[..., 3]) * 0.25
+    rect_l = rect_i.tolist()
+    zmean_l = face_zmean.tolist()
     # Per-face gains (float32 colour times float64 shade, as one face at a time computed them).
     colors32 = boxes["color"][idx].astype(np.float32)
     face_gain = colors32[:, None, :] * shade[:, :, None]  # (m, 5, 3)
     box_lo = np.clip(uv_all.min(1), 0, (w - 1, h - 1)).tolist()
     box_hi = np.clip(uv_all.max(1), 0, (w - 1, h - 1)).tolist()
-    lamps = _lamp_table(cam, face_pc) if look.night else None
-    names = boxes["tex"]
     cls_all = boxes["cls"][idx].tolist()
+    lamps = {}
+    if look.night:
+        veh = [j for j, c_j in enumerate(cls_all) if c_j in (13, 14, 15)]
+        if veh:
+            lamps = dict(zip(veh, _lamp_table(cam, face_pc[veh])))
+    names = boxes["tex"]
     oid_all = boxes["oid"][idx].tolist()
     colors = boxes["color"][idx]
     small = ((proj_r < 6.0) & in_front).tolist()
@@ -504,8 +519,10 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
         front = in_front_l[j]
         for fi in faces:
             if front:
-                quad.draw(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emissive=emit,
-                          flat=(fi == 4), uv=face_uv[j, fi], lo=face_lo[j, fi], hi=face_hi[j, fi])
+                x0, y0, x1, y1 = rect_l[j][fi]
+                if x1 - x0 >= 1 and y1 - y0 >= 1:
+                    quad.fill(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emit, fi == 4,
+                              x0, y0, x1, y1, face_pts[j, fi], zmean_l[j][fi])
             else:
                 quad.draw(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emissive=emit,
                           flat=(fi == 4))
@@ -614,12 +631,18 @@ class _QuadDrawer:
         y0 = max(int(lo1), 0)
         x1 = min(int(hi0) + 2, w)
         y1 = min(int(hi1) + 2, h)
-        rw, rh = x1 - x0, y1 - y0
-        if rw < 1 or rh < 1:
+        if x1 - x0 < 1 or y1 - y0 < 1:
             return
         pts = np.round((uv - (x0, y0)) * 16).astype(np.int32)
         z0, z1, z2, z3 = pc[:, 2].tolist()
-        zmean = (z0 + z1 + z2 + z3) * 0.25
+        self.fill(pc, texture, color, cls, dims_m, emissive, flat, x0, y0, x1, y1, pts,
+                  (z0 + z1 + z2 + z3) * 0.25)
+
+    def fill(self, pc, texture, color, cls, dims_m, emissive, flat, x0, y0, x1, y1, pts, zmean):
+        """Draw a quad whose pixel rectangle (x0..x1, y0..y1, not empty), corners relative to
+        it (``pts``, 1/16 px) and mean depth are known."""
+        K = self.K
+        rw, rh = x1 - x0, y1 - y0
         gain = color * (4.0 if emissive else 1.0)
         if self.lab is not None:
             cv2.fillConvexPoly(self.lab[y0:y1, x0:x1], pts, int(cls), lineType=cv2.LINE_8, shift=4)
