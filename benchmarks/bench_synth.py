@@ -1,21 +1,30 @@
-"""Generation speed of the synthetic world, and the projected time of the default profile.
+"""Generation speed of the synthetic world against a previous commit's, and whether its files
+are byte-identical; the projected time of the default profile.
 
     .venv/bin/python benchmarks/bench_synth.py [--frames 100] [--workers 2] [--scale 0.25]
+        [--baseline a438b8f] [--rounds 1]
 
 Generates a sample of runs covering the three landscapes, day and night, dry and rainy, into a
-temporary folder with the process pool, and prints frames/s (garmin frames, each with its 1.2
-glasses frames, labels, truth and oracle map) and the projected wall time of the default profile
-(74 runs x 300 frames at the same scale and worker count). Measured, not assumed: the projection
-is the measured pool rate applied to the default's frame count. Then the cost of a call on the
-finished root (which writes nothing: tests/test_synth_files.py checks that it changes no file),
-best of ``--repeats``: what every notebook pays when it asks for a world that is already there.
+temporary folder, twice in the same run: with this tree's ``lib`` and with the ``lib`` of
+``--baseline`` (by default the commit before the batched box drawing, extracted with
+``git archive``), each in a fresh process with the same runs, frames, scale, seed and worker
+count, alternating which goes first over ``--rounds`` rounds (the best of each is kept). Prints
+frames/s (garmin frames, each with its 1.2 glasses frames, labels, truth and oracle map) of
+both, their ratio, and whether every file of the two samples is byte-identical (sha256 of each
+file; the differing files are listed). Then the projected wall time of the default profile
+(74 runs x 300 frames at the same scale and worker count, the measured rate applied to the
+default's frame count) and the cost of a call on the finished root (which writes nothing:
+tests/test_synth_files.py checks that it changes no file), best of ``--repeats``.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -26,9 +35,39 @@ from timing import best_time
 from dreyeve import synth
 from dreyeve.synth import rig
 
+REPO = Path(__file__).resolve().parents[1]
 # Two runs of each landscape; day/night and dry/rainy mixed (01 C ev sunny, 02 H morn cloudy,
 # 04 D night, 13 D night rainy, 24 C night rainy, 41 H night).
 SAMPLE_RUNS = (1, 2, 4, 13, 24, 41)
+BASELINE = "a438b8f"  # the last commit drawing one box and one quad at a time
+
+_GENERATE = """
+import json, sys, time
+from pathlib import Path
+from dreyeve import synth
+a = json.loads(sys.argv[1])
+t0 = time.perf_counter()
+synth.generate(Path(a["root"]), runs=a["runs"], frames_per_run=a["frames"], scale=a["scale"], seed=0,
+               workers=a["workers"], progress=False)
+print(json.dumps({"wall": time.perf_counter() - t0, "lib": synth.__file__}))
+"""
+
+
+def _generate(lib: Path, root: Path, runs, frames, scale, workers) -> float:
+    """Wall time (s) of generating the sample into ``root`` with the package in ``lib``."""
+    env = dict(os.environ, PYTHONPATH=str(lib))
+    arg = json.dumps({"root": str(root), "runs": runs, "frames": frames, "scale": scale, "workers": workers})
+    out = subprocess.run([sys.executable, "-c", _GENERATE, arg], env=env, check=True,
+                         capture_output=True, text=True).stdout
+    res = json.loads(out.strip().splitlines()[-1])
+    if not res["lib"].startswith(str(lib)):
+        raise RuntimeError(f"bench_synth.py: the generator was imported from {res['lib']}, not {lib}")
+    return res["wall"]
+
+
+def _digests(root: Path) -> dict[str, str]:
+    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(root.rglob("*")) if p.is_file()}
 
 
 def main(argv=None) -> int:
@@ -37,6 +76,8 @@ def main(argv=None) -> int:
     p.add_argument("--scale", type=float, default=0.25)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--runs", default=",".join(map(str, SAMPLE_RUNS)))
+    p.add_argument("--baseline", default=BASELINE, help="git revision generating the reference sample")
+    p.add_argument("--rounds", type=int, default=1, help="old/new generations each (alternating order)")
     p.add_argument("--default-runs", type=int, default=74)
     p.add_argument("--default-frames", type=int, default=300)
     p.add_argument("--repeats", type=int, default=5, help="timing repeats of the up-to-date call")
@@ -44,27 +85,45 @@ def main(argv=None) -> int:
     runs = [int(r) for r in a.runs.split(",")]
     tmp = Path(tempfile.mkdtemp(prefix="bench_synth_"))
     try:
-        t0 = time.perf_counter()
-        synth.generate(tmp / "data", runs=runs, frames_per_run=a.frames, scale=a.scale, seed=0,
-                       workers=a.workers, progress=False)
-        wall = time.perf_counter() - t0
+        old_lib = tmp / "baseline"
+        old_lib.mkdir()
+        archive = subprocess.run(["git", "-C", str(REPO), "archive", a.baseline, "lib"], check=True,
+                                 capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(old_lib)], input=archive, check=True)
+        libs = {"old": old_lib / "lib", "new": REPO / "lib"}
+        walls = {"old": [], "new": []}
+        for r in range(a.rounds):
+            for which in (("old", "new") if r % 2 == 0 else ("new", "old")):
+                root = tmp / f"{which}{r}"
+                walls[which].append(_generate(libs[which], root, runs, a.frames, a.scale, a.workers))
+        old_d, new_d = _digests(tmp / "old0"), _digests(tmp / "new0")
         up_to_date = best_time(lambda: synth.generate(
-            tmp / "data", runs=runs, frames_per_run=a.frames, scale=a.scale, seed=0,
+            tmp / "new0", runs=runs, frames_per_run=a.frames, scale=a.scale, seed=0,
             workers=a.workers, progress=False), a.repeats)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     frames = len(runs) * a.frames
-    rate = frames / wall
+    wall_old, wall_new = min(walls["old"]), min(walls["new"])
+    rate_old, rate = frames / wall_old, frames / wall_new
     default_frames = a.default_runs * a.default_frames
     roof, etg = rig.sizes(a.scale)
-    print(f"cpus: {os.cpu_count()}  workers: {a.workers}  scale: {a.scale} (roof {roof[1]}x{roof[0]}, glasses {etg[1]}x{etg[0]})")
-    print(f"generated {len(runs)} runs x {a.frames} frames = {frames} garmin frames in {wall:.1f} s")
-    print(f"rate: {rate:.1f} frames/s ({1000 * wall / frames * a.workers:.1f} ms per frame per worker)")
+    differ = sorted(k for k in old_d.keys() | new_d.keys() if old_d.get(k) != new_d.get(k))
+    print(f"cpus: {os.cpu_count()}  workers: {a.workers}  scale: {a.scale} (roof {roof[1]}x{roof[0]}, glasses {etg[1]}x{etg[0]})  "
+          f"load average: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(f"sample: runs {runs} x {a.frames} frames = {frames} garmin frames, best of {a.rounds} round(s)")
+    print(f"baseline {a.baseline}: {wall_old:.1f} s, {rate_old:.1f} frames/s")
+    print(f"this tree:        {wall_new:.1f} s, {rate:.1f} frames/s "
+          f"({1000 * wall_new / frames * a.workers:.1f} ms per frame per worker)")
+    print(f"speed-up: {rate / rate_old:.2f}x")
+    if differ:
+        print(f"files byte-identical: NO ({len(differ)} of {len(old_d | new_d)} differ: {', '.join(differ[:10])})")
+    else:
+        print(f"files byte-identical: yes (all {len(new_d)} files, sha256)")
     print(f"projected default profile ({a.default_runs} runs x {a.default_frames} frames = {default_frames} frames): "
-          f"{default_frames / rate:.0f} s = {default_frames / rate / 60:.1f} min")
+          f"{default_frames / rate:.0f} s = {default_frames / rate / 60:.1f} min (baseline {default_frames / rate_old / 60:.1f} min)")
     print(f"a call on the finished root (nothing to do): {1000 * up_to_date:.1f} ms "
           f"(best of {a.repeats})")
-    return 0
+    return 0 if not differ else 1
 
 
 if __name__ == "__main__":
