@@ -402,10 +402,8 @@ def _boxes_in_view(cam, boxes, world):
 def _draw_silhouette(img, lab, depth, cam, name: str, cls: int, oid: int, color, uv: np.ndarray,
                      z: float, dist: float, box_lo, box_hi, tex, world, t: float, look, visible) -> None:
     """A box as one flat convex silhouette of its 8 projected corners ``uv`` (8, 2) px, in its
-    texture's mean colour (lit at night for lights and signs), at camera depth ``z``.
+    texture's (``name``, traffic lights resolved) mean colour (lit at night for lights and signs), at camera depth ``z``.
     ``box_lo``, ``box_hi``: the corners' pixel bounds clipped to the image (lists)."""
-    if name == "light":
-        name = f"light_{world.light_state(oid, t)}"
     col = _mean_color(tex[name]) * color * 0.85
     if look.night and (name.startswith("light") or name.startswith("sign")):
         col = col * 4.0
@@ -488,7 +486,36 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
         if veh:
             lamps = dict(zip(veh, _lamp_table(cam, face_pc[veh])))
     names = boxes["tex"]
+    idx_l = idx.tolist()
     oid_all = boxes["oid"][idx].tolist()
+    # Resolved texture names (traffic lights by their state at t), textures and emission.
+    rnames = []
+    for j, i in enumerate(idx_l):
+        name = names[i]
+        if name == "light":
+            name = f"light_{world.light_state(int(oid_all[j]), t)}"
+        rnames.append(name)
+    textures_ = [tex[name] for name in rnames]
+    emit_l = [look.night and (name.startswith("light") or name.startswith("sign")) for name in rnames]
+    # Per face: the gain (x4 when emissive), the flat colour (texture mean times gain), and the
+    # texture's perspective map into the face's pixel rectangle, as _QuadDrawer.fill makes them.
+    gain = face_gain * np.where(emit_l, 4.0, 1.0)[:, None, None]
+    means = np.stack([_mean_color(tx) for tx in textures_])  # (m, 3) float32
+    flat_col = (means[:, None, :] * gain).tolist()
+    gain_l = gain.tolist()
+    th = np.array([tx.shape[0] for tx in textures_])[:, None]
+    tw = np.array([tx.shape[1] for tx in textures_])[:, None]
+    whole = (th <= 64) | (tw <= 64)  # small textures (cars, signs, people) span the whole face
+    u_px = np.where(whole, tw - 1, np.minimum(tw - 1, np.maximum(2.0, dims[..., 0] * TEX_PX_PER_M)))
+    v_px = np.where(whole, th - 1, np.minimum(th - 1, np.maximum(2.0, dims[..., 1] * TEX_PX_PER_M)))
+    B = np.empty(face_pc.shape[:2] + (3, 3))
+    origin = face_pc[:, :, 0]
+    B[..., 0] = (face_pc[:, :, 1] - origin) / u_px[..., None]
+    B[..., 1] = (face_pc[:, :, 3] - origin) / v_px[..., None]
+    B[..., 2] = origin
+    warp = cam.K @ B  # (m, 5, 3, 3)
+    warp[..., 0, :] -= rect_i[..., 0, None] * warp[..., 2, :]
+    warp[..., 1, :] -= rect_i[..., 1, None] * warp[..., 2, :]
     colors = boxes["color"][idx]
     small = ((proj_r < 6.0) & in_front).tolist()
     lit_small = (proj_r > 1.5).tolist()
@@ -497,8 +524,8 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     zc_l = zc[idx].tolist()
     dist_l = dist[idx].tolist()
     quad = _QuadDrawer(img, lab, depth, cam)
-    for j, i in enumerate(idx.tolist()):
-        name = names[i]
+    for j in range(len(idx_l)):
+        name = rnames[j]
         cls = int(cls_all[j])
         faces = [fi for fi in range(5) if facing_l[j][fi]]
         if small[j]:
@@ -510,10 +537,8 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
                     if fi < 2:
                         _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
             continue
-        if name == "light":
-            name = f"light_{world.light_state(int(oid_all[j]), t)}"
-        texture = tex[name]
-        emit = look.night and (name.startswith("light") or name.startswith("sign"))
+        texture = textures_[j]
+        emit = emit_l[j]
         if visible is not None and cls >= 5 and cls not in (8, 9):
             _note_visible(visible, int(oid_all[j]), cls, box_lo[j], box_hi[j], dist_l[j])
         front = in_front_l[j]
@@ -521,8 +546,8 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
             if front:
                 x0, y0, x1, y1 = rect_l[j][fi]
                 if x1 - x0 >= 1 and y1 - y0 >= 1:
-                    quad.fill(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emit, fi == 4,
-                              x0, y0, x1, y1, face_pts[j, fi], zmean_l[j][fi])
+                    quad.fill_known(texture, cls, fi == 4, x0, y0, x1, y1, face_pts[j, fi], zmean_l[j][fi],
+                                    flat_col[j][fi], gain_l[j][fi], warp[j, fi])
             else:
                 quad.draw(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emissive=emit,
                           flat=(fi == 4))
@@ -674,6 +699,26 @@ class _QuadDrawer:
             patch = cv2.merge([patch, patch, patch])
         g0, g1, g2 = gain.tolist()
         patch = cv2.multiply(patch, (g0, g1, g2, 0.0))
+        cv2.copyTo(patch, mask, self.img[y0:y1, x0:x1])
+
+
+    def fill_known(self, texture, cls, flat, x0, y0, x1, y1, pts, zmean, flat_col, gain, M):
+        """:meth:`fill` with the flat colour, the gain (lists of 3 floats) and the perspective
+        map ``M`` (3, 3) of the texture into the rectangle already computed."""
+        rw, rh = x1 - x0, y1 - y0
+        if self.lab is not None:
+            cv2.fillConvexPoly(self.lab[y0:y1, x0:x1], pts, cls, lineType=cv2.LINE_8, shift=4)
+        cv2.fillConvexPoly(self.depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
+        if flat or rw * rh <= 150:
+            cv2.fillConvexPoly(self.img[y0:y1, x0:x1], pts, flat_col, lineType=cv2.LINE_8, shift=4)
+            return
+        mask = self._mask[:rh, :rw]
+        mask.fill(0)
+        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+        patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        if patch.ndim == 2:
+            patch = cv2.merge([patch, patch, patch])
+        patch = cv2.multiply(patch, (gain[0], gain[1], gain[2], 0.0))
         cv2.copyTo(patch, mask, self.img[y0:y1, x0:x1])
 
 
