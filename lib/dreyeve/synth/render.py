@@ -399,22 +399,13 @@ def _boxes_in_view(cam, boxes, world):
     return idx[np.argsort(-dist[idx], kind="stable")], dist, zc, radius
 
 
-def _draw_silhouette(img, lab, depth, cam, name: str, cls: int, oid: int, color, uv: np.ndarray,
-                     z: float, dist: float, box_lo, box_hi, tex, world, t: float, look, visible) -> None:
-    """A box as one flat convex silhouette of its 8 projected corners ``uv`` (8, 2) px, in its
-    texture's (``name``, traffic lights resolved) mean colour (lit at night for lights and signs), at camera depth ``z``.
-    ``box_lo``, ``box_hi``: the corners' pixel bounds clipped to the image (lists)."""
-    col = _mean_color(tex[name]) * color * 0.85
-    if look.night and (name.startswith("light") or name.startswith("sign")):
-        col = col * 4.0
-    hull = cv2.convexHull(np.round(uv * 16).astype(np.int32))
-    c0, c1, c2 = col.tolist()
-    cv2.fillConvexPoly(img, hull, (c0, c1, c2), lineType=cv2.LINE_8, shift=4)
+def _draw_silhouette(img, lab, depth, hull, col, cls: int, z: float) -> None:
+    """A box as one flat convex silhouette ``hull`` (the convex hull of its 8 projected corners,
+    1/16 px) in the colour ``col`` (3 floats) and class ``cls``, at camera depth ``z``."""
+    cv2.fillConvexPoly(img, hull, col, lineType=cv2.LINE_8, shift=4)
     if lab is not None:
         cv2.fillConvexPoly(lab, hull, cls, lineType=cv2.LINE_8, shift=4)
     cv2.fillConvexPoly(depth, hull, z, lineType=cv2.LINE_8, shift=4)
-    if visible is not None and cls >= 5 and cls not in (8, 9):
-        _note_visible(visible, oid, cls, box_lo, box_hi, dist)
 
 
 def _note_visible(visible, oid, cls, lo, hi, dist) -> None:
@@ -516,7 +507,10 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     warp = cam.K @ B  # (m, 5, 3, 3)
     warp[..., 0, :] -= rect_i[..., 0, None] * warp[..., 2, :]
     warp[..., 1, :] -= rect_i[..., 1, None] * warp[..., 2, :]
-    colors = boxes["color"][idx]
+    # Small boxes' silhouettes: corners in 1/16 px and the flat colour (texture mean times the
+    # box colour times 0.85, x4 when emissive).
+    sil_pts = np.round(uv_all * 16).astype(np.int32)
+    sil_col = ((means * boxes["color"][idx] * 0.85) * np.where(emit_l, 4.0, 1.0)[:, None]).tolist()
     small = ((proj_r < 6.0) & in_front).tolist()
     lit_small = (proj_r > 1.5).tolist()
     in_front_l = in_front.tolist()
@@ -530,8 +524,9 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
         faces = [fi for fi in range(5) if facing_l[j][fi]]
         if small[j]:
             # Small box: one flat silhouette instead of textured faces.
-            _draw_silhouette(img, lab, depth, cam, name, cls, int(oid_all[j]), colors[j], uv_all[j], zc_l[j],
-                             dist_l[j], box_lo[j], box_hi[j], tex, world, t, look, visible)
+            _draw_silhouette(img, lab, depth, cv2.convexHull(sil_pts[j]), sil_col[j], cls, zc_l[j])
+            if visible is not None and cls >= 5 and cls not in (8, 9):
+                _note_visible(visible, int(oid_all[j]), cls, box_lo[j], box_hi[j], dist_l[j])
             if look.night and cls in (13, 14, 15) and lit_small[j]:
                 for fi in faces:
                     if fi < 2:
