@@ -450,26 +450,10 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     proj_r = radius[idx] * f / np.maximum(dist[idx], 1e-3)
     in_front = (pc[:, :, 2] > NEAR).all(1)
     uv_all = pc[:, :, :2] / np.maximum(pc[:, :, 2:3], NEAR) * (cam.K[0, 0], cam.K[1, 1]) + (cam.K[0, 2], cam.K[1, 2])
-    face_uv = uv_all[:, _FACES]  # (m, 5, 4, 2)
-    face_lo = face_uv.min(2)
-    face_hi = face_uv.max(2)
+    small_a = (proj_r < 6.0) & in_front  # drawn as one flat silhouette
+    big = np.flatnonzero(~small_a)  # drawn face by face
+    sm = np.flatnonzero(small_a)
     face_pc = pc[:, _FACES]  # (m, 5, 4, 3)
-    # Each face's pixel rectangle (x0, y0, x1, y1), its corners relative to it in 1/16 px and its
-    # mean depth, as _QuadDrawer.draw computes them one face at a time (valid where in front).
-    # (Clamped to -1..w / h before the integer cast: a face clamped there is empty either way.)
-    rect = np.concatenate([np.clip(np.trunc(face_lo), 0, (w, h)), np.clip(np.trunc(face_hi) + 2, -1, (w, h))], -1)
-    with np.errstate(invalid="ignore", over="ignore"):
-        rect_i = rect.astype(np.int64)
-        face_pts = np.round((face_uv - rect_i[:, :, None, :2]) * 16).astype(np.int32, order="C")
-    fz = face_pc[..., 2]
-    face_zmean = (((fz[..., 0] + fz[..., 1]) + fz[..., 2]) + fz[..., 3]) * 0.25
-    rect_l = rect_i.tolist()
-    zmean_l = face_zmean.tolist()
-    # Per-face gains (float32 colour times float64 shade, as one face at a time computed them).
-    colors32 = boxes["color"][idx].astype(np.float32)
-    face_gain = colors32[:, None, :] * shade[:, :, None]  # (m, 5, 3)
-    box_lo = np.clip(uv_all.min(1), 0, (w - 1, h - 1)).tolist()
-    box_hi = np.clip(uv_all.max(1), 0, (w - 1, h - 1)).tolist()
     cls_all = boxes["cls"][idx].tolist()
     lamps = {}
     if look.night:
@@ -488,43 +472,70 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
         rnames.append(name)
     textures_ = [tex[name] for name in rnames]
     emit_l = [look.night and (name.startswith("light") or name.startswith("sign")) for name in rnames]
-    # Per face: the gain (x4 when emissive), the flat colour (texture mean times gain), and the
-    # texture's perspective map into the face's pixel rectangle, as _QuadDrawer.fill makes them.
-    gain = face_gain * np.where(emit_l, 4.0, 1.0)[:, None, None]
+    emit_gain = np.where(emit_l, 4.0, 1.0)
     means = np.stack([_mean_color(tx) for tx in textures_])  # (m, 3) float32
-    flat_col = (means[:, None, :] * gain).tolist()
-    gain_l = gain.tolist()
-    th = np.array([tx.shape[0] for tx in textures_])[:, None]
-    tw = np.array([tx.shape[1] for tx in textures_])[:, None]
+
+    # Boxes drawn face by face (the first axis runs over ``big``). Each face's pixel rectangle
+    # (x0, y0, x1, y1), its corners relative to it in 1/16 px and its mean depth, the gain
+    # (float32 colour times float64 shade, x4 when emissive), the flat colour (texture mean
+    # times gain) and the texture's perspective map into the rectangle, as _QuadDrawer.draw
+    # computes them one face at a time (valid for faces in front of the camera).
+    # (Rectangles clamped to -1..w / h before the integer cast: a face clamped there is empty
+    # either way.)
+    face_uv = uv_all[big][:, _FACES]  # (b, 5, 4, 2)
+    face_lo = face_uv.min(2)
+    face_hi = face_uv.max(2)
+    rect = np.concatenate([np.clip(np.trunc(face_lo), 0, (w, h)), np.clip(np.trunc(face_hi) + 2, -1, (w, h))], -1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        rect_i = rect.astype(np.int64)
+        face_pts = np.round((face_uv - rect_i[:, :, None, :2]) * 16).astype(np.int32, order="C")
+    bpc = face_pc[big]
+    fz = bpc[..., 2]
+    face_zmean = (((fz[..., 0] + fz[..., 1]) + fz[..., 2]) + fz[..., 3]) * 0.25
+    colors32 = boxes["color"][idx[big]].astype(np.float32)
+    face_gain = colors32[:, None, :] * shade[big][:, :, None]  # (b, 5, 3)
+    gain = face_gain * emit_gain[big][:, None, None]
+    flat_col = (means[big][:, None, :] * gain).tolist()
+    bdims = dims[big]
+    th = np.array([textures_[j].shape[0] for j in big.tolist()], dtype=np.int64)[:, None]
+    tw = np.array([textures_[j].shape[1] for j in big.tolist()], dtype=np.int64)[:, None]
     whole = (th <= 64) | (tw <= 64)  # small textures (cars, signs, people) span the whole face
-    u_px = np.where(whole, tw - 1, np.minimum(tw - 1, np.maximum(2.0, dims[..., 0] * TEX_PX_PER_M)))
-    v_px = np.where(whole, th - 1, np.minimum(th - 1, np.maximum(2.0, dims[..., 1] * TEX_PX_PER_M)))
-    B = np.empty(face_pc.shape[:2] + (3, 3))
-    origin = face_pc[:, :, 0]
-    B[..., 0] = (face_pc[:, :, 1] - origin) / u_px[..., None]
-    B[..., 1] = (face_pc[:, :, 3] - origin) / v_px[..., None]
+    u_px = np.where(whole, tw - 1, np.minimum(tw - 1, np.maximum(2.0, bdims[..., 0] * TEX_PX_PER_M)))
+    v_px = np.where(whole, th - 1, np.minimum(th - 1, np.maximum(2.0, bdims[..., 1] * TEX_PX_PER_M)))
+    B = np.empty(bpc.shape[:2] + (3, 3))
+    origin = bpc[:, :, 0]
+    B[..., 0] = (bpc[:, :, 1] - origin) / u_px[..., None]
+    B[..., 1] = (bpc[:, :, 3] - origin) / v_px[..., None]
     B[..., 2] = origin
-    warp = cam.K @ B  # (m, 5, 3, 3)
+    warp = cam.K @ B  # (b, 5, 3, 3)
     warp[..., 0, :] -= rect_i[..., 0, None] * warp[..., 2, :]
     warp[..., 1, :] -= rect_i[..., 1, None] * warp[..., 2, :]
-    # Small boxes' silhouettes: corners in 1/16 px and the flat colour (texture mean times the
-    # box colour times 0.85, x4 when emissive).
-    sil_pts = np.round(uv_all * 16).astype(np.int32)
-    sil_col = ((means * boxes["color"][idx] * 0.85) * np.where(emit_l, 4.0, 1.0)[:, None]).tolist()
-    small = ((proj_r < 6.0) & in_front).tolist()
+    rect_l = rect_i.tolist()
+    zmean_l = face_zmean.tolist()
+    gain_l = gain.tolist()
+
+    # Small boxes' silhouettes (the first axis runs over ``sm``): corners in 1/16 px and the flat
+    # colour (texture mean times the box colour times 0.85, x4 when emissive).
+    sil_pts = np.round(uv_all[sm] * 16).astype(np.int32)
+    sil_col = ((means[sm] * boxes["color"][idx[sm]] * 0.85) * emit_gain[sm][:, None]).tolist()
+    sil_z = zc[idx[sm]].tolist()
+
+    box_lo = np.clip(uv_all.min(1), 0, (w - 1, h - 1)).tolist()
+    box_hi = np.clip(uv_all.max(1), 0, (w - 1, h - 1)).tolist()
+    small = small_a.tolist()
     lit_small = (proj_r > 1.5).tolist()
     in_front_l = in_front.tolist()
     facing_l = facing.tolist()
-    zc_l = zc[idx].tolist()
     dist_l = dist[idx].tolist()
     quad = _QuadDrawer(img, lab, depth, cam)
+    kb = ks = 0  # positions in ``big`` and ``sm``
     for j in range(len(idx_l)):
-        name = rnames[j]
         cls = int(cls_all[j])
         faces = [fi for fi in range(5) if facing_l[j][fi]]
         if small[j]:
             # Small box: one flat silhouette instead of textured faces.
-            _draw_silhouette(img, lab, depth, cv2.convexHull(sil_pts[j]), sil_col[j], cls, zc_l[j])
+            _draw_silhouette(img, lab, depth, cv2.convexHull(sil_pts[ks]), sil_col[ks], cls, sil_z[ks])
+            ks += 1
             if visible is not None and cls >= 5 and cls not in (8, 9):
                 _note_visible(visible, int(oid_all[j]), cls, box_lo[j], box_hi[j], dist_l[j])
             if look.night and cls in (13, 14, 15) and lit_small[j]:
@@ -532,19 +543,20 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
                     if fi < 2:
                         _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
             continue
+        k = kb
+        kb += 1
         texture = textures_[j]
-        emit = emit_l[j]
         if visible is not None and cls >= 5 and cls not in (8, 9):
             _note_visible(visible, int(oid_all[j]), cls, box_lo[j], box_hi[j], dist_l[j])
         front = in_front_l[j]
         for fi in faces:
             if front:
-                x0, y0, x1, y1 = rect_l[j][fi]
+                x0, y0, x1, y1 = rect_l[k][fi]
                 if x1 - x0 >= 1 and y1 - y0 >= 1:
-                    quad.fill_known(texture, cls, fi == 4, x0, y0, x1, y1, face_pts[j, fi], zmean_l[j][fi],
-                                    flat_col[j][fi], gain_l[j][fi], warp[j, fi])
+                    quad.fill_known(texture, cls, fi == 4, x0, y0, x1, y1, face_pts[k, fi], zmean_l[k][fi],
+                                    flat_col[k][fi], gain_l[k][fi], warp[k, fi])
             else:
-                quad.draw(face_pc[j, fi], texture, face_gain[j, fi], cls, dims[j, fi], emissive=emit,
+                quad.draw(face_pc[j, fi], texture, face_gain[k, fi], cls, bdims[k, fi], emissive=emit_l[j],
                           flat=(fi == 4))
             if look.night and cls in (13, 14, 15) and fi < 2:
                 _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
