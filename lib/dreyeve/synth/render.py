@@ -520,36 +520,41 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     sil_col = ((means[sm] * boxes["color"][idx[sm]] * 0.85) * emit_gain[sm][:, None]).tolist()
     sil_z = zc[idx[sm]].tolist()
 
-    box_lo = np.clip(uv_all.min(1), 0, (w - 1, h - 1)).tolist()
-    box_hi = np.clip(uv_all.max(1), 0, (w - 1, h - 1)).tolist()
+    # Boxes of object classes (>= 5 but vegetation and terrain) enter ``visible`` with their
+    # corners' pixel bounds clipped to the image, and their distance.
+    box_bounds = {}
+    if visible is not None:
+        cls_a = boxes["cls"][idx]
+        obj = np.flatnonzero((cls_a >= 5) & (cls_a != 8) & (cls_a != 9))
+        lo_ = np.clip(uv_all[obj].min(1), 0, (w - 1, h - 1)).tolist()
+        hi_ = np.clip(uv_all[obj].max(1), 0, (w - 1, h - 1)).tolist()
+        box_bounds = dict(zip(obj.tolist(), zip(lo_, hi_, dist[idx[obj]].tolist())))
     small = small_a.tolist()
     lit_small = (proj_r > 1.5).tolist()
     in_front_l = in_front.tolist()
-    facing_l = facing.tolist()
-    dist_l = dist[idx].tolist()
+    facing_big = facing[big].tolist()
     quad = _QuadDrawer(img, lab, depth, cam)
     kb = ks = 0  # positions in ``big`` and ``sm``
     for j in range(len(idx_l)):
         cls = int(cls_all[j])
-        faces = [fi for fi in range(5) if facing_l[j][fi]]
         if small[j]:
             # Small box: one flat silhouette instead of textured faces.
             _draw_silhouette(img, lab, depth, cv2.convexHull(sil_pts[ks]), sil_col[ks], cls, sil_z[ks])
             ks += 1
             if visible is not None and cls >= 5 and cls not in (8, 9):
-                _note_visible(visible, int(oid_all[j]), cls, box_lo[j], box_hi[j], dist_l[j])
+                _note_visible(visible, int(oid_all[j]), cls, *box_bounds[j])
             if look.night and cls in (13, 14, 15) and lit_small[j]:
-                for fi in faces:
-                    if fi < 2:
+                for fi in (0, 1):
+                    if facing[j, fi]:
                         _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
             continue
         k = kb
         kb += 1
         texture = textures_[j]
         if visible is not None and cls >= 5 and cls not in (8, 9):
-            _note_visible(visible, int(oid_all[j]), cls, box_lo[j], box_hi[j], dist_l[j])
+            _note_visible(visible, int(oid_all[j]), cls, *box_bounds[j])
         front = in_front_l[j]
-        for fi in faces:
+        for fi in [fi for fi in range(5) if facing_big[k][fi]]:
             if front:
                 x0, y0, x1, y1 = rect_l[k][fi]
                 if x1 - x0 >= 1 and y1 - y0 >= 1:
