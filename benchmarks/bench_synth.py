@@ -87,8 +87,11 @@ def main(argv=None) -> int:
     try:
         old_lib = tmp / "baseline"
         old_lib.mkdir()
-        archive = subprocess.run(["git", "-C", str(REPO), "archive", a.baseline, "lib"], check=True,
-                                 capture_output=True).stdout
+        got = subprocess.run(["git", "-C", str(REPO), "archive", a.baseline, "lib"], capture_output=True)
+        if got.returncode != 0:
+            raise SystemExit(f"benchmarks/bench_synth.py: cannot extract lib/ of the baseline {a.baseline!r} "
+                             f"from the git history of {REPO}: {got.stderr.decode().strip()}")
+        archive = got.stdout
         subprocess.run(["tar", "-x", "-C", str(old_lib)], input=archive, check=True)
         libs = {"old": old_lib / "lib", "new": REPO / "lib"}
         walls = {"old": [], "new": []}

@@ -568,9 +568,10 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
 
 
 def _lamp_table(cam, face_pc: np.ndarray) -> list:
-    """For the front and back faces of every box (``face_pc`` (m, 5, 4, 3) camera coords), the
-    two lamps :func:`_draw_lamps` would draw: per box, per face 0 and 1, a list of (u, v, r)
-    (pixel centre and radius, ints), those in front of the camera and near the image only."""
+    """Head (white, front face) or tail (red, back face) lamps near the lower corners of a
+    vehicle face: for faces 0 and 1 of every box (``face_pc`` (m, 5, 4, 3) camera coords), per
+    box, per face, a list of (u, v, r) (pixel centre and radius, ints) of the lamps in front of
+    the camera and near the image."""
     a, c_, d = face_pc[:, :2, 0], face_pc[:, :2, 2], face_pc[:, :2, 3]
     out = []
     for p in (d + (c_ - d) * 0.15 + (a - d) * 0.3, d + (c_ - d) * 0.85 + (a - d) * 0.3):  # (m, 2, 3)
@@ -596,22 +597,10 @@ def _lamp_table(cam, face_pc: np.ndarray) -> list:
 
 
 def _draw_lamp_pair(img, lamps, front) -> None:
+    """Draw one face's lamps (from :func:`_lamp_table`): white at the front, red at the back."""
     col = (6.0, 6.0, 5.0) if front else (5.0, 0.3, 0.2)
     for u, v, r in lamps:
         cv2.circle(img, (u, v), r, col, -1)
-
-
-def _draw_lamps(img, cam, quad_c, front):
-    """Head (white) or tail (red) lamps near the lower corners of a vehicle face (camera coords)."""
-    a, b, c_, d = quad_c
-    col = (6.0, 6.0, 5.0) if front else (5.0, 0.3, 0.2)
-    for p in (d + (c_ - d) * 0.15 + (a - d) * 0.3, d + (c_ - d) * 0.85 + (a - d) * 0.3):
-        if p[2] > NEAR:
-            u = cam.K[0, 0] * p[0] / p[2] + cam.K[0, 2]
-            v = cam.K[1, 1] * p[1] / p[2] + cam.K[1, 2]
-            if -5 < u < cam.size[1] + 5 and -5 < v < cam.size[0] + 5:
-                r = max(1, int(round(cam.K[0, 0] * 0.12 / p[2])))
-                cv2.circle(img, (int(round(u)), int(round(v))), r, col, -1)
 
 
 def _clip_near(pc: np.ndarray) -> np.ndarray:
