@@ -345,10 +345,11 @@ def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, hea
     boxes = _merge(world.boxes, world.agent_boxes(t))
     _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible)
     if extra_quads:
+        quad = _QuadDrawer(img, lab, depth, cam)
         for q in extra_quads:
             pc = (q["corners"] - cam.C) @ cam.R.T
-            _draw_quad(img, lab, depth, cam, pc, tex[q["tex"]], np.array(q["color"], np.float32),
-                       q.get("cls", 255), (q["size"][0], q["size"][1]), emissive=False)
+            quad.draw(pc, tex[q["tex"]], np.array(q["color"], np.float32), q.get("cls", 255),
+                      (q["size"][0], q["size"][1]), emissive=False)
     img *= np.array(look.tint, np.float32) * np.float32(look.ambient)
     return img, lab, depth
 
@@ -398,30 +399,25 @@ def _boxes_in_view(cam, boxes, world):
     return idx[np.argsort(-dist[idx], kind="stable")], dist, zc, radius
 
 
-def _draw_silhouette(img, lab, depth, cam, boxes, i: int, uv: np.ndarray, z: float, dist: float,
-                     tex, world, t: float, look, visible) -> None:
-    """Box ``i`` as one flat convex silhouette of its 8 projected corners ``uv`` (8, 2) px, in
-    its texture's mean colour (lit at night for lights and signs), at camera depth ``z``."""
-    h, w = cam.size
-    name = boxes["tex"][i]
-    cls = int(boxes["cls"][i])
-    if name == "light":
-        name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
-    col = _mean_color(tex[name]) * boxes["color"][i] * 0.85
-    if look.night and (name.startswith("light") or name.startswith("sign")):
-        col = col * 4.0
-    hull = cv2.convexHull(np.round(uv * 16).astype(np.int32))
-    cv2.fillConvexPoly(img, hull, (float(col[0]), float(col[1]), float(col[2])), lineType=cv2.LINE_8, shift=4)
+def _draw_silhouette(img, lab, depth, hull, col, cls: int, z: float) -> None:
+    """A box as one flat convex silhouette ``hull`` (the convex hull of its 8 projected corners,
+    1/16 px) in the colour ``col`` (3 floats) and class ``cls``, at camera depth ``z``."""
+    cv2.fillConvexPoly(img, hull, col, lineType=cv2.LINE_8, shift=4)
     if lab is not None:
         cv2.fillConvexPoly(lab, hull, cls, lineType=cv2.LINE_8, shift=4)
     cv2.fillConvexPoly(depth, hull, z, lineType=cv2.LINE_8, shift=4)
-    if visible is not None and cls >= 5 and cls not in (8, 9):
-        lo, hi = np.clip(uv.min(0), 0, (w - 1, h - 1)), np.clip(uv.max(0), 0, (w - 1, h - 1))
-        if hi[0] > lo[0] and hi[1] > lo[1]:
-            visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), dist))
+
+
+def _note_visible(visible, oid, cls, lo, hi, dist) -> None:
+    if hi[0] > lo[0] and hi[1] > lo[1]:
+        visible.append((oid, cls, lo[0], lo[1], hi[0], hi[1], dist))
 
 
 def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
+    """Draw the boxes in view, farthest first (painter's order). Everything that does not
+    depend on what was drawn before (corners, faces, shading, pixel bounds, lamp positions) is
+    computed once for all boxes with numpy; the loop only issues the drawing calls, in the
+    order and with the values of one box at a time."""
     culled = _boxes_in_view(cam, boxes, world)
     if culled is None:
         return
@@ -454,54 +450,157 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     proj_r = radius[idx] * f / np.maximum(dist[idx], 1e-3)
     in_front = (pc[:, :, 2] > NEAR).all(1)
     uv_all = pc[:, :, :2] / np.maximum(pc[:, :, 2:3], NEAR) * (cam.K[0, 0], cam.K[1, 1]) + (cam.K[0, 2], cam.K[1, 2])
-    face_uv = uv_all[:, _FACES]  # (m, 5, 4, 2)
+    small_a = (proj_r < 6.0) & in_front  # drawn as one flat silhouette
+    big = np.flatnonzero(~small_a)  # drawn face by face
+    sm = np.flatnonzero(small_a)
+    face_pc = pc[:, _FACES]  # (m, 5, 4, 3)
+    cls_all = boxes["cls"][idx].tolist()
+    lamps = {}
+    if look.night:
+        veh = [j for j, c_j in enumerate(cls_all) if c_j in (13, 14, 15)]
+        if veh:
+            lamps = dict(zip(veh, _lamp_table(cam, face_pc[veh])))
+    names = boxes["tex"]
+    idx_l = idx.tolist()
+    oid_all = boxes["oid"][idx].tolist()
+    # Resolved texture names (traffic lights by their state at t), textures and emission.
+    rnames = []
+    for j, i in enumerate(idx_l):
+        name = names[i]
+        if name == "light":
+            name = f"light_{world.light_state(int(oid_all[j]), t)}"
+        rnames.append(name)
+    textures_ = [tex[name] for name in rnames]
+    emit_l = [look.night and (name.startswith("light") or name.startswith("sign")) for name in rnames]
+    emit_gain = np.where(emit_l, 4.0, 1.0)
+    means = np.stack([_mean_color(tx) for tx in textures_])  # (m, 3) float32
+
+    # Boxes drawn face by face (the first axis runs over ``big``). Each face's pixel rectangle
+    # (x0, y0, x1, y1), its corners relative to it in 1/16 px and its mean depth, the gain
+    # (float32 colour times float64 shade, x4 when emissive), the flat colour (texture mean
+    # times gain) and the texture's perspective map into the rectangle, as _QuadDrawer.draw
+    # computes them one face at a time (valid for faces in front of the camera).
+    # (Rectangles clamped to -1..w / h before the integer cast: a face clamped there is empty
+    # either way.)
+    face_uv = uv_all[big][:, _FACES]  # (b, 5, 4, 2)
     face_lo = face_uv.min(2)
     face_hi = face_uv.max(2)
-    for j, i in enumerate(idx):
-        name = boxes["tex"][i]
-        if proj_r[j] < 6.0 and in_front[j]:
+    rect = np.concatenate([np.clip(np.trunc(face_lo), 0, (w, h)), np.clip(np.trunc(face_hi) + 2, -1, (w, h))], -1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        rect_i = rect.astype(np.int64)
+        face_pts = np.round((face_uv - rect_i[:, :, None, :2]) * 16).astype(np.int32, order="C")
+    bpc = face_pc[big]
+    fz = bpc[..., 2]
+    face_zmean = (((fz[..., 0] + fz[..., 1]) + fz[..., 2]) + fz[..., 3]) * 0.25
+    colors32 = boxes["color"][idx[big]].astype(np.float32)
+    face_gain = colors32[:, None, :] * shade[big][:, :, None]  # (b, 5, 3)
+    gain = face_gain * emit_gain[big][:, None, None]
+    flat_col = (means[big][:, None, :] * gain).tolist()
+    bdims = dims[big]
+    th = np.array([textures_[j].shape[0] for j in big.tolist()], dtype=np.int64)[:, None]
+    tw = np.array([textures_[j].shape[1] for j in big.tolist()], dtype=np.int64)[:, None]
+    whole = (th <= 64) | (tw <= 64)  # small textures (cars, signs, people) span the whole face
+    u_px = np.where(whole, tw - 1, np.minimum(tw - 1, np.maximum(2.0, bdims[..., 0] * TEX_PX_PER_M)))
+    v_px = np.where(whole, th - 1, np.minimum(th - 1, np.maximum(2.0, bdims[..., 1] * TEX_PX_PER_M)))
+    B = np.empty(bpc.shape[:2] + (3, 3))
+    origin = bpc[:, :, 0]
+    B[..., 0] = (bpc[:, :, 1] - origin) / u_px[..., None]
+    B[..., 1] = (bpc[:, :, 3] - origin) / v_px[..., None]
+    B[..., 2] = origin
+    warp = cam.K @ B  # (b, 5, 3, 3)
+    warp[..., 0, :] -= rect_i[..., 0, None] * warp[..., 2, :]
+    warp[..., 1, :] -= rect_i[..., 1, None] * warp[..., 2, :]
+    rect_l = rect_i.tolist()
+    zmean_l = face_zmean.tolist()
+    gain_l = gain.tolist()
+
+    # Small boxes' silhouettes (the first axis runs over ``sm``): corners in 1/16 px and the flat
+    # colour (texture mean times the box colour times 0.85, x4 when emissive).
+    sil_pts = np.round(uv_all[sm] * 16).astype(np.int32)
+    sil_col = ((means[sm] * boxes["color"][idx[sm]] * 0.85) * emit_gain[sm][:, None]).tolist()
+    sil_z = zc[idx[sm]].tolist()
+
+    # Boxes of object classes (>= 5 but vegetation and terrain) enter ``visible`` with their
+    # corners' pixel bounds clipped to the image, and their distance.
+    box_bounds = {}
+    if visible is not None:
+        cls_a = boxes["cls"][idx]
+        obj = np.flatnonzero((cls_a >= 5) & (cls_a != 8) & (cls_a != 9))
+        lo_ = np.clip(uv_all[obj].min(1), 0, (w - 1, h - 1)).tolist()
+        hi_ = np.clip(uv_all[obj].max(1), 0, (w - 1, h - 1)).tolist()
+        box_bounds = dict(zip(obj.tolist(), zip(lo_, hi_, dist[idx[obj]].tolist())))
+    small = small_a.tolist()
+    lit_small = (proj_r > 1.5).tolist()
+    in_front_l = in_front.tolist()
+    facing_big = facing[big].tolist()
+    quad = _QuadDrawer(img, lab, depth, cam)
+    kb = ks = 0  # positions in ``big`` and ``sm``
+    for j in range(len(idx_l)):
+        cls = int(cls_all[j])
+        if small[j]:
             # Small box: one flat silhouette instead of textured faces.
-            _draw_silhouette(img, lab, depth, cam, boxes, i, uv_all[j], float(zc[i]), float(dist[i]),
-                             tex, world, t, look, visible)
-            if look.night and int(boxes["cls"][i]) in (13, 14, 15) and proj_r[j] > 1.5:
-                for fi in np.where(facing[j])[0]:
-                    if fi < 2:
-                        _draw_lamps(img, cam, pc[j, _FACES[fi]], front=(fi == 0))
+            _draw_silhouette(img, lab, depth, cv2.convexHull(sil_pts[ks]), sil_col[ks], cls, sil_z[ks])
+            ks += 1
+            if visible is not None and cls >= 5 and cls not in (8, 9):
+                _note_visible(visible, int(oid_all[j]), cls, *box_bounds[j])
+            if look.night and cls in (13, 14, 15) and lit_small[j]:
+                for fi in (0, 1):
+                    if facing[j, fi]:
+                        _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
             continue
-        cls = int(boxes["cls"][i])
-        if name == "light":
-            name = f"light_{world.light_state(int(boxes['oid'][i]), t)}"
-        texture = tex[name]
-        color = boxes["color"][i].astype(np.float32)
-        emit = look.night and (name.startswith("light") or name.startswith("sign"))
+        k = kb
+        kb += 1
+        texture = textures_[j]
         if visible is not None and cls >= 5 and cls not in (8, 9):
-            uvb = pc[j, :, :2] / np.maximum(pc[j, :, 2:3], NEAR) * (cam.K[0, 0], cam.K[1, 1]) + (cam.K[0, 2], cam.K[1, 2])
-            lo, hi = np.clip(uvb.min(0), 0, (w - 1, h - 1)), np.clip(uvb.max(0), 0, (w - 1, h - 1))
-            if hi[0] > lo[0] and hi[1] > lo[1]:
-                visible.append((int(boxes["oid"][i]), cls, float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]), float(dist[i])))
-        front = in_front[j]
-        for fi in np.where(facing[j])[0]:
+            _note_visible(visible, int(oid_all[j]), cls, *box_bounds[j])
+        front = in_front_l[j]
+        for fi in [fi for fi in range(5) if facing_big[k][fi]]:
             if front:
-                _draw_quad(img, lab, depth, cam, pc[j, _FACES[fi]], texture, color * shade[j, fi], cls, dims[j, fi],
-                           emissive=emit, flat=(fi == 4), uv=face_uv[j, fi], lo=face_lo[j, fi], hi=face_hi[j, fi])
+                x0, y0, x1, y1 = rect_l[k][fi]
+                if x1 - x0 >= 1 and y1 - y0 >= 1:
+                    quad.fill_known(texture, cls, fi == 4, x0, y0, x1, y1, face_pts[k, fi], zmean_l[k][fi],
+                                    flat_col[k][fi], gain_l[k][fi], warp[k, fi])
             else:
-                _draw_quad(img, lab, depth, cam, pc[j, _FACES[fi]], texture, color * shade[j, fi], cls, dims[j, fi],
-                           emissive=emit, flat=(fi == 4))
+                quad.draw(face_pc[j, fi], texture, face_gain[k, fi], cls, bdims[k, fi], emissive=emit_l[j],
+                          flat=(fi == 4))
             if look.night and cls in (13, 14, 15) and fi < 2:
-                _draw_lamps(img, cam, pc[j, _FACES[fi]], front=(fi == 0))
+                _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
 
 
-def _draw_lamps(img, cam, quad_c, front):
-    """Head (white) or tail (red) lamps near the lower corners of a vehicle face (camera coords)."""
-    a, b, c_, d = quad_c
+def _lamp_table(cam, face_pc: np.ndarray) -> list:
+    """Head (white, front face) or tail (red, back face) lamps near the lower corners of a
+    vehicle face: for faces 0 and 1 of every box (``face_pc`` (m, 5, 4, 3) camera coords), per
+    box, per face, a list of (u, v, r) (pixel centre and radius, ints) of the lamps in front of
+    the camera and near the image."""
+    a, c_, d = face_pc[:, :2, 0], face_pc[:, :2, 2], face_pc[:, :2, 3]
+    out = []
+    for p in (d + (c_ - d) * 0.15 + (a - d) * 0.3, d + (c_ - d) * 0.85 + (a - d) * 0.3):  # (m, 2, 3)
+        pz = p[..., 2]
+        ok = pz > NEAR
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = cam.K[0, 0] * p[..., 0] / pz + cam.K[0, 2]
+            v = cam.K[1, 1] * p[..., 1] / pz + cam.K[1, 2]
+            rr = cam.K[0, 0] * 0.12 / pz
+        ok &= (-5 < u) & (u < cam.size[1] + 5) & (-5 < v) & (v < cam.size[0] + 5)
+        out.append((ok.tolist(), u.tolist(), v.tolist(), rr.tolist()))
+    table = []
+    for j in range(face_pc.shape[0]):
+        per_face = []
+        for fi in range(2):
+            lamps = []
+            for ok, u, v, rr in out:
+                if ok[j][fi]:
+                    lamps.append((int(round(u[j][fi])), int(round(v[j][fi])), max(1, int(round(rr[j][fi])))))
+            per_face.append(lamps)
+        table.append(per_face)
+    return table
+
+
+def _draw_lamp_pair(img, lamps, front) -> None:
+    """Draw one face's lamps (from :func:`_lamp_table`): white at the front, red at the back."""
     col = (6.0, 6.0, 5.0) if front else (5.0, 0.3, 0.2)
-    for p in (d + (c_ - d) * 0.15 + (a - d) * 0.3, d + (c_ - d) * 0.85 + (a - d) * 0.3):
-        if p[2] > NEAR:
-            u = cam.K[0, 0] * p[0] / p[2] + cam.K[0, 2]
-            v = cam.K[1, 1] * p[1] / p[2] + cam.K[1, 2]
-            if -5 < u < cam.size[1] + 5 and -5 < v < cam.size[0] + 5:
-                r = max(1, int(round(cam.K[0, 0] * 0.12 / p[2])))
-                cv2.circle(img, (int(round(u)), int(round(v))), r, col, -1)
+    for u, v, r in lamps:
+        cv2.circle(img, (u, v), r, col, -1)
 
 
 def _clip_near(pc: np.ndarray) -> np.ndarray:
@@ -529,61 +628,109 @@ def _mean_color(texture: np.ndarray) -> np.ndarray:
     return _MEANS[key]
 
 
+class _QuadDrawer:
+    """Draws planar quads into one view's img / lab / depth (see :func:`_draw_quad`), holding
+    what stays the same from quad to quad: the camera's constants and a mask buffer."""
+
+    def __init__(self, img, lab, depth, cam):
+        self.img, self.lab, self.depth = img, lab, depth
+        self.K = cam.K
+        self.h, self.w = cam.size
+        self._mask = np.empty((self.h, self.w), np.uint8)
+
+    def draw(self, pc, texture, color, cls, dims_m, emissive=False, flat=False, uv=None, lo=None, hi=None):
+        K = self.K
+        if uv is None:
+            z = pc[:, 2]
+            if max(z[0], z[1], z[2], z[3]) < NEAR:
+                return
+            poly = _clip_near(pc) if min(z[0], z[1], z[2], z[3]) < NEAR else pc
+            if len(poly) < 3:
+                return
+            uv = poly[:, :2] / poly[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
+            lo = uv.min(0)
+            hi = uv.max(0)
+        h, w = self.h, self.w
+        lo0, lo1 = lo.tolist()
+        hi0, hi1 = hi.tolist()
+        x0 = max(int(lo0), 0)
+        y0 = max(int(lo1), 0)
+        x1 = min(int(hi0) + 2, w)
+        y1 = min(int(hi1) + 2, h)
+        if x1 - x0 < 1 or y1 - y0 < 1:
+            return
+        pts = np.round((uv - (x0, y0)) * 16).astype(np.int32)
+        z0, z1, z2, z3 = pc[:, 2].tolist()
+        self.fill(pc, texture, color, cls, dims_m, emissive, flat, x0, y0, x1, y1, pts,
+                  (z0 + z1 + z2 + z3) * 0.25)
+
+    def fill(self, pc, texture, color, cls, dims_m, emissive, flat, x0, y0, x1, y1, pts, zmean):
+        """Draw a quad whose pixel rectangle (x0..x1, y0..y1, not empty), corners relative to
+        it (``pts``, 1/16 px) and mean depth are known."""
+        K = self.K
+        rw, rh = x1 - x0, y1 - y0
+        gain = color * (4.0 if emissive else 1.0)
+        if self.lab is not None:
+            cv2.fillConvexPoly(self.lab[y0:y1, x0:x1], pts, int(cls), lineType=cv2.LINE_8, shift=4)
+        cv2.fillConvexPoly(self.depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
+        if flat or rw * rh <= 150:
+            c0, c1, c2 = (_mean_color(texture) * gain).tolist()
+            cv2.fillConvexPoly(self.img[y0:y1, x0:x1], pts, (c0, c1, c2), lineType=cv2.LINE_8, shift=4)
+            return
+        mask = self._mask[:rh, :rw]
+        mask.fill(0)
+        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+        wm, hm = dims_m
+        th, tw = texture.shape[:2]
+        if th <= 64 or tw <= 64:
+            u_px, v_px = tw - 1, th - 1  # small textures (cars, signs, people) span the whole face
+        else:
+            u_px = min(tw - 1, max(2.0, wm * TEX_PX_PER_M))
+            v_px = min(th - 1, max(2.0, hm * TEX_PX_PER_M))
+        origin = pc[0]
+        B = np.empty((3, 3))
+        B[:, 0] = (pc[1] - origin) / u_px
+        B[:, 1] = (pc[3] - origin) / v_px
+        B[:, 2] = origin
+        M = K @ B
+        M[0] -= x0 * M[2]
+        M[1] -= y0 * M[2]
+        patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        if patch.ndim == 2:
+            patch = cv2.merge([patch, patch, patch])
+        g0, g1, g2 = gain.tolist()
+        patch = cv2.multiply(patch, (g0, g1, g2, 0.0))
+        cv2.copyTo(patch, mask, self.img[y0:y1, x0:x1])
+
+
+    def fill_known(self, texture, cls, flat, x0, y0, x1, y1, pts, zmean, flat_col, gain, M):
+        """:meth:`fill` with the flat colour, the gain (lists of 3 floats) and the perspective
+        map ``M`` (3, 3) of the texture into the rectangle already computed."""
+        rw, rh = x1 - x0, y1 - y0
+        if self.lab is not None:
+            cv2.fillConvexPoly(self.lab[y0:y1, x0:x1], pts, cls, lineType=cv2.LINE_8, shift=4)
+        cv2.fillConvexPoly(self.depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
+        if flat or rw * rh <= 150:
+            cv2.fillConvexPoly(self.img[y0:y1, x0:x1], pts, flat_col, lineType=cv2.LINE_8, shift=4)
+            return
+        mask = self._mask[:rh, :rw]
+        mask.fill(0)
+        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
+        patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+        if patch.ndim == 2:
+            patch = cv2.merge([patch, patch, patch])
+        patch = cv2.multiply(patch, (gain[0], gain[1], gain[2], 0.0))
+        cv2.copyTo(patch, mask, self.img[y0:y1, x0:x1])
+
+
 def _draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissive=False, flat=False,
                uv=None, lo=None, hi=None):
     """Texture-map one planar quad (camera-frame corners (4, 3): top-left, top-right,
     bottom-right, bottom-left) into img / lab / depth, painter's order (no depth test).
     Small or ``flat`` quads get the texture's mean colour instead of the texture. ``uv``, ``lo``,
     ``hi``: the corners' pixels and their bounds, when the caller has them (all z >= NEAR)."""
-    z = pc[:, 2]
-    K = cam.K
-    if uv is None:
-        if max(z[0], z[1], z[2], z[3]) < NEAR:
-            return
-        poly = _clip_near(pc) if min(z[0], z[1], z[2], z[3]) < NEAR else pc
-        if len(poly) < 3:
-            return
-        uv = poly[:, :2] / poly[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
-        lo = uv.min(0)
-        hi = uv.max(0)
-    h, w = cam.size
-    x0 = max(int(lo[0]), 0)
-    y0 = max(int(lo[1]), 0)
-    x1 = min(int(hi[0]) + 2, w)
-    y1 = min(int(hi[1]) + 2, h)
-    rw, rh = x1 - x0, y1 - y0
-    if rw < 1 or rh < 1:
-        return
-    pts = np.round((uv - (x0, y0)) * 16).astype(np.int32)
-    zmean = float(z[0] + z[1] + z[2] + z[3]) * 0.25
-    gain = color * (4.0 if emissive else 1.0)
-    if lab is not None:
-        cv2.fillConvexPoly(lab[y0:y1, x0:x1], pts, int(cls), lineType=cv2.LINE_8, shift=4)
-    cv2.fillConvexPoly(depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
-    if flat or rw * rh <= 150:
-        col = _mean_color(texture) * gain
-        cv2.fillConvexPoly(img[y0:y1, x0:x1], pts, (float(col[0]), float(col[1]), float(col[2])),
-                           lineType=cv2.LINE_8, shift=4)
-        return
-    mask = np.zeros((rh, rw), np.uint8)
-    cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
-    wm, hm = dims_m
-    th, tw = texture.shape[:2]
-    if th <= 64 or tw <= 64:
-        u_px, v_px = tw - 1, th - 1  # small textures (cars, signs, people) span the whole face
-    else:
-        u_px = min(tw - 1, max(2.0, wm * TEX_PX_PER_M))
-        v_px = min(th - 1, max(2.0, hm * TEX_PX_PER_M))
-    origin, U, V = pc[0], pc[1] - pc[0], pc[3] - pc[0]
-    M = K @ np.stack([U / u_px, V / v_px, origin], axis=1)
-    M[0] -= x0 * M[2]
-    M[1] -= y0 * M[2]
-    patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-    if patch.ndim == 2:
-        patch = cv2.merge([patch, patch, patch])
-    patch = cv2.multiply(patch, (float(gain[0]), float(gain[1]), float(gain[2]), 0.0))
-    roi = img[y0:y1, x0:x1]
-    cv2.copyTo(patch, mask, roi)
+    _QuadDrawer(img, lab, depth, cam).draw(pc, texture, color, cls, dims_m, emissive=emissive, flat=flat,
+                                           uv=uv, lo=lo, hi=hi)
 
 
 def to_uint8(img: np.ndarray, gain: float = 1.0, gamma: float = 1 / 2.2) -> np.ndarray:
