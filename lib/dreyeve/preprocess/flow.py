@@ -3,7 +3,9 @@
 Convention: the flow of garmin frame ``t`` is the dense displacement from frame ``t - 1`` to frame
 ``t``, defined on frame ``t - 1``'s pixel grid (OpenCV's ``calc(prev, next)``), in pixels of the
 size it is returned at, (u, v) = (x to the right, y down); frame 0 has zero flow. Flow is computed
-on grey frames at the video's own resolution and then resized (vectors scaled with the axes).
+on grey frames at the video's own resolution and then resized (vectors scaled with the axes); the
+clip caches estimate it on grey frames first shrunk to a working resolution tied to the clip size
+(:mod:`dreyeve.preprocess.working`, ``run_flow(..., working=)``).
 
 Estimators (OpenCV): DIS (dense inverse search, Kroeger et al. 2016) and Farneback's polynomial
 expansion; :data:`DEFAULT_METHOD` is chosen in notebook ``05_model_inputs`` from their measured
@@ -111,18 +113,25 @@ def mirror_flow(flow: np.ndarray) -> np.ndarray:
 
 def run_flow(run: data.Run, size: tuple[int, int] | None = None, *,
              frames: Iterable[int] | None = None, params: FlowParams = FlowParams(),
-             progress: bool = False) -> np.ndarray:
+             working: tuple[int, int] | None = None, progress: bool = False) -> np.ndarray:
     """The flow of garmin frames of a run (see the module convention), at ``size``.
 
     Args:
         size: (height, width) of the result; None = the video's own.
         frames: 0-based garmin frames (default: all); frame 0 gets zero flow.
+        working: (height, width) the frames are shrunk to (area averaging) before the flow is
+            estimated (:func:`dreyeve.preprocess.working.working_size`); None = the video's own
+            resolution, as the module convention says.
     Returns:
         (N, H, W, 2) float32, pixels of ``size``.
     """
     video = run.video(data.GARMIN_VIDEO)
     native = (video.height, video.width)
     size = native if size is None else (int(size[0]), int(size[1]))
+    working = native if working is None else (int(working[0]), int(working[1]))
+    if not (0 < working[0] <= native[0] and 0 < working[1] <= native[1]):
+        raise ValueError(f"working size {working} must be positive and no larger than the "
+                         f"video's {native} (height, width)")
     wanted = list(range(run.n_frames)) if frames is None else [int(f) for f in frames]
     out = np.zeros((len(wanted), *size, 2), np.float32)
     if not wanted:
@@ -135,6 +144,9 @@ def run_flow(run: data.Run, size: tuple[int, int] | None = None, *,
     for f in progress_bar(needed, desc=f"flow run {run.number:02d}", enabled=progress,
                           leave=False):
         current = video.read(f)
+        if working != native:
+            current = cv2.resize(_grey(current), (working[1], working[0]),
+                                 interpolation=cv2.INTER_AREA)
         if previous_frame == f - 1 and f in positions:
             flow = resize_flow(estimate_flow(previous, current, params), size)
             for i in positions[f]:

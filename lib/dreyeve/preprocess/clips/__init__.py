@@ -22,14 +22,17 @@ the oldest frame to the named one):
 * ``flow``: the Middlebury colour coding (:func:`dreyeve.preprocess.flow.flow_to_colour`) of the
   flow (:func:`~dreyeve.preprocess.flow.run_flow`) into each frame, 0..255, minus each channel's
   mean over the training runs (one frame a second of each, ``statistics_step``) at that
-  resolution. Vectors are kept in pixels of the roof video's own resolution, sampled on the
-  working grid (so a colour's hue is the direction in the camera's geometry, as in the original,
+  resolution. The flow is estimated on the roof frames shrunk to the spec's working resolution
+  (:meth:`ClipSpec.working_size`: ``working_scale`` times ``full_size`` on the tighter axis,
+  aspect kept, at most the roof's; :mod:`dreyeve.preprocess.working`). Vectors are kept in
+  pixels of the roof video's own resolution, sampled on the clip grid (so a colour's hue is the direction in the camera's geometry, as in the original,
   which coded the flow before resizing the images), and every stream of a frame is normalised by
   the largest vector of that frame at ``full_size``. Colour = ``flow_to_colour(vectors,
   max_radius)`` of the cached float16 vectors, computed once for the caches, beside the coding
   of the x-negated vectors that mirrored samples use.
 * ``seg``: the 19 Cityscapes class probabilities of the segmentation source
-  (:func:`dreyeve.preprocess.segmentation.segmentation_source`), no mean subtraction.
+  (:func:`dreyeve.preprocess.segmentation.segmentation_source`), no mean subtraction; the
+  ``degraded`` source degrades the truth at the same working resolution as the flow.
 
 Targets (float32 (1, H, W), each normalised to sum 1; a crop that holds no fixation is all
 zero): ``target_resized`` (``stream_size``), ``target_cropped`` (cropped exactly like the
@@ -76,7 +79,8 @@ array               dtype     content
 
 Each entry's key (:func:`dreyeve.study.cache.make_key`) holds the run, the array, its size and
 ``full_size``, the name, size and modification time of the input video it decodes, the flow
-parameters (flow) or the segmentation source's version (seg), and the code: the recursive code
+parameters and working resolution (flow) or the segmentation source's version (seg, which
+names its working scale), and the code: the recursive code
 version of the reader and of :mod:`dreyeve.preprocess.flow` and the source of this package; the
 file name also covers the numpy and OpenCV versions (:data:`CLIP_CACHE_LIBRARIES`). An
 array is written into a temporary file (``np.lib.format.open_memmap`` on a name of

@@ -81,9 +81,11 @@ def _downsized(full: np.ndarray, spec: ClipSpec) -> dict[int, np.ndarray]:
 
 def flow_at_full_size(run: data.Run, frames: Sequence[int], spec: ClipSpec) -> np.ndarray:
     """(N, full, full, 2) float16 flow into ``frames`` (:func:`run_flow`, frame 0 zero) at
-    ``full_size``, in pixels of the roof video's own resolution."""
+    ``full_size``, estimated at the spec's working resolution (:meth:`ClipSpec.working_size`),
+    in pixels of the roof video's own resolution."""
     video = run.video(GARMIN_VIDEO)
-    vectors = run_flow(run, (spec.full_size, spec.full_size), frames=frames, params=spec.flow)
+    vectors = run_flow(run, (spec.full_size, spec.full_size), frames=frames, params=spec.flow,
+                       working=spec.working_size((video.height, video.width)))
     vectors[..., 0] *= video.width / spec.full_size
     vectors[..., 1] *= video.height / spec.full_size
     return vectors.astype(np.float16)
@@ -190,7 +192,8 @@ def default_segmentation(dataset: data.Dataset, spec: ClipSpec) -> ProbabilitySo
     """The spec's segmentation source on ``dataset`` (None when the spec has no seg branch)."""
     if "seg" not in spec.modalities:
         return None
-    options = {"seed": spec.seed} if spec.segmentation_source == "degraded" else {}
+    options = ({"seed": spec.seed, "working_scale": spec.working_scale}
+               if spec.segmentation_source == "degraded" else {})
     return segmentation_source(spec.segmentation_source, dataset.root, **options)
 
 

@@ -138,6 +138,7 @@ def run_cache(dataset: data.Dataset, number: int, spec: ClipSpec, *,
                                  "input": _file_fingerprint(source_file)}
         if modality == "flow":
             parts["flow"] = spec.flow.as_dict()
+            parts["working_size"] = spec.working_size((video.height, video.width))
         if modality == "seg":
             if segmentation is None:
                 raise ValueError("the seg modality needs a segmentation source")

@@ -16,6 +16,7 @@ from ...data import (
 )
 from ..flow import FlowParams
 from ..segmentation import SOURCE_KINDS
+from ..working import WORKING_SCALE, working_size
 
 #: The model's input modalities (branches), in the thesis's order.
 MODALITIES = ("rgb", "flow", "seg")
@@ -56,6 +57,7 @@ class ClipSpec:
     seed: int = 0  # crop offsets and mirroring: default_rng((seed, epoch, index))
     mirror_probability: float = 0.5  # training only
     statistics_step: int = int(GARMIN_FPS)  # flow channel means from every n-th frame
+    working_scale: int = WORKING_SCALE  # flow and degraded seg at this x full_size (0: roof's)
 
     def __post_init__(self) -> None:
         for name in ("clip_length", "full_size", "precrop_size", "stream_size",
@@ -63,6 +65,10 @@ class ClipSpec:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
                 raise ValueError(f"ClipSpec.{name} must be a positive integer, got {value!r}")
+        scale = self.working_scale
+        if isinstance(scale, bool) or not isinstance(scale, int | np.integer) or scale < 0:
+            raise ValueError(f"ClipSpec.working_scale must be a non-negative integer, got "
+                             f"{scale!r}")
         if not self.stream_size <= self.precrop_size <= self.full_size:
             raise ValueError(f"ClipSpec sizes must satisfy stream_size <= precrop_size <= "
                              f"full_size, got {self.stream_size}, {self.precrop_size}, "
@@ -98,6 +104,12 @@ class ClipSpec:
         """The distinct working resolutions (px), largest first."""
         return tuple(sorted({self.full_size, self.precrop_size, self.stream_size},
                             reverse=True))
+
+    def working_size(self, native: tuple[int, int]) -> tuple[int, int]:
+        """(height, width) at which the flow and the ``degraded`` segmentation of roof frames
+        of ``native`` (height, width) are computed: :func:`dreyeve.preprocess.working.
+        working_size` for ``full_size`` (``native`` itself when ``working_scale`` is 0)."""
+        return working_size(native, (self.full_size, self.full_size), self.working_scale)
 
     @property
     def crop_range(self) -> int:

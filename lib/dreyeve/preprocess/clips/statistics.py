@@ -98,6 +98,7 @@ def clip_statistics(dataset: data.Dataset | str | os.PathLike[str],
     key = cache.make_key(code=cache_code_version(), statistics="clip centring", inputs=inputs,
                          sides=spec.sides, full_size=spec.full_size, rgb=wants_rgb,
                          flow=spec.flow.as_dict() if wants_flow else None,
+                         working_scale=spec.working_scale if wants_flow else None,
                          statistics_step=spec.statistics_step)
     path = cache.entry_path(f"{CLIP_CACHE_KIND}/statistics", key, ".npz", CLIP_CACHE_LIBRARIES)
     if path.is_file():

@@ -18,6 +18,7 @@ from ...data import truth
 from ...data.layout import TRUTH_DIR
 from ...study.atomic import file_sha256
 from ...study.cache import code_version
+from ..working import working_size
 from .arrays import (
     _check_size,
     _frame_list,
@@ -133,22 +134,37 @@ class OracleSource(_Source):
 
 
 class DegradedSource(_Source):
-    """The truth degraded like a real network's output (``degraded``, :func:`degrade`), at the
-    world's roof resolution, then resized per class to the asked size."""
+    """The truth degraded like a real network's output (``degraded``, :func:`degrade`), then
+    resized per class to the asked size.
+
+    ``working_scale`` 0 (the default): the degradation runs at the truth's (the roof's)
+    resolution. Otherwise it runs on the truth labels shrunk by nearest neighbour to the
+    working resolution of the asked size (:func:`dreyeve.preprocess.working.working_size`;
+    the roof's resolution still when the size asks for it, as the paper's clips do); the clip
+    caches pass their spec's (:data:`dreyeve.preprocess.working.WORKING_SCALE`). The
+    degradation's lengths and areas scale with the labels' height, so a smaller working
+    resolution degrades the same scene alike, not identically.
+    """
 
     name = "degraded"
 
     def __init__(self, dataset_root: str | os.PathLike[str],
-                 settings: Degradation = Degradation()):
+                 settings: Degradation = Degradation(), *, working_scale: int = 0):
         self.root = Path(dataset_root)
         if not truth.truth_available(self.root):
             raise _missing_truth_error(self.root, self.name)
+        if isinstance(working_scale, bool) or int(working_scale) != working_scale or \
+                working_scale < 0:
+            raise ValueError(f"working_scale must be a non-negative integer, got "
+                             f"{working_scale!r}")
         self.oracle = OracleSource(self.root)
         self.settings = settings
+        self.working_scale = int(working_scale)
 
     @cached_property
     def version(self) -> str:
-        return f"{self.name}:{self.settings.digest()}:{self.oracle.version}"
+        return (f"{self.name}:{self.settings.digest()}:working{self.working_scale}:"
+                f"{self.oracle.version}")
 
     def probabilities(self, run: RunLike, frames: Sequence[int],
                       size: tuple[int, int]) -> np.ndarray:
@@ -157,10 +173,12 @@ class DegradedSource(_Source):
         number = run_number(run)
         frames = _frame_list(frames)
         labels = self.oracle.truth_labels(number, frames)
+        working = working_size(labels.shape[1:], size, self.working_scale)
         out = np.empty((len(frames), _N_CLASSES, *size), np.float32)
         for i, (frame, frame_labels) in enumerate(zip(frames, labels, strict=True)):
             out[i] = resize_probabilities(
-                degrade(frame_labels, self.settings, run=number, frame=frame), size)
+                degrade(resize_labels(frame_labels, working), self.settings, run=number,
+                        frame=frame), size)
         return out
 
 
@@ -354,7 +372,8 @@ def segmentation_source(kind: str, dataset_root: str | os.PathLike[str] | None =
     Options by kind:
         oracle: none.
         degraded: the fields of :class:`Degradation` (``seed``, ``strength``, ...), or
-            ``settings=Degradation(...)``.
+            ``settings=Degradation(...)``; ``working_scale`` (default 0, the truth's resolution: see
+            :class:`DegradedSource`).
         files: ``directory`` (default ``dataset_root / "segmentation"``), ``scores``.
         model: ``segmenter`` (required), ``input_size``, ``scores``, ``device``, ``version``
             (see :class:`ModelSource`).
@@ -385,7 +404,9 @@ def segmentation_source(kind: str, dataset_root: str | os.PathLike[str] | None =
             raise TypeError(f"the 'oracle' segmentation source takes no options, got "
                             f"{sorted(options)}")
         return OracleSource(root)
+    working_scale = options.pop("working_scale", 0)
     settings = options.pop("settings", None)
     if settings is not None and options:
         raise TypeError("give either settings= or Degradation fields, not both")
-    return DegradedSource(root, settings if settings is not None else Degradation(**options))
+    return DegradedSource(root, settings if settings is not None else Degradation(**options),
+                          working_scale=working_scale)
