@@ -20,7 +20,7 @@ from torch.utils.data import DataLoader
 from dreyeve import data, paths
 from dreyeve.data.protocol import Protocol
 from dreyeve.preprocess import clips
-from dreyeve.preprocess.flow import FlowParams, flow_to_colour, mirror_flow
+from dreyeve.preprocess.flow import FlowParams, flow_to_colour, mirror_flow, run_flow
 
 N_FRAMES = 60
 #: Distinct sizes so that every step of the chain (native -> full -> pre-crop / stream) runs.
@@ -254,6 +254,29 @@ def test_a_changed_size_flow_setting_or_input_gives_new_caches(world, tmp_path, 
     a = np.load(base["flow"]["flow_vectors40"].path)
     b = np.load(entries["flow"]["flow_vectors40"].path)
     assert a.shape == b.shape and not np.array_equal(a, b)
+    # the flow is estimated at the working resolution; another working scale: new flow arrays
+    run = dataset.run(2)
+    video = run.video(data.GARMIN_VIDEO)
+    working = RGB_FLOW.working_size((video.height, video.width))
+    assert working == (80, 142)  # 2 x 40 px on the tighter axis of the 108x192 roof
+    expected = run_flow(run, (40, 40), frames=range(run.n_frames), working=working)
+    expected[..., 0] *= video.width / 40
+    expected[..., 1] *= video.height / 40
+    np.testing.assert_array_equal(a, expected.astype(np.float16))
+    roof = replace(RGB_FLOW, working_scale=0)
+    assert roof.working_size((video.height, video.width)) == (video.height, video.width)
+    entries = clips.run_cache(dataset, 2, roof).entries
+    assert entries["rgb"]["rgb16"].path == base["rgb"]["rgb16"].path
+    assert entries["flow"]["flow_vectors40"].path != base["flow"]["flow_vectors40"].path
+    assert clips.build_caches(dataset, roof, [2]) == {
+        2: {"rgb": "reused", "flow": "built", "target": "reused"}}
+    c = np.load(entries["flow"]["flow_vectors40"].path)
+    assert c.shape == a.shape and not np.array_equal(a, c)
+    # the degraded segmentation of the caches follows the spec's working scale
+    degraded = clips.default_segmentation(dataset, replace(SPEC, segmentation_source="degraded"))
+    assert degraded.working_scale == RGB_FLOW.working_scale == 2
+    with pytest.raises(ValueError, match="working_scale"):
+        replace(RGB_FLOW, working_scale=-1)
     # another roof video (here: a new modification time): RGB and flow rebuilt, maps kept
     garmin = root / "02" / data.GARMIN_VIDEO
     os.utime(garmin, ns=(garmin.stat().st_atime_ns, garmin.stat().st_mtime_ns + 10**9))

@@ -125,3 +125,45 @@ def test_run_flow_follows_the_convention(world):
     assert np.allclose(run_flows[1], direct)
     with pytest.raises(ValueError, match="flow method"):
         F.FlowParams(method="lucas-kanade")
+
+
+def test_run_flow_at_a_working_resolution(world):
+    """``working=``: the frames shrunk (grey, area averaging) before the estimate, the flow
+    then resized to the asked size; the video's own size gives the default path exactly."""
+    import cv2
+
+    from dreyeve.preprocess.working import working_size
+
+    run = world.run(2)
+    video = run.video(data.GARMIN_VIDEO)
+    native = (video.height, video.width)
+    np.testing.assert_array_equal(F.run_flow(run, (40, 60), frames=[25], working=native),
+                                  F.run_flow(run, (40, 60), frames=[25]))
+    working = working_size(native, (16, 16), 2)
+    assert working[0] < native[0] and working[1] < native[1]
+
+    def shrunk(frame):
+        grey = cv2.cvtColor(run.garmin_frame(frame), cv2.COLOR_RGB2GRAY)
+        return cv2.resize(grey, (working[1], working[0]), interpolation=cv2.INTER_AREA)
+
+    got = F.run_flow(run, (16, 16), frames=[0, 25], working=working)
+    assert not got[0].any()
+    np.testing.assert_allclose(got[1], F.resize_flow(F.estimate_flow(shrunk(24), shrunk(25)),
+                                                     (16, 16)))
+    assert not np.allclose(got[1], F.run_flow(run, (16, 16), frames=[25])[0])
+    with pytest.raises(ValueError, match="working size"):
+        F.run_flow(run, (16, 16), frames=[25], working=(native[0] + 1, native[1]))
+
+
+def test_working_size_is_tied_to_the_output_size():
+    from dreyeve.preprocess.working import WORKING_SCALE, working_size
+
+    roof = (270, 480)
+    assert WORKING_SCALE == 2
+    assert working_size(roof, (32, 32)) == (64, 114)  # ci clips: the width holds 2 x 32 px
+    assert working_size(roof, (64, 64)) == (128, 228)  # default clips
+    assert working_size(roof, (448, 448)) == roof  # the paper's clips: the roof's resolution
+    assert working_size(roof, (64, 64), 0) == roof
+    assert working_size(roof, (100, 10), 2) == (200, 356)  # the tighter axis decides
+    with pytest.raises(ValueError, match="non-negative"):
+        working_size(roof, (32, 32), -1)

@@ -559,3 +559,34 @@ def test_scores_are_read_as_probabilities_or_logits():
 def test_importing_the_sources_does_not_load_torch(module):
     code = f"import {module}, sys; assert 'torch' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_degraded_works_at_the_clip_sizes_working_resolution(world):
+    """``working_scale``: the truth shrunk by nearest neighbour to the working resolution of
+    the asked size, degraded there, then resized; the roof's resolution when the asked size
+    needs it; its own version; alike the roof-resolution path's maps, not equal."""
+    from dreyeve.preprocess.working import working_size
+
+    root, truth_labels = world  # 90x160 truth
+    roof = seg.segmentation_source("degraded", root, seed=2)
+    small = seg.segmentation_source("degraded", root, seed=2, working_scale=2)
+    assert roof.working_scale == 0 and small.working_scale == 2
+    assert len({roof.version, small.version}) == 2
+    size = (16, 16)
+    working = working_size(truth_labels.shape[1:], size, 2)
+    assert working == (32, 57)
+    got = small.probabilities(1, [3, 5], size)
+    for i, frame in enumerate((3, 5)):
+        shrunk = seg.resize_labels(truth_labels[frame], working)
+        expected = seg.resize_probabilities(
+            seg.degrade(shrunk, seg.Degradation(seed=2), run=1, frame=frame), size)
+        np.testing.assert_array_equal(got[i], expected)
+    before = roof.probabilities(1, list(range(N_TRUTH_FRAMES)), size)
+    after = small.probabilities(1, list(range(N_TRUTH_FRAMES)), size)
+    assert not np.array_equal(before, after)
+    assert (before.argmax(axis=1) == after.argmax(axis=1)).mean() > 0.85
+    # a size the working resolution would exceed the truth for: the roof's path exactly
+    np.testing.assert_array_equal(small.probabilities(1, [2], (60, 100)),
+                                  roof.probabilities(1, [2], (60, 100)))
+    with pytest.raises(ValueError, match="working_scale"):
+        seg.segmentation_source("degraded", root, working_scale=-1)
