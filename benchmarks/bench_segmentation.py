@@ -2,7 +2,8 @@
 the new ones in the same run (run on demand).
 
     .venv/bin/python benchmarks/bench_segmentation.py [--root DIR] [--runs 2,7] [--frames 60]
-        [--sizes 64,32] [--repeats 3] [--cache-runs 2] [--workers 1] [--quality-step 4]
+        [--sizes 64,32] [--repeats 3] [--cache-runs 2] [--cache-rounds 2] [--workers 1]
+        [--quality-step 4]
 
 1. Without ``--root``, generates a small synthetic world into a temporary folder (``--runs``,
    ``--frames``, scale 0.25: the 480x270 roof camera of every profile).
@@ -26,8 +27,8 @@ the new ones in the same run (run on demand).
    ``--sizes``) built from nothing into temporary data folders, in ``--workers`` processes: by
    the old path (the reference ``degraded`` source, flow at the roof resolution:
    ``ClipSpec(working_scale=0)``), by the library at the roof resolution, and by the library
-   as the notebooks run it; the time per modality and the ratios (``--cache-runs 0``:
-   skipped).
+   as the notebooks run it, in ``--cache-rounds`` alternating rounds; the best time per
+   modality and the ratios (``--cache-runs 0``: skipped).
 
 Prints milliseconds per frame, times, errors and old / new ratios. The machine is shared: read
 the ratios, not the absolute times, and state the load (printed at the start and the end).
@@ -37,6 +38,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -58,6 +60,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--quality-step", type=int, default=4,
                    help="every n-th frame of every run enters the mIoU (0: skipped)")
     p.add_argument("--cache-runs", type=int, default=2, help="runs whose clip caches are built")
+    p.add_argument("--cache-rounds", type=int, default=2,
+                   help="alternating rounds of the three cache builds (best kept per modality)")
     p.add_argument("--workers", type=int, default=1, help="processes building the caches")
     p.add_argument("--seed", type=int, default=0)
     return p.parse_args(argv)
@@ -251,18 +255,25 @@ def caches(root, runs, full: int, args, scratch_dir) -> None:
 
     print(f"\nclip caches of {len(runs)} run(s), full size {full}, {args.workers} process(es):")
     paths = {"old": (True, 0), "roof": (False, 0), "new": (False, WORKING_SCALE)}
-    times = {}
-    for label, (reference, scale) in paths.items():
-        env = dict(os.environ, DREYEVE_DATA_DIR=str(scratch_dir / f"data-{label}"))
-        code = _CACHE_BUILD.format(tests=str(HERE.parent / "tests"), full=full,
-                                   stream=full // 2, seed=args.seed, scale=scale,
-                                   root=str(root), reference=reference, runs=list(runs),
-                                   workers=args.workers)
-        result = subprocess.run([sys.executable, "-c", code], env=env, check=True,
-                                capture_output=True, text=True, cwd=HERE)
-        times[label] = json.loads(result.stdout.strip().splitlines()[-1])
-    print("  (old: the reference degradation and the flow at the roof resolution; roof: the "
-          "library at the roof resolution; new: the library at the working resolution)")
+    times: dict[str, dict[str, float]] = {}
+    for round_ in range(max(args.cache_rounds, 1)):
+        for label, (reference, scale) in paths.items():
+            folder = scratch_dir / f"caches-{label}-{round_}"  # every build from nothing
+            env = dict(os.environ, DREYEVE_DATA_DIR=str(folder))
+            code = _CACHE_BUILD.format(tests=str(HERE.parent / "tests"), full=full,
+                                       stream=full // 2, seed=args.seed, scale=scale,
+                                       root=str(root), reference=reference, runs=list(runs),
+                                       workers=args.workers)
+            result = subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                                    capture_output=True, text=True, cwd=HERE)
+            measured = json.loads(result.stdout.strip().splitlines()[-1])
+            best = times.setdefault(label, measured)
+            for modality, seconds in measured.items():
+                best[modality] = min(best[modality], seconds)
+            shutil.rmtree(folder, ignore_errors=True)
+    print(f"  (best of {max(args.cache_rounds, 1)} alternating round(s) per modality; old: the "
+          f"reference degradation and the flow at the roof resolution; roof: the library at "
+          f"the roof resolution; new: the library at the working resolution)")
     for modality in ("rgb", "flow", "seg"):
         old, roof, new = (times[k][modality] for k in ("old", "roof", "new"))
         note = " (target included)" if modality == "rgb" else ""
