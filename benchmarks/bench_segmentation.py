@@ -229,13 +229,17 @@ _CACHE_BUILD = """
 import sys, time, json
 sys.path.insert(0, {tests!r})
 from dataclasses import replace
+from dreyeve import data
 from dreyeve.preprocess import clips
 from dreyeve.preprocess import segmentation as seg
 from bench_segmentation import ReferenceDegraded
 spec = clips.ClipSpec(full_size={full}, precrop_size={full}, stream_size={stream},
                       segmentation_source='degraded', seed={seed}, working_scale={scale})
 root = {root!r}
-source = ReferenceDegraded(root, seg.Degradation(seed={seed})) if {reference} else None
+source = (ReferenceDegraded(root, seg.Degradation(seed={seed})) if {reference}
+          else clips.default_segmentation(data.open_dataset(root), spec))
+# every path computes its keys' code and source versions before the timing
+source.version, clips.cache_code_version()
 out = {{}}
 for modalities in (('rgb',), ('rgb', 'flow'), ('rgb', 'flow', 'seg')):
     s = replace(spec, modalities=modalities)

@@ -126,6 +126,35 @@ def test_quantised_probabilities_sum_to_255_within_one_step():
     assert np.abs(quantised / 255.0 - probabilities).max() < 1 / 255
 
 
+def _largest_remainder(probabilities: np.ndarray) -> np.ndarray:
+    """The quantisation as first written: each class's rank in the stable order of the
+    remainders, largest first, against the units still missing."""
+    scaled = np.clip(np.asarray(probabilities, np.float64), 0.0, None)
+    total = scaled.sum(axis=-1, keepdims=True)
+    scaled = scaled * (255.0 / np.where(total > 0, total, 1.0))
+    floor = np.floor(scaled)
+    short = (255 - floor.sum(axis=-1)).astype(np.int64)
+    order = np.argsort(floor - scaled, axis=-1, kind="stable")
+    rank = np.empty_like(order)
+    np.put_along_axis(rank, order, np.arange(scaled.shape[-1]), axis=-1)
+    return (floor + (rank < short[..., None])).astype(np.uint8)
+
+
+def test_quantisation_is_the_largest_remainder_rounding_first_written():
+    rng = np.random.default_rng(3)
+    cases = [rng.dirichlet(np.full(19, 0.3), size=(6, 7)).astype(np.float32),
+             np.full((2, 3, 19), 1 / 19, np.float32),  # every remainder tied
+             np.eye(19, dtype=np.float32)[rng.integers(0, 19, (4, 5))],  # nothing to give
+             rng.random((3, 4, 5))]  # unnormalised, float64
+    ties = rng.dirichlet(np.ones(19), size=(4, 4)).astype(np.float32)
+    ties[0, 0] = 0
+    ties[0, 0, :3] = 1 / 3
+    cases.append(ties)
+    for probabilities in cases:
+        np.testing.assert_array_equal(clips.quantise_probabilities(probabilities),
+                                      _largest_remainder(probabilities))
+
+
 @pytest.mark.slow
 def test_mirroring_flips_every_stream_and_the_flow_vectors(train):
     moving = max(range(len(train)), key=lambda i: train.samples[i][1])
