@@ -15,9 +15,11 @@ the new ones in the same run (run on demand).
    library at the clip size's working resolution (:mod:`dreyeve.preprocess.working`, what the
    caches use; its mean difference and argmax agreement with the roof path); the ``oracle``
    (the one-hot truth resized) by both paths.
-3. The mIoU at each clip size, against the truth labels resized to it (nearest neighbour), of
-   the reference path's and of the working resolution's maps (argmax), over every
-   ``--quality-step``-th frame of every run of the world.
+3. The mIoU at each clip size of the reference path's and of the working resolution's maps
+   (argmax), over every ``--quality-step``-th frame of every run of the world, against the
+   truth labels resized to it by nearest neighbour and against the class holding the largest
+   share of each clip pixel (the oracle's maps); also at strength 0 (no degradation: what the
+   resizing alone loses).
 4. The flow at each clip size: DIS at the roof resolution then resized (the old path) and at the
    working resolution, milliseconds per frame over the first ``--frames-timed`` frames of the
    first ``--cache-runs`` runs, and the end-point error (px of the roof video) of the new path's
@@ -96,7 +98,7 @@ def per_frame(labels, run: int, sizes: list[int], settings, repeats: int) -> Non
 
     def library_path(out, scale):
         working = working_size(labels.shape[1:], out, scale)
-        return [seg.resize_probabilities(seg.degrade(seg.resize_labels(f, working), settings,
+        return [seg.resize_probabilities(seg.degrade(seg.sample_labels(f, working), settings,
                                                      run=run, frame=i), out)
                 for i, f in enumerate(labels)]
 
@@ -135,7 +137,7 @@ def per_frame(labels, run: int, sizes: list[int], settings, repeats: int) -> Non
 
 
 def quality(root, runs, sizes: list[int], settings, step: int) -> None:
-    """Section 3: the mIoU at each clip size of the old and the new maps."""
+    """Section 3: the mIoU at each clip size of the old and the new maps, against two truths."""
     import numpy as np
     import segmentation_reference as reference
 
@@ -143,26 +145,33 @@ def quality(root, runs, sizes: list[int], settings, step: int) -> None:
     from dreyeve.preprocess import segmentation as seg
     from dreyeve.preprocess.working import WORKING_SCALE
 
-    source = seg.DegradedSource(root, settings, working_scale=WORKING_SCALE)
     print(f"\nmIoU against the truth at the clip size (every {step}th frame of runs "
-          f"{', '.join(f'{r:02d}' for r in runs)}; the truth resized by nearest neighbour):")
+          f"{', '.join(f'{r:02d}' for r in runs)}): the truth resized by nearest neighbour, "
+          f"and the class with the largest share of each clip pixel (the oracle's maps); at "
+          f"strength 0 what the resizing alone costs")
     for size in sizes:
         out = (size, size)
-        true, old, new = [], [], []
+        nearest, majority, labels_of = [], [], []
         for run in runs:
             labels = truth.load_labels(root, run)
             frames = list(range(0, len(labels), step))
-            true.extend(seg.resize_labels(labels[f], out) for f in frames)
-            old.extend(reference.resize_probabilities(
-                reference.degrade(labels[f], settings, run=run, frame=f), out).argmax(axis=0)
-                for f in frames)
-            new.append(source.probabilities(run, frames, out).argmax(axis=1))
-        true = np.stack(true)
-        old_miou, old_classes = seg.miou(np.stack(old), true)
-        new_miou, new_classes = seg.miou(np.concatenate(new), true)
-        change = (new_classes - old_classes).dropna()
-        print(f"  {size}x{size}: old {old_miou:.4f}, new {new_miou:.4f} ({len(true)} frames; "
-              f"per class the change ranges {change.min():+.3f}..{change.max():+.3f})")
+            nearest.extend(seg.resize_labels(labels[f], out) for f in frames)
+            majority.extend(seg.one_hot_resized(labels[f], out).argmax(axis=0) for f in frames)
+            labels_of.append((run, labels, frames))
+        nearest, majority = np.stack(nearest), np.stack(majority)
+        for name, degradation in (("", settings),
+                                  (" strength 0", seg.Degradation(seed=settings.seed,
+                                                                  strength=0.0))):
+            source = seg.DegradedSource(root, degradation, working_scale=WORKING_SCALE)
+            old = np.stack([reference.resize_probabilities(reference.degrade(
+                labels[f], degradation, run=run, frame=f), out).argmax(axis=0)
+                for run, labels, frames in labels_of for f in frames])
+            new = np.concatenate([source.probabilities(run, frames, out).argmax(axis=1)
+                                  for run, _, frames in labels_of])
+            parts = [f"{truth_name} old {seg.miou(old, true)[0]:.4f}, new "
+                     f"{seg.miou(new, true)[0]:.4f}"
+                     for truth_name, true in (("nearest", nearest), ("largest share", majority))]
+            print(f"  {size}x{size}{name}: {'; '.join(parts)} ({len(old)} frames)")
 
 
 def flow_section(dataset, runs, sizes: list[int], frames_timed: int) -> None:

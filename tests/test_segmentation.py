@@ -562,8 +562,8 @@ def test_importing_the_sources_does_not_load_torch(module):
 
 
 def test_degraded_works_at_the_clip_sizes_working_resolution(world):
-    """``working_scale``: the truth shrunk by nearest neighbour to the working resolution of
-    the asked size, degraded there, then resized; the roof's resolution when the asked size
+    """``working_scale``: the truth shrunk by nearest neighbour (at the output pixels' centres)
+    to the working resolution of the asked size, degraded there, then resized; the roof's resolution when the asked size
     needs it; its own version; alike the roof-resolution path's maps, not equal."""
     from dreyeve.preprocess.working import working_size
 
@@ -577,7 +577,7 @@ def test_degraded_works_at_the_clip_sizes_working_resolution(world):
     assert working == (32, 57)
     got = small.probabilities(1, [3, 5], size)
     for i, frame in enumerate((3, 5)):
-        shrunk = seg.resize_labels(truth_labels[frame], working)
+        shrunk = seg.sample_labels(truth_labels[frame], working)
         expected = seg.resize_probabilities(
             seg.degrade(shrunk, seg.Degradation(seed=2), run=1, frame=frame), size)
         np.testing.assert_array_equal(got[i], expected)
@@ -590,3 +590,11 @@ def test_degraded_works_at_the_clip_sizes_working_resolution(world):
                                   roof.probabilities(1, [2], (60, 100)))
     with pytest.raises(ValueError, match="working_scale"):
         seg.segmentation_source("degraded", root, working_scale=-1)
+
+
+def test_labels_are_sampled_at_the_output_pixels_centres():
+    labels = np.arange(6 * 9, dtype=np.uint8).reshape(6, 9)
+    # 6 -> 2 rows: centres at source rows 1.5 and 4.5 -> 1 and 4; 9 -> 3 columns: 1, 4, 7
+    np.testing.assert_array_equal(seg.sample_labels(labels, (2, 3)), labels[np.ix_([1, 4],
+                                                                                   [1, 4, 7])])
+    assert seg.sample_labels(labels, (6, 9)) is labels

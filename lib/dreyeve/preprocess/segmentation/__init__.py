@@ -63,6 +63,7 @@ from .arrays import (
     resize_labels,
     resize_probabilities,
     run_number,
+    sample_labels,
     scores_to_probabilities,
 )
 from .degradation import (
@@ -108,7 +109,7 @@ __all__ = [
     "SEGMENTATION_DIR", "DILATION10_SIZE", "CONFUSION_PAIRS", "SOURCE_KINDS", "RENAMED_KINDS",
     "SCORE_MODES", "RunLike", "ProbabilitySource", "run_number", "one_hot", "one_hot_resized",
     "normalise_probabilities", "resize_probabilities", "area_weights",
-    "resize_labels", "scores_to_probabilities",
+    "resize_labels", "sample_labels", "scores_to_probabilities",
     "confusion_matrix", "iou_from_confusion", "miou", "Degradation", "smooth_field",
     "absorb_small_objects", "component_areas", "confused_partner", "boundary_neighbours",
     "degrade", "probability_file_path", "read_probability_file",

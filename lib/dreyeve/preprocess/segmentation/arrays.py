@@ -174,6 +174,16 @@ def resize_labels(labels: np.ndarray, size: tuple[int, int]) -> np.ndarray:
     return cv2.resize(labels, (int(size[1]), int(size[0])), interpolation=cv2.INTER_NEAREST)
 
 
+def sample_labels(labels: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+    """(H, W) labels shrunk to ``size`` (height, width) by nearest neighbour taken at the
+    centres of the output pixels (OpenCV's ``INTER_NEAREST_EXACT``; :func:`resize_labels`'
+    ``INTER_NEAREST`` takes each output pixel's top-left source pixel)."""
+    if labels.shape == tuple(size):
+        return labels
+    return cv2.resize(labels, (int(size[1]), int(size[0])),
+                      interpolation=cv2.INTER_NEAREST_EXACT)
+
+
 def scores_to_probabilities(scores: np.ndarray, mode: str = "auto", where: str = "") -> np.ndarray:
     """(19, H, W) class scores -> (19, H, W) float32 probabilities.
 

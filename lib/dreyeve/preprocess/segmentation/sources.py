@@ -26,6 +26,7 @@ from .arrays import (
     resize_labels,
     resize_probabilities,
     run_number,
+    sample_labels,
     scores_to_probabilities,
 )
 from .degradation import Degradation, degrade
@@ -138,8 +139,8 @@ class DegradedSource(_Source):
     resized per class to the asked size.
 
     ``working_scale`` 0 (the default): the degradation runs at the truth's (the roof's)
-    resolution. Otherwise it runs on the truth labels shrunk by nearest neighbour to the
-    working resolution of the asked size (:func:`dreyeve.preprocess.working.working_size`;
+    resolution. Otherwise it runs on the truth labels shrunk by nearest neighbour (sampled at
+    the output pixels' centres, :func:`sample_labels`) to the working resolution of the asked size (:func:`dreyeve.preprocess.working.working_size`;
     the roof's resolution still when the size asks for it, as the paper's clips do); the clip
     caches pass their spec's (:data:`dreyeve.preprocess.working.WORKING_SCALE`). The
     degradation's lengths and areas scale with the labels' height, so a smaller working
@@ -177,7 +178,7 @@ class DegradedSource(_Source):
         out = np.empty((len(frames), _N_CLASSES, *size), np.float32)
         for i, (frame, frame_labels) in enumerate(zip(frames, labels, strict=True)):
             out[i] = resize_probabilities(
-                degrade(resize_labels(frame_labels, working), self.settings, run=number,
+                degrade(sample_labels(frame_labels, working), self.settings, run=number,
                         frame=frame), size)
         return out
 
