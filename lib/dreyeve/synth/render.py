@@ -221,6 +221,15 @@ class Rays:
             cls._cache[key] = (d, norm, az)
         return cls._cache[key]
 
+    @classmethod
+    def pool_az(cls, K: np.ndarray, size: tuple[int, int]) -> np.ndarray:
+        """(H, W) float32 ``exp(-(az / 0.45)^2)``: the angular falloff of the headlights' pool
+        over the pixel columns' horizontal angle ``az``, cached with the rays."""
+        key = ("pool", tuple(np.round(K.ravel(), 6)), size)
+        if key not in cls._cache:
+            cls._cache[key] = np.exp(-(cls.get(K, size)[2] / 0.45) ** 2)
+        return cls._cache[key]
+
 
 def _luts():
     mat_color = np.zeros((1, 256, 3), np.float32)
@@ -236,80 +245,167 @@ def _luts():
 
 
 _MAT_COLOR, _MAT_CLASS, _MAT_FINE, _MAT_COARSE = _luts()
+_MAT_COLOR_PLANES = [np.ascontiguousarray(_MAT_COLOR[0, :, c]) for c in range(3)]
+
+
+def _mod_1024(x: np.ndarray) -> None:
+    """``x = np.mod(x, 1024)`` in place on float32, as ``x - floor(x / 1024) * 1024``: the same
+    bits (x / 1024, its floor and the product are exact; the difference is rounded once, as
+    numpy's mod rounds ``fmod(x, 1024) + 1024`` for negative x, and is +0 where mod gives +0),
+    several times faster than numpy's scalar loop. The one inexact step, x / 1024 underflowing
+    to -0 for -2^-140 < x < 0, leaves such x negative: those get mod's ``x + 1024``."""
+    k = x * np.float32(1 / 1024)
+    np.floor(k, out=k)
+    k *= np.float32(1024)
+    x -= k
+    np.add(x, np.float32(1024), out=x, where=x < 0)
 
 
 def _render_ground(img, depth, lab, world: World, cam: Camera, look, tex, rays_all, az_all,
                    dz_all, ground_all, rows_ground, fog_col, headlights: bool) -> None:
-    """Draw the ground plane (rows below the horizon) into ``img``, ``depth`` and ``lab``: the
-    world's material raster, fine and coarse textures, fog and, at night, the headlights' pool."""
+    """Draw the ground plane (rows below the horizon) into ``img``, ``depth`` (which holds 1e4
+    on entry) and ``lab`` (SKY on entry): the world's material raster, fine and coarse
+    textures, fog and, at night, the headlights' pool.
+
+    Every value is the same float32 operation, in the same order, as the per-pixel formulas
+    in the comments (the previous, broadcast form, kept verbatim in tests/test_synth_ground.py);
+    what changed is where they happen: in place on one buffer per quantity, the colour one
+    channel plane at a time (a broadcast over a trailing axis of 3 runs numpy's inner loop
+    three elements at a time), and the headlights' angular term once per image size."""
     h, w = cam.size
     Rf = cam.R.astype(np.float32)
     C = cam.C.astype(np.float32)
     r0 = int(rows_ground[0])  # ground occupies rows r0..h-1 (rows below the horizon)
     sl = slice(r0 * w, h * w)
-    rays_c, az_pix = rays_all[sl], az_all[r0:]
+    rays_c = rays_all[sl]
     hh = h - r0
     dz = dz_all[r0:]
     ground = ground_all[r0:]
+    everywhere = bool(ground.all())  # a camera without roll: whole rows of ground
     tg = -C[2] / np.minimum(dz, np.float32(-1e-3))  # z-depth of the ground hit (rays have z = 1)
-    gx = C[0] + tg * (rays_c @ Rf[:, 0]).reshape(hh, w)
-    gy = C[1] + tg * (rays_c @ Rf[:, 1]).reshape(hh, w)
-    dep = np.where(ground, tg, np.float32(1e4))
+    gx = (rays_c @ Rf[:, 0]).reshape(hh, w)
+    gx *= tg
+    gx += C[0]  # gx = C[0] + tg * ray.Rx
+    gy = (rays_c @ Rf[:, 1]).reshape(hh, w)
+    gy *= tg
+    gy += C[1]
+    dep = depth[r0:]  # where(ground, tg, 1e4)
+    if everywhere:
+        dep[...] = tg
+    else:
+        np.copyto(dep, tg, where=ground)
     res = world.raster_res
     rh_, rw_ = world.raster.shape
-    mx = np.clip((gx - np.float32(world.raster_origin[0])) * np.float32(1 / res), -10, rw_ + 10)
-    my = np.clip((np.float32(world.raster_origin[1]) - gy) * np.float32(1 / res), -10, rh_ + 10)
+    mx = gx - np.float32(world.raster_origin[0])
+    mx *= np.float32(1 / res)
+    np.clip(mx, -10, rw_ + 10, out=mx)
+    my = np.float32(world.raster_origin[1]) - gy
+    my *= np.float32(1 / res)
+    np.clip(my, -10, rh_ + 10, out=my)
     mat = cv2.remap(world.raster, mx, my, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT,
                     borderValue=int(world.default_material))
     # Texture coordinates relative to a texture period near the camera, so that they stay
     # within OpenCV's 16-bit remap range; BORDER_WRAP does the modulo.
     ox = np.float32(np.floor(cam.C[0] / 20.48) * 20.48)
     oy = np.float32(np.floor(cam.C[1] / 20.48) * 20.48)
-    lx = np.clip(np.where(ground, gx - ox, 0), -1200, 1200)
-    ly = np.clip(np.where(ground, gy - oy, 0), -1200, 1200)
+    lx, ly = gx, gy  # clip(where(ground, g - o, 0), -1200, 1200)
+    lx -= ox
+    ly -= oy
+    if not everywhere:
+        off = ~ground
+        np.copyto(lx, 0, where=off)
+        np.copyto(ly, 0, where=off)
+    np.clip(lx, -1200, 1200, out=lx)
+    np.clip(ly, -1200, 1200, out=ly)
     fine = cv2.remap(tex["fine"], lx * np.float32(25.0), ly * np.float32(25.0), cv2.INTER_LINEAR,
                      borderMode=cv2.BORDER_WRAP)
     cox = np.float32(np.floor(cam.C[0] / 128.0) * 128.0) - ox
     coy = np.float32(np.floor(cam.C[1] / 128.0) * 128.0) - oy
-    coarse = cv2.remap(tex["coarse"], (lx - cox) * np.float32(2.0), (ly - coy) * np.float32(2.0), cv2.INTER_LINEAR,
-                       borderMode=cv2.BORDER_WRAP)
+    cu = lx - cox
+    cu *= np.float32(2.0)
+    cv = ly - coy
+    cv *= np.float32(2.0)
+    coarse = cv2.remap(tex["coarse"], cu, cv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
     # Fade the fine texture where a pixel covers more than its detail (footprint > ~5 cm).
-    fine_w = np.clip(1.5 - dep * np.float32(20.0 / cam.K[0, 0]), 0.0, 1.0)
-    lum = 1.0 + cv2.LUT(mat, _MAT_FINE) * fine * fine_w + cv2.LUT(mat, _MAT_COARSE) * coarse
+    fine_w = dep * np.float32(20.0 / cam.K[0, 0])  # clip(1.5 - dep * 20 / f, 0, 1)
+    np.subtract(1.5, fine_w, out=fine_w)
+    np.clip(fine_w, 0.0, 1.0, out=fine_w)
+    # lum = clip(1 + LUT_fine(mat) * fine * fine_w + LUT_coarse(mat) * coarse, 0.2, 2)
+    lum = cv2.LUT(mat, _MAT_FINE)
+    lum *= fine
+    lum *= fine_w
+    lum += 1.0
+    part = cv2.LUT(mat, _MAT_COARSE)
+    part *= coarse
+    lum += part
     np.clip(lum, 0.2, 2.0, out=lum)
     fog_keep = np.exp(dep * np.float32(-1.0 / look.fog_m))
     if look.night and headlights:
-        pool = 0.5 * np.exp(-dep / 18.0) * np.exp(-(az_pix / 0.45) ** 2) / max(look.ambient, 0.05)
-        lum *= 1.0 + pool.astype(np.float32)
-    part = cv2.LUT(cv2.merge([mat, mat, mat]), _MAT_COLOR) * (lum * fog_keep)[..., None]
-    part += fog_col * (1 - fog_keep)[..., None]
-    img[r0:] = part
-    depth[r0:] = dep
+        # pool = 0.5 * exp(-dep / 18) * exp(-(az / 0.45)^2) / max(ambient, 0.05); lum *= 1 + pool
+        pool = -dep
+        pool /= 18.0
+        pool = np.exp(pool)
+        pool *= 0.5
+        pool *= Rays.pool_az(cam.K, cam.size)[r0:]
+        pool /= max(look.ambient, 0.05)
+        pool += 1.0
+        lum *= pool
+    # colour = LUT_colour(mat) * (lum * fog_keep) + fog_col * (1 - fog_keep), plane by plane
+    lum *= fog_keep
+    np.subtract(1, fog_keep, out=fog_keep)
+    planes = []
+    for c in range(3):
+        p = cv2.LUT(mat, _MAT_COLOR_PLANES[c])
+        p *= lum
+        np.multiply(fog_keep, fog_col[c], out=part)
+        p += part
+        planes.append(p)
+    cv2.merge(planes, dst=img[r0:])
     if lab is not None:
-        lab[r0:] = np.where(ground, cv2.LUT(mat, _MAT_CLASS), np.uint8(SKY))
+        if everywhere:
+            lab[r0:] = cv2.LUT(mat, _MAT_CLASS)
+        else:
+            np.copyto(lab[r0:], cv2.LUT(mat, _MAT_CLASS), where=ground)
 
 
 def _render_sky(img, cam: Camera, look, tex, norms_all, az_all, dz_all, ground_all,
                 rows_sky) -> None:
     """Draw the sky (rows above the horizon, where no ground is) into ``img``: the gradient
-    from the horizon's colour to the zenith's, with clouds."""
+    from the horizon's colour to the zenith's, with clouds. (Same float32 operations in the
+    same order as the formulas in the comments; the colour one channel plane at a time.)"""
     h, w = cam.size
     r1 = int(rows_sky[-1]) + 1  # sky occupies rows 0..r1-1
     norms, az_pix = norms_all[: r1 * w], az_all[:r1]
     dz = dz_all[:r1]
-    el = np.arcsin(np.clip(dz / norms.reshape(r1, w), -1, 1))
+    el = dz / norms.reshape(r1, w)
+    np.clip(el, -1, 1, out=el)
+    el = np.arcsin(el)
     course = float(np.arctan2(cam.R[2, 0], cam.R[2, 1]))
-    g = np.clip(el / 0.6, 0, 1)
-    su = np.mod((az_pix + course) * (4096 / (2 * np.pi)), 1024).astype(np.float32)
-    sv = np.clip(el * 400, 0, 255).astype(np.float32)
-    cl = cv2.remap(tex["sky"], su, sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-    cloud = (1 - look.cloud * 0.8) + look.cloud * 1.6 * cl
+    g = el / 0.6  # clip(el / 0.6, 0, 1)
+    np.clip(g, 0, 1, out=g)
+    su = az_pix + course  # mod((az + course) * 4096 / 2pi, 1024)
+    su *= (4096 / (2 * np.pi))
+    _mod_1024(su)
+    sv = el * 400  # clip(el * 400, 0, 255)
+    np.clip(sv, 0, 255, out=sv)
+    cloud = cv2.remap(tex["sky"], su, sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    cloud *= look.cloud * 1.6  # cloud = (1 - 0.8 c) + 1.6 c * texture
+    cloud += (1 - look.cloud * 0.8)
     scale = (0.9 if not look.night else 2.0) / max(look.ambient, 0.3)
     top = np.array(look.sky_top, np.float32) * scale
     hor = np.array(look.sky_horizon, np.float32) * scale
-    sky_img = (hor + (top - hor) * g[..., None]) * cloud[..., None]
+    step = top - hor
+    planes = []
+    for c in range(3):  # (hor + (top - hor) * g) * cloud
+        p = g * step[c]
+        p += hor[c]
+        p *= cloud
+        planes.append(p)
     sky = ~ground_all[:r1]
-    np.copyto(img[:r1], sky_img, where=sky[..., None])
+    if sky.all():
+        cv2.merge(planes, dst=img[:r1])
+    else:
+        cv2.copyTo(cv2.merge(planes), sky.view(np.uint8), img[:r1])
 
 
 def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, headlights: bool = True,
@@ -350,8 +446,17 @@ def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, hea
             pc = (q["corners"] - cam.C) @ cam.R.T
             quad.draw(pc, tex[q["tex"]], np.array(q["color"], np.float32), q.get("cls", 255),
                       (q["size"][0], q["size"][1]), emissive=False)
-    img *= np.array(look.tint, np.float32) * np.float32(look.ambient)
+    _tint(img, look)
     return img, lab, depth
+
+
+def _tint(img: np.ndarray, look: Look) -> None:
+    """``img *= tint * ambient`` in place (float32 (H, W, 3)), on rows of W * 3 values: the
+    same products, but a broadcast over a trailing axis of 3 would run numpy's inner loop three
+    elements at a time."""
+    h, w = img.shape[:2]
+    rows = img.reshape(h, w * 3)
+    rows *= np.tile(np.array(look.tint, np.float32) * np.float32(look.ambient), w)
 
 
 def _merge(a: dict, b: dict) -> dict:
