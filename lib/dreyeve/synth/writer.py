@@ -6,13 +6,13 @@ import io
 import json
 import os
 import shutil
+import sys
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
-import torch
 
 from ..analysis.trajectory import trajectory_labels
 from ..data import (
@@ -446,7 +446,11 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     Returns {'subsequences': [(start, end, type)], 'missing': [frames]} (0-based frames).
     """
     cv2.setNumThreads(1)
-    torch.set_num_threads(1)  # one process per core already
+    # One process per core already. The generator never calls torch: where a caller has it
+    # loaded its threads are limited as before, but it is not imported for this (3-4 s per
+    # worker process of a generation).
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(1)
     cv2.setRNGSeed(int(rng_for(seed, run, "cv2").integers(2**31 - 1)))
     out_dir.mkdir(parents=True, exist_ok=True)
     truth_dir.mkdir(parents=True, exist_ok=True)
