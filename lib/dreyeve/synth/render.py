@@ -578,7 +578,9 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     textures_ = [tex[name] for name in rnames]
     emit_l = [look.night and (name.startswith("light") or name.startswith("sign")) for name in rnames]
     emit_gain = np.where(emit_l, 4.0, 1.0)
-    means = np.stack([_mean_color(tx) for tx in textures_])  # (m, 3) float32
+    table = _texture_table()
+    tid = np.array([table.ids[name] for name in rnames], dtype=np.intp)
+    means = table.means[tid]  # (m, 3) float32, _mean_color of each box's texture
 
     # Boxes drawn face by face (the first axis runs over ``big``). Each face's pixel rectangle
     # (x0, y0, x1, y1), its corners relative to it in 1/16 px and its mean depth, the gain
@@ -600,10 +602,10 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     colors32 = boxes["color"][idx[big]].astype(np.float32)
     face_gain = colors32[:, None, :] * shade[big][:, :, None]  # (b, 5, 3)
     gain = face_gain * emit_gain[big][:, None, None]
-    flat_col = (means[big][:, None, :] * gain).tolist()
+    flat_col = means[big][:, None, :] * gain
     bdims = dims[big]
-    th = np.array([textures_[j].shape[0] for j in big.tolist()], dtype=np.int64)[:, None]
-    tw = np.array([textures_[j].shape[1] for j in big.tolist()], dtype=np.int64)[:, None]
+    th = table.heights[tid[big]][:, None]
+    tw = table.widths[tid[big]][:, None]
     whole = (th <= 64) | (tw <= 64)  # small textures (cars, signs, people) span the whole face
     u_px = np.where(whole, tw - 1, np.minimum(tw - 1, np.maximum(2.0, bdims[..., 0] * TEX_PX_PER_M)))
     v_px = np.where(whole, th - 1, np.minimum(th - 1, np.maximum(2.0, bdims[..., 1] * TEX_PX_PER_M)))
@@ -615,9 +617,20 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     warp = cam.K @ B  # (b, 5, 3, 3)
     warp[..., 0, :] -= rect_i[..., 0, None] * warp[..., 2, :]
     warp[..., 1, :] -= rect_i[..., 1, None] * warp[..., 2, :]
-    rect_l = rect_i.tolist()
-    zmean_l = face_zmean.tolist()
-    gain_l = gain.tolist()
+    # The faces fill_known draws (facing, of a box in front, rectangle not empty), in drawing
+    # order (box by box, faces in order), with the values it takes as Python numbers: only
+    # these are converted.
+    front_big = in_front[big]
+    drawn = facing[big] & front_big[:, None] & (rect_i[..., 2] - rect_i[..., 0] >= 1) & (
+        rect_i[..., 3] - rect_i[..., 1] >= 1)
+    n_drawn = drawn.sum(1).tolist()
+    rect_d = rect_i[drawn].tolist()
+    top_d = (np.nonzero(drawn)[1] == 4).tolist()
+    pts_d = face_pts[drawn]
+    zmean_d = face_zmean[drawn].tolist()
+    flat_d = flat_col[drawn].tolist()
+    gain_d = gain[drawn].tolist()
+    warp_d = warp[drawn]
 
     # Small boxes' silhouettes (the first axis runs over ``sm``): corners in 1/16 px and the flat
     # colour (texture mean times the box colour times 0.85, x4 when emissive).
@@ -638,8 +651,9 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
     lit_small = (proj_r > 1.5).tolist()
     in_front_l = in_front.tolist()
     facing_big = facing[big].tolist()
+    drawn_l = drawn.tolist()
     quad = _QuadDrawer(img, lab, depth, cam)
-    kb = ks = 0  # positions in ``big`` and ``sm``
+    kb = ks = q = 0  # positions in ``big``, ``sm`` and the drawn faces
     for j in range(len(idx_l)):
         cls = int(cls_all[j])
         if small[j]:
@@ -659,16 +673,25 @@ def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
         if visible is not None and cls >= 5 and cls not in (8, 9):
             _note_visible(visible, int(oid_all[j]), cls, *box_bounds[j])
         front = in_front_l[j]
+        lamps_j = look.night and cls in (13, 14, 15)
+        if front and not lamps_j:  # the faces drawn, nothing between them
+            q0, q = q, q + n_drawn[k]
+            for i in range(q0, q):
+                x0, y0, x1, y1 = rect_d[i]
+                quad.fill_known(texture, cls, top_d[i], x0, y0, x1, y1, pts_d[i], zmean_d[i], flat_d[i],
+                                gain_d[i], warp_d[i])
+            continue
         for fi in [fi for fi in range(5) if facing_big[k][fi]]:
             if front:
-                x0, y0, x1, y1 = rect_l[k][fi]
-                if x1 - x0 >= 1 and y1 - y0 >= 1:
-                    quad.fill_known(texture, cls, fi == 4, x0, y0, x1, y1, face_pts[k, fi], zmean_l[k][fi],
-                                    flat_col[k][fi], gain_l[k][fi], warp[k, fi])
+                if drawn_l[k][fi]:
+                    x0, y0, x1, y1 = rect_d[q]
+                    quad.fill_known(texture, cls, top_d[q], x0, y0, x1, y1, pts_d[q], zmean_d[q], flat_d[q],
+                                    gain_d[q], warp_d[q])
+                    q += 1
             else:
                 quad.draw(face_pc[j, fi], texture, face_gain[k, fi], cls, bdims[k, fi], emissive=emit_l[j],
                           flat=(fi == 4))
-            if look.night and cls in (13, 14, 15) and fi < 2:
+            if lamps_j and fi < 2:
                 _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
 
 
@@ -724,6 +747,27 @@ def _clip_near(pc: np.ndarray) -> np.ndarray:
 
 
 _MEANS: dict = {}
+
+
+@dataclass(frozen=True)
+class _TextureTable:
+    """The textures' integer ids by name, with each one's :func:`_mean_color` (n, 3) float32,
+    height and width (n,) px, so that a view gathers them for all its boxes at once."""
+
+    ids: dict
+    means: np.ndarray
+    heights: np.ndarray
+    widths: np.ndarray
+
+
+@lru_cache(maxsize=1)
+def _texture_table() -> _TextureTable:
+    tex = textures()
+    names = list(tex)
+    return _TextureTable({name: i for i, name in enumerate(names)},
+                         np.stack([_mean_color(tex[name]) for name in names]),
+                         np.array([tex[name].shape[0] for name in names], dtype=np.int64),
+                         np.array([tex[name].shape[1] for name in names], dtype=np.int64))
 
 
 def _mean_color(texture: np.ndarray) -> np.ndarray:
