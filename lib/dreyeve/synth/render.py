@@ -884,6 +884,10 @@ def _draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissive=F
 
 def to_uint8(img: np.ndarray, gain: float = 1.0, gamma: float = 1 / 2.2) -> np.ndarray:
     """Linear float RGB -> uint8 RGB with a gamma tone curve."""
-    x = np.clip(img * np.float32(gain), 0, 1.0, dtype=np.float32)
+    if gain == 1.0:  # img * 1 is img
+        x = np.clip(img, 0, 1.0, dtype=np.float32)
+    else:
+        x = img * np.float32(gain)
+        np.clip(x, 0, 1.0, out=x, dtype=np.float32)
     x = cv2.pow(x, gamma)
     return cv2.convertScaleAbs(x, alpha=255.0)

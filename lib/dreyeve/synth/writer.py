@@ -207,7 +207,9 @@ def _add_noise(rgb: np.ndarray, sigma: float) -> np.ndarray:
     """Gaussian sensor noise from OpenCV's generator (seeded per run, so deterministic)."""
     noise = np.empty(rgb.shape, np.int16)
     cv2.randn(noise, 0, sigma)
-    return np.clip(rgb.astype(np.int16) + noise, 0, 255).astype(np.uint8)
+    noise += rgb  # clip(rgb + noise, 0, 255) in int16
+    np.clip(noise, 0, 255, out=noise)
+    return noise.astype(np.uint8)
 
 
 # ETG colour response: a little warmer and less saturated, its own gamma and noise.
