@@ -10,8 +10,11 @@ temporary folder, twice in the same run: with this tree's ``lib`` and with the `
 ``git archive``), each in a fresh process with the same runs, frames, scale, seed and worker
 count, alternating which goes first over ``--rounds`` rounds (the best of each is kept). Prints
 frames/s (garmin frames, each with its 1.2 glasses frames, labels, truth and oracle map) of
-both, their ratio, and whether every file of the two samples is byte-identical (sha256 of each
-file; the differing files are listed). Then the projected wall time of the default profile
+both, their ratio, the CPU time of each generation (user + system of its process and workers,
+imports and cluster start included: on a machine shared with other jobs it moves less than the
+wall time), and whether every file of the two samples is byte-identical (sha256 of each file;
+the differing files are listed). ``--workers 1`` generates in the measuring process itself (no
+cluster, imports before the clock starts): the steady rate of the renderer. Then the projected wall time of the default profile
 (74 runs x 300 frames at the same scale and worker count, the measured rate applied to the
 default's frame count) and the cost of a call on the finished root (which writes nothing:
 tests/test_synth_files.py checks that it changes no file), best of ``--repeats``.
@@ -23,6 +26,7 @@ import argparse
 import hashlib
 import json
 import os
+import resource
 import shutil
 import subprocess
 import sys
@@ -53,16 +57,25 @@ print(json.dumps({"wall": time.perf_counter() - t0, "lib": synth.__file__}))
 """
 
 
-def _generate(lib: Path, root: Path, runs, frames, scale, workers) -> float:
-    """Wall time (s) of generating the sample into ``root`` with the package in ``lib``."""
+def _cpu_of_children() -> float:
+    use = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return use.ru_utime + use.ru_stime
+
+
+def _generate(lib: Path, root: Path, runs, frames, scale, workers) -> tuple[float, float]:
+    """Wall time (s) of generating the sample into ``root`` with the package in ``lib``, and the
+    CPU time (s, user + system) of the process that did it and of its workers, imports and
+    cluster start included."""
     env = dict(os.environ, PYTHONPATH=str(lib))
     arg = json.dumps({"root": str(root), "runs": runs, "frames": frames, "scale": scale, "workers": workers})
+    cpu0 = _cpu_of_children()
     out = subprocess.run([sys.executable, "-c", _GENERATE, arg], env=env, check=True,
                          capture_output=True, text=True).stdout
+    cpu = _cpu_of_children() - cpu0
     res = json.loads(out.strip().splitlines()[-1])
     if not res["lib"].startswith(str(lib)):
         raise RuntimeError(f"bench_synth.py: the generator was imported from {res['lib']}, not {lib}")
-    return res["wall"]
+    return res["wall"], cpu
 
 
 def _digests(root: Path) -> dict[str, str]:
@@ -95,10 +108,13 @@ def main(argv=None) -> int:
         subprocess.run(["tar", "-x", "-C", str(old_lib)], input=archive, check=True)
         libs = {"old": old_lib / "lib", "new": REPO / "lib"}
         walls = {"old": [], "new": []}
+        cpus = {"old": [], "new": []}
         for r in range(a.rounds):
             for which in (("old", "new") if r % 2 == 0 else ("new", "old")):
                 root = tmp / f"{which}{r}"
-                walls[which].append(_generate(libs[which], root, runs, a.frames, a.scale, a.workers))
+                wall, cpu = _generate(libs[which], root, runs, a.frames, a.scale, a.workers)
+                walls[which].append(wall)
+                cpus[which].append(cpu)
         old_d, new_d = _digests(tmp / "old0"), _digests(tmp / "new0")
         up_to_date = best_time(lambda: synth.generate(
             tmp / "new0", runs=runs, frames_per_run=a.frames, scale=a.scale, seed=0,
@@ -107,6 +123,7 @@ def main(argv=None) -> int:
         shutil.rmtree(tmp, ignore_errors=True)
     frames = len(runs) * a.frames
     wall_old, wall_new = min(walls["old"]), min(walls["new"])
+    cpu_old, cpu_new = min(cpus["old"]), min(cpus["new"])
     rate_old, rate = frames / wall_old, frames / wall_new
     default_frames = a.default_runs * a.default_frames
     roof, etg = rig.sizes(a.scale)
@@ -118,6 +135,9 @@ def main(argv=None) -> int:
     print(f"this tree:        {wall_new:.1f} s, {rate:.1f} frames/s "
           f"({1000 * wall_new / frames * a.workers:.1f} ms per frame per worker)")
     print(f"speed-up: {rate / rate_old:.2f}x")
+    print(f"CPU time (all processes, imports and cluster start included; steadier than wall time "
+          f"on a shared machine): baseline {cpu_old:.1f} s, this tree {cpu_new:.1f} s, "
+          f"{cpu_old / cpu_new:.2f}x")
     if differ:
         print(f"files byte-identical: NO ({len(differ)} of {len(old_d | new_d)} differ: {', '.join(differ[:10])})")
     else:
