@@ -99,6 +99,8 @@ finetune_steps_per_epoch: 20       # optimiser steps per fine-tuning epoch
 finetune_epochs: 16                # fine-tuning epochs at most; early stopping ends it
 fast_width: 0.125                  # channel multiplier of the fast preset's multi-branch model
 realtime_clips_per_s: 25.0         # the CPU-real-time target of the fast preset (clips/s on 2 cores)
+gap_grid_sides: [4, 8, 16, 32]     # the gap study: the ceiling seen through grids of these many cells a side
+gap_variants: []                   # the gap study's variants tried (dicts: name, builder, modality, changes, note); none: only the profile's models
 
 # 08_competitors_and_ablation: Tables 3.8-3.9, Fig. 3.20 (the competitors train with the train_* keys above)
 mlnet_width: 0.125                 # channel multiplier of the MLNet-like network (1.0: VGG's 64..512)

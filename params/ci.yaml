@@ -46,6 +46,8 @@ finetune_batch_size: 2             # half default's, as train_batch_size
 finetune_steps_per_epoch: 4        # a few steps prove the fine-tuning runs
 finetune_epochs: 1                 # one epoch
 fast_width: 0.0625                 # as model_width
+gap_grid_sides: [4, 8]             # two grids make the gap study's rows
+gap_variants: [{name: fast_preset, changes: {model_preset: fast}, note: the fast preset}]  # one variant exercises the table of what was tried
 
 # 08_competitors_and_ablation
 mlnet_width: 0.0625                # as model_width

@@ -6,6 +6,8 @@ truth checks only a synthetic world allows, one module per figure or table:
 * :mod:`.semantics`: Fig. 3.23 (classes under the maps) and the per-driver truth check;
 * :mod:`.actions`: Fig. 3.24, driving actions from the network's activations (a linear SVM);
 * :mod:`.ceiling`: the synthetic driver model's expected map as the ceiling, and the gap to it;
+* :mod:`.gap`: notebook 07's gap study (the ceiling on acting frames and through coarse grids,
+  the variants tried);
 * :mod:`.statements`: the claims of notebook 09.
 
 The expected maps' files are read by :mod:`dreyeve.data.truth` (:func:`~dreyeve.data.truth.
