@@ -149,7 +149,16 @@ def write_expected_maps(root, runs, *, draws: int, first_frame: int, step: int,
     root = str(root)
     jobs = [(root, int(r), int(draws), int(first_frame), int(step), float(map_scale))
             for r in runs]
-    rows = list(map_jobs(_job, jobs, workers=workers, desc="expected maps", progress=progress))
+    # Runs already up to date are only read, here: a rerun starts no cluster.
+    fresh = [job for job in jobs if _settings_match(
+        expected_maps_path(root, job[1]), root, job[1], draws=job[2],
+        frames=np.arange(job[3], int(load_meta(root, job[1])["frames"]), job[4], dtype=np.int64),
+        map_scale=job[5])]
+    rows = [_job(*job) for job in fresh]
+    todo = [job for job in jobs if job not in fresh]
+    if todo:
+        rows += list(map_jobs(_job, todo, workers=workers, desc="expected maps",
+                              progress=progress))
     return pd.DataFrame(rows).sort_values("run").reset_index(drop=True)
 
 
