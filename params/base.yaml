@@ -99,6 +99,7 @@ finetune_steps_per_epoch: 20       # optimiser steps per fine-tuning epoch
 finetune_epochs: 16                # fine-tuning epochs at most; early stopping ends it
 fast_width: 0.125                  # channel multiplier of the fast preset's multi-branch model
 realtime_clips_per_s: 25.0         # the CPU-real-time target of the fast preset (clips/s on 2 cores)
+expected_map_draws: 32             # other gaze draws averaged into each frame's expected map (the ceiling; synthetic world only)
 gap_grid_sides: [4, 8, 16, 32]     # the gap study: the ceiling seen through grids of these many cells a side
 gap_variants: []                   # the gap study's variants tried (dicts: name, builder, modality, changes, note); none: only the profile's models
 
@@ -115,7 +116,6 @@ semantic_frame_step: 2             # every n-th evaluated test frame enters Fig.
 svm_frame_step: 1                  # candidate clips of Fig. 3.24: every n-th frame of each test run (turns are rare: every frame gives enough LEFT clips)
 svm_max_clips_per_action: 150      # clips per action after balancing (thesis 5000 clips in all)
 svm_folds: 5                       # folds of the run-grouped cross-validation of the SVM
-expected_map_draws: 32             # other gaze draws averaged into each frame's expected map (the ceiling; synthetic world only)
 
 # 10_perceptual_experiment: foveated stimuli and the questionnaire (Sec. 3.4)
 stimulus_clips: 60                 # clips in the stimulus pool (paper 400)

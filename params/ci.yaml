@@ -46,6 +46,7 @@ finetune_batch_size: 2             # half default's, as train_batch_size
 finetune_steps_per_epoch: 4        # a few steps prove the fine-tuning runs
 finetune_epochs: 1                 # one epoch
 fast_width: 0.0625                 # as model_width
+expected_map_draws: 6              # a rough ceiling is enough for a smoke run
 gap_grid_sides: [4, 8]             # two grids make the gap study's rows
 gap_variants: [{name: fast_preset, changes: {model_preset: fast}, note: the fast preset}]  # one variant exercises the table of what was tried
 
@@ -59,7 +60,6 @@ semantic_frame_step: 1             # every evaluated frame: the small world has 
 svm_frame_step: 5                  # fewer candidate clips: the SVM is only exercised
 svm_max_clips_per_action: 20       # a few clips per action
 svm_folds: 3                       # the six-run world has few test runs to fold
-expected_map_draws: 6              # a rough ceiling is enough for a smoke run
 
 # 10_perceptual_experiment
 stimulus_clips: 12                 # a small pool, encoded in seconds

@@ -13,3 +13,17 @@ synthetic_runs: all                # the 74 runs of thesis Tables 3.3/3.4
 synthetic_frames_per_run: 300      # roof frames per run: 12 s at 25 fps
 synthetic_scale: 0.25              # of the release's 1920x1080: a 480x270 roof camera, 240x180 glasses
 synthetic_workers: 0               # generator processes; 0: one per CPU core
+
+
+# 05_model_inputs (issue 30's gap study in notebook 07: at 32-px streams the branches' COARSE ends
+# on a 4 x 4 map, and the ceiling seen through a grid that coarse scores below the mean training
+# map; the crop keeps the thesis's ratio of about 2 between the precrop and the stream)
+clip_full_size: 96                 # the last frame and the refined output (base 64)
+clip_precrop_size: 96              # frames the cropped stream is cut from (base 64)
+clip_stream_size: 48               # resized and cropped streams: a 6 x 6 coarse map (base 32: 4 x 4)
+
+# 06_coarse_fine
+model_preset: fast                 # C3D on every 2nd frame: buys the 48-px streams at about the 32-px paper preset's cost
+
+# 07_multibranch
+gap_variants: [{name: previous_default, changes: {clip_full_size: 64, clip_precrop_size: 64, clip_stream_size: 32, model_preset: paper}, note: "32-px streams, paper preset (the default before)"}, {name: paper_preset, changes: {model_preset: paper}, note: "every frame of the clip (twice the encoder's work)"}]  # the RGB branch with one choice changed
