@@ -15,9 +15,12 @@ the same run, best of ``--repeats``:
    (:data:`dreyeve.study.parallel.THREAD_ENV`: 1 worker is one core, 2 workers two cores); with
    2 workers the local cluster is started and the stage's modules imported on its workers
    before the clock starts (printed apart as the cluster's start: a notebook pays it once, for
-   all its maps);
-3. every timed call gets a fresh data folder (``paths.DATA_DIR``) and fresh output folders, so
-   nothing is served from a cache.
+   all its maps); then one untimed call warms every process up (the first use of readers,
+   encoders and lookup tables in each worker; its time at 2 workers is printed apart as
+   ``cold``), and the calls timed after it are the stage's steady state;
+3. every timed call gets a fresh data folder (``paths.DATA_DIR``: a copy of what the untimed
+   setup cached, the stage's inputs, as a notebook's earlier cells leave them) and fresh output
+   folders, so nothing the stage makes is served from a cache.
 
 Per stage it prints the seconds at 1 and 2 workers, the speed-up S(2), the serial fraction f it
 implies by Amdahl's law, S(2) = 1 / (f + (1 - f) / 2), and the speed-up projected at 8, 16 and
@@ -66,7 +69,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--generator-frames", type=int, default=40,
                    help="frames per run of the generator stage's own two runs")
     p.add_argument("--stimulus-clips", type=int, default=4, help="clips of the stimulus stage")
-    p.add_argument("--expected-draws", type=int, default=4, help="draws of the expected maps")
+    p.add_argument("--expected-draws", type=int, default=16, help="draws of the expected maps")
     p.add_argument("--vehicle-models", type=int, default=4, help="vehicle models per family")
     p.add_argument("--repeats", type=int, default=1, help="timed calls per (stage, workers); "
                                                           "the best is kept")
@@ -305,16 +308,20 @@ def child(args: argparse.Namespace) -> int:
         client.wait_for_workers(args.workers)
         client.run(_import_modules, modules)
         cluster_s = time.perf_counter() - start
+    setup_data = paths.DATA_DIR
     times = []
-    for repeat in range(args.repeats):
+    for repeat in range(args.repeats + 1):  # call 0 warms up: the first use in each process
         folder = scratch / f"repeat-{repeat}"
         paths.DATA_DIR = folder / "data"
+        if setup_data.is_dir():  # what the setup cached (the stage's inputs), never its output
+            shutil.copytree(setup_data, paths.DATA_DIR)
         os.environ["DREYEVE_DATA_DIR"] = str(paths.DATA_DIR)
         start = time.perf_counter()
         call(args.workers, folder)
         times.append(time.perf_counter() - start)
         shutil.rmtree(folder, ignore_errors=True)
-    print(json.dumps({"times": times, "cluster_s": cluster_s, "sample": sample}))
+    print(json.dumps({"times": times[1:], "cold_s": times[0], "cluster_s": cluster_s,
+                      "sample": sample}))
     return 0
 
 
@@ -385,7 +392,7 @@ def main(argv=None) -> int:
           f"(generated in {time.perf_counter() - start:.1f} s)\n")
     header = (f"{'stage':18s} {'1 worker':>9s} {'2 workers':>9s} {'S(2)':>5s} {'f':>5s} "
               + " ".join(f"{'S(' + str(n) + ')':>6s}" for n in projected)
-              + f" {'cluster':>8s}  sample")
+              + f" {'cluster':>8s} {'cold':>6s}  sample")
     print(header)
     rows = []
     for name in names:
@@ -400,10 +407,12 @@ def main(argv=None) -> int:
                      "workers_2_s": round(two, 3), "speedup_2": round(speedup, 4),
                      "serial_fraction": round(serial, 4),
                      "projected_speedup": {str(n): round(at[n], 3) for n in projected},
-                     "cluster_start_s": round(timed[2]["cluster_s"], 2)})
+                     "cluster_start_s": round(timed[2]["cluster_s"], 2),
+                     "cold_2_s": round(timed[2]["cold_s"], 2)})
         print(f"{name:18s} {one:8.1f}s {two:8.1f}s {speedup:5.2f} {serial:5.2f} "
               + " ".join(f"{at[n]:6.2f}" for n in projected)
-              + f" {timed[2]['cluster_s']:7.1f}s  {timed[1]['sample']}", flush=True)
+              + f" {timed[2]['cluster_s']:7.1f}s {timed[2]['cold_s']:5.1f}s  "
+              f"{timed[1]['sample']}", flush=True)
     chapter3 = [r for r in rows if r["chapter"] == 3]
     if chapter3:
         one = sum(r["workers_1_s"] for r in chapter3)
@@ -411,8 +420,9 @@ def main(argv=None) -> int:
               for n in projected}
         print(f"\nChapter 3's stages together: {one:.1f} s at 1 worker; projected "
               + ", ".join(f"{at[n]:.1f} s at {n} ({one / at[n]:.2f}x)" for n in projected))
-    print("cluster: seconds to start the 2-worker local cluster and import the stage on it "
-          "(not in the times; a notebook pays it once)")
+    print("cluster: seconds to start the 2-worker local cluster and import the stage on it; "
+          "cold: the untimed first call at 2 workers (neither is in the times; a notebook pays "
+          "both once per process)")
     end_load = load()
     print(f"load average at the end: {end_load}")
     print(performance.WORKERS_RESULT_MARKER + json.dumps({
