@@ -38,7 +38,9 @@ timed: notebook 02's truth validation (``truth_checks.validate`` maps with one w
 and takes no worker count) and the bird's-eye pairs' parts (13).
 
 The machine is shared: read the ratios, not the absolute times, and state the load (printed at
-the start and the end). A loaded machine gives pessimistic speed-ups.
+the start and the end). A loaded machine gives pessimistic speed-ups: the machine check, at the
+start and the end, runs two pure CPU tasks on two processes against one, the most any S(2) can
+be right then (2.00 on two free cores).
 """
 
 from __future__ import annotations
@@ -85,6 +87,31 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 def load() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _burn(count: int) -> int:
+    """Pure-Python CPU work, no memory or I/O (the machine check's task)."""
+    total = 0
+    for i in range(count):
+        total += i
+    return total
+
+
+def machine_check(count: int = 10_000_000) -> float:
+    """What two processes get from this machine now: the throughput of two equal CPU tasks on
+    two spawned processes over one task's in this one (2.0 on two free cores; 1.0 when the
+    machine gives this job one core's worth, whatever the worker count)."""
+    import multiprocessing
+
+    start = time.perf_counter()
+    _burn(count)
+    one = time.perf_counter() - start
+    with multiprocessing.get_context("spawn").Pool(2) as pool:
+        pool.map(_burn, [count // 100] * 2)  # the pool started and warm
+        start = time.perf_counter()
+        pool.map(_burn, [count] * 2)
+        two = time.perf_counter() - start
+    return 2 * one / two
 
 
 @dataclass(frozen=True)
@@ -376,7 +403,10 @@ def main(argv=None) -> int:
         raise SystemExit(f"{HERE.name}: unknown stage(s) {unknown}; choose from {list(STAGES)}")
     projected = performance.PROJECTED_WORKERS
     shares = release_shares(projected)
+    check_start = machine_check()
     print(f"cpus: {os.cpu_count()}  load average at the start: {load()}")
+    print(f"machine check: two CPU tasks on 2 processes ran {check_start:.2f}x one task's "
+          "throughput (2.00 on two free cores; no stage's S(2) can exceed it)")
     print(f"timed: {', '.join(map(str, TIMED_WORKERS))} worker(s), one thread each, best of "
           f"{args.repeats}; projection to {', '.join(map(str, projected))} workers over the "
           f"release's {RELEASE_RUNS} runs (parallel share at N = ceil({RELEASE_RUNS} / N) / "
@@ -424,13 +454,15 @@ def main(argv=None) -> int:
           "cold: the untimed first call at 2 workers (neither is in the times; a notebook pays "
           "both once per process)")
     end_load = load()
-    print(f"load average at the end: {end_load}")
+    check_end = machine_check()
+    print(f"load average at the end: {end_load}; machine check at the end: {check_end:.2f}x")
     print(performance.WORKERS_RESULT_MARKER + json.dumps({
         "cpus": os.cpu_count(), "repeats": args.repeats, "runs": args.runs,
         "frames": args.frames, "release_runs": RELEASE_RUNS,
         "projected_workers": list(projected),
         "parallel_share": {str(n): shares[n] for n in projected},
-        "load_end": end_load, "stages": rows}, sort_keys=True))
+        "load_end": end_load, "machine_check": [round(check_start, 3), round(check_end, 3)],
+        "stages": rows}, sort_keys=True))
     return 0
 
 

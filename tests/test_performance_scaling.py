@@ -86,7 +86,7 @@ def _recorded(tmp_path: Path, figures_line: str) -> performance.BenchmarkOutput:
 def test_the_scaling_table_renders_a_recorded_output(tmp_path):
     shares = {8: 10 / 74, 16: 5 / 74, 74: 1 / 74}
     figures = {"repeats": 2, "release_runs": 74, "projected_workers": [8, 16, 74],
-               "load_end": "3.40 2.60 2.10", "stages": [
+               "load_end": "3.40 2.60 2.10", "machine_check": [1.93, 1.41], "stages": [
                    _stage("registration", 3, "02_fixation_maps", 10.0, 6.0, shares),
                    _stage("world_generator", 3, "", 20.0, 10.0, shares),
                    _stage("vehicle_world", 4, "11_vehicle_world", 4.0, 4.0, shares)]}
@@ -117,6 +117,7 @@ def test_the_scaling_table_renders_a_recorded_output(tmp_path):
             "5.19 | 7.71 | 12.61 | all Chapter 3 notebooks 20.00 |") in page
     assert "5.8 s at 8 workers, 3.9 s at 16 workers, 2.4 s at 74 workers" in page
     assert "load average 3.10 2.50 2.00 at the start and 3.40 2.60 2.10 at the end" in page
+    assert "two pure CPU tasks on 2 processes ran 1.93x and 1.41x" in page
     assert "abcdef0123" in page and "`default` manifest" in page
     # the verbatim output below leaves the JSON line out
     assert page.count(performance.WORKERS_RESULT_MARKER) == 0

@@ -247,12 +247,17 @@ def scaling_lines(bench: BenchmarkOutput | None, runs: list[NotebookRun]) -> lis
     assert bench is not None
     workers = [int(n) for n in result["projected_workers"]]
     profile, notebooks = _scaling_manifest(runs)
+    check = result.get("machine_check") or []
     out += [f"`{' '.join(bench.command)}`, started {bench.started_at} at commit "
             f"{bench.git_commit[:10] or 'unknown'} on {bench.cpu_count} cores, load average "
             f"{bench.load_average or 'not recorded'} at the start and "
-            f"{result.get('load_end', 'not recorded')} at the end (`{_relative(bench.path)}`). "
+            f"{result.get('load_end', 'not recorded')} at the end (`{_relative(bench.path)}`); "
+            + (f"two pure CPU tasks on 2 processes ran {check[0]:.2f}x and {check[1]:.2f}x "
+               "one task's throughput then (2.00 on two free cores: the most any S(2) could "
+               "reach). " if check else "no machine check recorded. ") +
             "Each stage on the same small workload with 1 and with 2 workers (one thread "
-            f"each, fresh data folders, best of {result['repeats']}). S(2): the speed-up; f: "
+            "each, fresh data folders, after an untimed warm-up call, best of "
+            f"{result['repeats']}; the cluster's start is not included). S(2): the speed-up; f: "
             "the serial fraction it implies by Amdahl's law, S(2) = 1 / (f + (1 - f) / 2); "
             "S(N): the speed-up projected to N workers, f undivided and the rest divided as "
             f"notebook 02's release projection divides the release's {result['release_runs']} "
