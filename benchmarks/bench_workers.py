@@ -2,7 +2,7 @@
 workers (issue 32, item 4; run on demand).
 
     .venv/bin/python benchmarks/bench_workers.py [--runs 2,7,39,48] [--frames 80]
-        [--repeats 1] [--stages registration,clip_caches,...]
+        [--repeats 2] [--stages registration,clip_caches,...]
 
 Every stage below runs on the one parallel backend (:mod:`dreyeve.study.parallel`, one task per
 run or per chunk). Each is timed on the same small workload with 1 worker and with 2 workers, in
@@ -73,7 +73,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--stimulus-clips", type=int, default=4, help="clips of the stimulus stage")
     p.add_argument("--expected-draws", type=int, default=16, help="draws of the expected maps")
     p.add_argument("--vehicle-models", type=int, default=4, help="vehicle models per family")
-    p.add_argument("--repeats", type=int, default=1, help="timed calls per (stage, workers); "
+    p.add_argument("--repeats", type=int, default=2, help="timed calls per (stage, workers); "
                                                           "the best is kept")
     p.add_argument("--stages", default="", help="comma-separated stage names (default: all)")
     p.add_argument("--seed", type=int, default=0)
