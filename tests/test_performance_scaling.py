@@ -113,7 +113,7 @@ def test_the_scaling_table_renders_a_recorded_output(tmp_path):
     # Chapter 3 together: 30 s at 1 worker, 16 s at 2; at 8 workers 10 / 3.2456 + 20 / 7.4 =
     # 5.78 s (5.19x); at 16: 10 / 3.9362 + 20 / 14.8 = 3.89 s; at 74: 10 / 4.7436 + 20 / 74
     # = 2.38 s; the Chapter 3 notebooks of default's manifest: 02 and 07, 20 minutes
-    assert ("| **Chapter 3's stages together** | 3 | the rows above | 30.0 | 16.0 | 1.88 |  | "
+    assert ("| **Chapter 3's stages together** | 3 | the Chapter 3 rows above | 30.0 | 16.0 | 1.88 |  | "
             "5.19 | 7.71 | 12.61 | all Chapter 3 notebooks 20.00 |") in page
     assert "5.8 s at 8 workers, 3.9 s at 16 workers, 2.4 s at 74 workers" in page
     assert "load average 3.10 2.50 2.00 at the start and 3.40 2.60 2.10 at the end" in page

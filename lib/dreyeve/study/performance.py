@@ -290,7 +290,7 @@ def scaling_lines(bench: BenchmarkOutput | None, runs: list[NotebookRun]) -> lis
                  f"{_minutes(sum(r.duration_s or 0.0 for r in chapter3_notebooks))}"
                  if chapter3_notebooks else "")
         out.append("| " + " | ".join([
-            "**Chapter 3's stages together**", "3", "the rows above", _seconds(one),
+            "**Chapter 3's stages together**", "3", "the Chapter 3 rows above", _seconds(one),
             _seconds(two), f"{one / two:.2f}", "", *(f"{one / at[n]:.2f}" for n in workers),
             total]) + " |")
         out += ["", "Chapter 3's stages together, projected: "
