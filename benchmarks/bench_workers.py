@@ -22,7 +22,10 @@ the same run, best of ``--repeats``:
    setup cached, the stage's inputs, as a notebook's earlier cells leave them) and fresh output
    folders, so nothing the stage makes is served from a cache.
 
-Per stage it prints the seconds at 1 and 2 workers, the speed-up S(2), the serial fraction f it
+Per stage it prints the seconds at 1 and 2 workers, the CPU seconds they took (this process's
+and its workers': unlike the wall clock, not inflated by other jobs on the machine, so a
+2-worker total above the 1-worker one is the cost of spreading the work), the speed-up S(2),
+the serial fraction f it
 implies by Amdahl's law, S(2) = 1 / (f + (1 - f) / 2), and the speed-up projected at 8, 16 and
 74 workers: the parallel part divided as notebook 02's release projection divides the release
 (:func:`dreyeve.fixmaps.projection.release_projection`: one task per run, ``ceil(74 / N)``
@@ -335,19 +338,30 @@ def child(args: argparse.Namespace) -> int:
         client.wait_for_workers(args.workers)
         client.run(_import_modules, modules)
         cluster_s = time.perf_counter() - start
+    else:
+        client = None
+
+    def cpu_seconds() -> float:  # this process's and, with a cluster, its workers' CPU time
+        workers_cpu = sum(client.run(time.process_time).values()) if client is not None else 0.0
+        return time.process_time() + workers_cpu
+
     setup_data = paths.DATA_DIR
-    times = []
+    times, cpu = [], []
     for repeat in range(args.repeats + 1):  # call 0 warms up: the first use in each process
         folder = scratch / f"repeat-{repeat}"
         paths.DATA_DIR = folder / "data"
         if setup_data.is_dir():  # what the setup cached (the stage's inputs), never its output
             shutil.copytree(setup_data, paths.DATA_DIR)
         os.environ["DREYEVE_DATA_DIR"] = str(paths.DATA_DIR)
+        cpu_start = cpu_seconds()
         start = time.perf_counter()
         call(args.workers, folder)
         times.append(time.perf_counter() - start)
+        cpu.append(cpu_seconds() - cpu_start)
         shutil.rmtree(folder, ignore_errors=True)
-    print(json.dumps({"times": times[1:], "cold_s": times[0], "cluster_s": cluster_s,
+    best = 1 + min(range(args.repeats), key=lambda i: times[1 + i])
+    print(json.dumps({"times": times[1:], "cpu_s": cpu[best], "cold_s": times[0],
+                      "cluster_s": cluster_s,
                       "sample": sample}))
     return 0
 
@@ -422,7 +436,7 @@ def main(argv=None) -> int:
           f"(generated in {time.perf_counter() - start:.1f} s)\n")
     header = (f"{'stage':18s} {'1 worker':>9s} {'2 workers':>9s} {'S(2)':>5s} {'f':>5s} "
               + " ".join(f"{'S(' + str(n) + ')':>6s}" for n in projected)
-              + f" {'cluster':>8s} {'cold':>6s}  sample")
+              + f" {'CPU 1':>7s} {'CPU 2':>7s} {'cluster':>8s} {'cold':>6s}  sample")
     print(header)
     rows = []
     for name in names:
@@ -437,11 +451,14 @@ def main(argv=None) -> int:
                      "workers_2_s": round(two, 3), "speedup_2": round(speedup, 4),
                      "serial_fraction": round(serial, 4),
                      "projected_speedup": {str(n): round(at[n], 3) for n in projected},
+                     "cpu_1_s": round(timed[1]["cpu_s"], 3),
+                     "cpu_2_s": round(timed[2]["cpu_s"], 3),
                      "cluster_start_s": round(timed[2]["cluster_s"], 2),
                      "cold_2_s": round(timed[2]["cold_s"], 2)})
         print(f"{name:18s} {one:8.1f}s {two:8.1f}s {speedup:5.2f} {serial:5.2f} "
               + " ".join(f"{at[n]:6.2f}" for n in projected)
-              + f" {timed[2]['cluster_s']:7.1f}s {timed[2]['cold_s']:5.1f}s  "
+              + f" {timed[1]['cpu_s']:6.1f}s {timed[2]['cpu_s']:6.1f}s"
+              f" {timed[2]['cluster_s']:7.1f}s {timed[2]['cold_s']:5.1f}s  "
               f"{timed[1]['sample']}", flush=True)
     chapter3 = [r for r in rows if r["chapter"] == 3]
     if chapter3:
@@ -450,6 +467,9 @@ def main(argv=None) -> int:
               for n in projected}
         print(f"\nChapter 3's stages together: {one:.1f} s at 1 worker; projected "
               + ", ".join(f"{at[n]:.1f} s at {n} ({one / at[n]:.2f}x)" for n in projected))
+    print("CPU 1, CPU 2: CPU seconds of the best timed call, this process's and its workers' "
+          "(load-proof: more at 2 workers is the cost of spreading the work, not of a busy "
+          "machine)")
     print("cluster: seconds to start the 2-worker local cluster and import the stage on it; "
           "cold: the untimed first call at 2 workers (neither is in the times; a notebook pays "
           "both once per process)")

@@ -69,7 +69,7 @@ def _stage(name, chapter, notebook, one, two, shares):
     f = performance.serial_fraction(one / two)
     return {"stage": name, "chapter": chapter, "notebook": notebook, "sample": "2 runs",
             "workers_1_s": one, "workers_2_s": two, "speedup_2": one / two,
-            "serial_fraction": f, "cluster_start_s": 3.0,
+            "serial_fraction": f, "cluster_start_s": 3.0, "cpu_1_s": one, "cpu_2_s": one + 1,
             "projected_speedup": {str(n): performance.projected_speedup(f, s)
                                   for n, s in shares.items()}}
 
@@ -104,16 +104,16 @@ def test_the_scaling_table_renders_a_recorded_output(tmp_path):
     # registration: S(2) = 10 / 6 = 1.67, f = 2 / S(2) - 1 = 0.2,
     # S(8) = 1 / (0.2 + 0.8 * 10 / 74) = 3.25, S(16) = 1 / (0.2 + 0.8 * 5 / 74) = 3.94,
     # S(74) = 1 / (0.2 + 0.8 / 74) = 4.74
-    assert ("| `registration` | 3 | 2 runs | 10.0 | 6.0 | 1.67 | 0.20 | 3.25 | 3.94 | 4.74 | "
+    assert ("| `registration` | 3 | 2 runs | 10.0 | 6.0 | 10.0 / 11.0 | 1.67 | 0.20 | 3.25 | 3.94 | 4.74 | "
             "`02_fixation_maps` 10.00 |") in page
     # the generator: S(2) = 2, f = 0: the release's rounds, 7.4, 14.8 and 74
-    assert ("| `world_generator` | 3 | 2 runs | 20.0 | 10.0 | 2.00 | 0.00 | 7.40 | 14.80 | "
+    assert ("| `world_generator` | 3 | 2 runs | 20.0 | 10.0 | 20.0 / 21.0 | 2.00 | 0.00 | 7.40 | 14.80 | "
             "74.00 | none (the runner, before 00) |") in page
-    assert "| `vehicle_world` | 4 | 2 runs | 4.0 | 4.0 | 1.00 | 1.00 | 1.00 | 1.00 | 1.00 |" in page
+    assert "| `vehicle_world` | 4 | 2 runs | 4.0 | 4.0 | 4.0 / 5.0 | 1.00 | 1.00 | 1.00 | 1.00 | 1.00 |" in page
     # Chapter 3 together: 30 s at 1 worker, 16 s at 2; at 8 workers 10 / 3.2456 + 20 / 7.4 =
     # 5.78 s (5.19x); at 16: 10 / 3.9362 + 20 / 14.8 = 3.89 s; at 74: 10 / 4.7436 + 20 / 74
     # = 2.38 s; the Chapter 3 notebooks of default's manifest: 02 and 07, 20 minutes
-    assert ("| **Chapter 3's stages together** | 3 | the Chapter 3 rows above | 30.0 | 16.0 | 1.88 |  | "
+    assert ("| **Chapter 3's stages together** | 3 | the Chapter 3 rows above | 30.0 | 16.0 | 30.0 / 32.0 | 1.88 |  | "
             "5.19 | 7.71 | 12.61 | all Chapter 3 notebooks 20.00 |") in page
     assert "5.8 s at 8 workers, 3.9 s at 16 workers, 2.4 s at 74 workers" in page
     assert "load average 3.10 2.50 2.00 at the start and 3.40 2.60 2.10 at the end" in page

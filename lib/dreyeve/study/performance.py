@@ -257,14 +257,17 @@ def scaling_lines(bench: BenchmarkOutput | None, runs: list[NotebookRun]) -> lis
                "reach). " if check else "no machine check recorded. ") +
             "Each stage on the same small workload with 1 and with 2 workers (one thread "
             "each, fresh data folders, after an untimed warm-up call, best of "
-            f"{result['repeats']}; the cluster's start is not included). S(2): the speed-up; f: "
+            f"{result['repeats']}; the cluster's start is not included). CPU s: the CPU "
+            "seconds of the calls timed, the benchmark's process and its workers together (a "
+            "busy machine does not inflate them: more at 2 workers is the cost of spreading "
+            "the work). S(2): the speed-up; f: "
             "the serial fraction it implies by Amdahl's law, S(2) = 1 / (f + (1 - f) / 2); "
             "S(N): the speed-up projected to N workers, f undivided and the rest divided as "
             f"notebook 02's release projection divides the release's {result['release_runs']} "
             f"runs (share ceil({result['release_runs']} / N) / {result['release_runs']}). "
             "A loaded machine makes S(2), and all that follows from it, pessimistic. On the "
             "synthetic world these validate the code, not the real release's costs.", ""]
-    head = ["stage", "ch.", "sample", "1 worker s", "2 workers s", "S(2)", "f",
+    head = ["stage", "ch.", "sample", "1 worker s", "2 workers s", "CPU s, 1 / 2", "S(2)", "f",
             *(f"S({n})" for n in workers),
             f"its notebook, `{profile}` manifest (min)" if profile else "its notebook (min)"]
     out += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
@@ -277,6 +280,8 @@ def scaling_lines(bench: BenchmarkOutput | None, runs: list[NotebookRun]) -> lis
         out.append("| " + " | ".join([
             f"`{row['stage']}`", str(row["chapter"]), row["sample"],
             _seconds(row["workers_1_s"]), _seconds(row["workers_2_s"]),
+            (f"{_seconds(row['cpu_1_s'])} / {_seconds(row['cpu_2_s'])}" if "cpu_1_s" in row
+             else ""),
             f"{row['speedup_2']:.2f}", f"{row['serial_fraction']:.2f}",
             *(f"{row['projected_speedup'][str(n)]:.2f}" for n in workers), where]) + " |")
     chapter3 = [r for r in result["stages"] if r["chapter"] == 3]
@@ -285,13 +290,16 @@ def scaling_lines(bench: BenchmarkOutput | None, runs: list[NotebookRun]) -> lis
         two = sum(r["workers_2_s"] for r in chapter3)
         at = {n: sum(r["workers_1_s"] / r["projected_speedup"][str(n)] for r in chapter3)
               for n in workers}
+        cpu = (f"{_seconds(sum(r['cpu_1_s'] for r in chapter3))} / "
+               f"{_seconds(sum(r['cpu_2_s'] for r in chapter3))}"
+               if all("cpu_1_s" in r for r in chapter3) else "")
         chapter3_notebooks = [r for name, r in notebooks.items() if chapter_of(name) == 3]
         total = (f"all Chapter 3 notebooks "
                  f"{_minutes(sum(r.duration_s or 0.0 for r in chapter3_notebooks))}"
                  if chapter3_notebooks else "")
         out.append("| " + " | ".join([
             "**Chapter 3's stages together**", "3", "the Chapter 3 rows above", _seconds(one),
-            _seconds(two), f"{one / two:.2f}", "", *(f"{one / at[n]:.2f}" for n in workers),
+            _seconds(two), cpu, f"{one / two:.2f}", "", *(f"{one / at[n]:.2f}" for n in workers),
             total]) + " |")
         out += ["", "Chapter 3's stages together, projected: "
                 + ", ".join(f"{at[n]:.1f} s at {n} workers" for n in workers)
