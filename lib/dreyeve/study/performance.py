@@ -258,7 +258,7 @@ def scaling_lines(bench: BenchmarkOutput | None, runs: list[NotebookRun]) -> lis
             "Each stage on the same small workload with 1 and with 2 workers (one thread "
             "each, fresh data folders, after an untimed warm-up call, best of "
             f"{result['repeats']}; the cluster's start is not included). CPU s: the CPU "
-            "seconds of the calls timed, the benchmark's process and its workers together (a "
+            "seconds of the best call, the benchmark's process and its workers together (a "
             "busy machine does not inflate them: more at 2 workers is the cost of spreading "
             "the work). S(2): the speed-up; f: "
             "the serial fraction it implies by Amdahl's law, S(2) = 1 / (f + (1 - f) / 2); "
