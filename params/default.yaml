@@ -26,4 +26,4 @@ clip_stream_size: 48               # resized and cropped streams: a 6 x 6 coarse
 model_preset: fast                 # C3D on every 2nd frame: buys the 48-px streams at about the 32-px paper preset's cost
 
 # 07_multibranch
-gap_variants: [{name: previous_default, changes: {clip_full_size: 64, clip_precrop_size: 64, clip_stream_size: 32, model_preset: paper}, note: "32-px streams, paper preset (the default before)"}, {name: paper_preset, changes: {model_preset: paper}, note: "every frame of the clip (twice the encoder's work)"}]  # the RGB branch with one choice changed
+gap_variants: [{name: previous_default, changes: {clip_full_size: 64, clip_precrop_size: 64, clip_stream_size: 32, model_preset: paper}, note: "32-px streams, paper preset (the default before)"}]  # the RGB branch as the default had it before (more variants: a longer make reproduce)
