@@ -160,7 +160,7 @@ def serial_caches(serial_world, tmp_path_factory) -> Path:
 def test_results_come_in_completion_order_with_this_process_data_folder(cluster, tmp_path,
                                                                         monkeypatch):
     monkeypatch.setattr(paths, "DATA_DIR", tmp_path / "elsewhere")
-    jobs = [(0, 1.5)] + [(n, 0.0) for n in range(1, 5)]
+    jobs = [(0, 4.0)] + [(n, 0.0) for n in range(1, 5)]  # 4 s: the short jobs finish first also on a loaded machine
     results = list(parallel.map_jobs(_job_facts, jobs, workers=2, progress=False))
     assert sorted(r["number"] for r in results) == list(range(5))
     assert results[-1]["number"] == 0  # the slow job, submitted first, completes last
