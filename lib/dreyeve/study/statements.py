@@ -106,6 +106,30 @@ def statements_table(rows: Iterable[Sequence], columns: Sequence[str] = STATEMEN
     return pd.DataFrame(body, columns=[*columns, "decidable", "reason"])
 
 
-__all__ = ["DECIDED", "STATEMENT_COLUMNS", "TREND_ALPHA", "all_decide", "count_decides",
-           "difference_interval", "intervals_decide", "statements_table", "table_interval",
-           "trend_decides"]
+def contradicted(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of a statements table that this run decides against the thesis (decidable and
+    not holding)."""
+    decidable = table["decidable"].astype(str).str.lower() == "true"
+    holds = table["holds"].astype(str).str.lower() == "true"
+    return table[decidable & ~holds]
+
+
+def contradiction_note(table: pd.DataFrame) -> str:
+    """A Markdown paragraph naming the claims this run decides against the thesis, or "" when
+    there are none. A notebook shows it and goes on: on a synthetic world such a row is a
+    finding about the small models and the world, not a failure of the code (the ci world's
+    decidable rows are asserted by the tests instead, tests/test_ci_numbers.py)."""
+    rows = contradicted(table)
+    if rows.empty:
+        return ""
+    claims = "; ".join(f"*{c}* (thesis {t}, here {o})"
+                       for c, t, o in zip(rows["claim"], rows["thesis"], rows["ours"],
+                                          strict=True))
+    return (f"**{len(rows)} of the {len(table)} comparisons are decided against the thesis on "
+            f"this run**: {claims}. The intervals are disjoint, so these are findings of this "
+            f"run, not noise.")
+
+
+__all__ = ["DECIDED", "STATEMENT_COLUMNS", "TREND_ALPHA", "all_decide", "contradicted",
+           "contradiction_note", "count_decides", "difference_interval", "intervals_decide",
+           "statements_table", "table_interval", "trend_decides"]
