@@ -78,7 +78,7 @@ crop_runs: 6                       # training runs whose samples show the crop p
 crop_samples: 300                  # training samples drawn for the target-centre histograms (count)
 
 # 06_coarse_fine: the Sec. 3.2 network and the training every model shares (sizes chosen so that 06 and 07 train within 15 minutes on 2 cores)
-model_preset: paper                # architecture: paper (the thesis's C3D), fast (C3D on every 2nd frame) or separable
+model_preset: paper                # architecture: paper (the thesis's C3D), fast (C3D on every 2nd frame), fast_dense (fast, encoder stride 4) or separable
 model_width: 0.125                 # channel multiplier of every layer (paper 1.0: C3D 64..512)
 model_input_scale: 0.0078125       # RGB and flow inputs times this before the first layer (1.0: the original scale, as C3D's weights expect; 1/128 trains faster from scratch)
 train_batch_size: 8                # clips per step of COARSE, COARSE+FINE and each branch (thesis 32)
@@ -98,6 +98,7 @@ finetune_learning_rate: 0.0001     # Adam during the fine-tuning (thesis 1e-5: a
 finetune_steps_per_epoch: 20       # optimiser steps per fine-tuning epoch
 finetune_epochs: 16                # fine-tuning epochs at most; early stopping ends it
 fast_width: 0.125                  # channel multiplier of the fast preset's multi-branch model
+fast_preset: fast                  # the cheaper model's preset (fast, or fast_dense)
 realtime_clips_per_s: 25.0         # the CPU-real-time target of the fast preset (clips/s on 2 cores)
 expected_map_draws: 32             # other gaze draws averaged into each frame's expected map (the ceiling; synthetic world only)
 gap_grid_sides: [4, 8, 16, 32]     # the gap study: the ceiling seen through grids of these many cells a side

@@ -26,4 +26,4 @@ clip_stream_size: 48               # resized and cropped streams: a 6 x 6 coarse
 model_preset: fast                 # C3D on every 2nd frame: buys the 48-px streams at about the 32-px paper preset's cost
 
 # 07_multibranch
-gap_variants: [{name: previous_default, changes: {clip_full_size: 64, clip_precrop_size: 64, clip_stream_size: 32, model_preset: paper}, note: "32-px streams, paper preset (the default before)"}]  # the RGB branch as the default had it before (more variants: a longer make reproduce)
+gap_variants: [{name: fast_dense, changes: {model_preset: fast_dense}, note: "encoder stride 4: a 12 x 12 coarse map"}, {name: epochs_16, changes: {train_epochs: 16}, note: "twice the steps (1,600)"}, {name: width_0.25, changes: {model_width: 0.25}, note: "twice the channels"}]  # the RGB branch with twice the coarse cells a side, trained twice as long, twice as wide (each 2-6 min)

@@ -244,7 +244,7 @@ def test_truth_statements_check_that_the_ceiling_is_one():
 
 #: Parameters the training cells pass that do not decide a model the loader serves: progress
 #: bars, and notebook 07's fast preset (its efficiency table only; not loaded by others).
-NOT_LOADED = {"progress", "fast_width"}
+NOT_LOADED = {"progress", "fast_width", "fast_preset"}
 #: The calls that train a notebook's models.
 TRAINING_CALLS = {"train_coarse_fine", "train_multibranch", "train_competitors"}
 

@@ -120,6 +120,44 @@ def test_presets_differ_only_by_parameters():
         fast(_batch(fast.preset), branches=["depth"])
 
 
+def test_fast_dense_doubles_the_coarse_cells_with_the_same_weights():
+    """``fast_dense`` is ``fast`` with pool3 pooling time only: the same parameters (names and
+    shapes), the branch encoder's output twice as many cells a side (Sec. 3.2's encoder
+    unchanged), every output at its size; pool3
+    of the thesis's stride is (2, 2, 2), of stride 4 (2, 1, 1), and other strides are refused."""
+    from dreyeve.models.coarse_fine import create_coarse_fine
+
+    dense = models.get_preset("fast_dense", width=0.125, resolution=0.25)
+    fast = models.get_preset("fast", width=0.125, resolution=0.25)
+    assert (dense.encoder_stride, fast.encoder_stride, dense.stream_size) == (4, 8, 32)
+    batch = _batch(dense, modalities=("rgb",), batch=2)
+    shapes = {}
+    for name in ("fast", "fast_dense"):
+        torch.manual_seed(0)
+        branch = models.create_branch(modality="rgb", preset=name, width=0.125,
+                                      resolution=0.25).eval()
+        cf = create_coarse_fine(preset=name, width=0.125, resolution=0.25).eval()
+        with torch.inference_mode():
+            out = branch(batch, crop=True)
+            assert out["full"].shape == (2, 1, 112, 112) and out["crop"].shape == (2, 1, 32, 32)
+            assert cf(batch, crop=True)["full"].shape == (2, 1, 112, 112)
+            assert cf.coarse(batch["rgb_resized"]).shape == (2, 1, 32, 32)
+            shapes[name] = ({k: v.shape for k, v in branch.named_parameters()},
+                            {k: v.shape for k, v in cf.named_parameters()},
+                            tuple(branch.features(batch).shape),
+                            tuple(cf.coarse.encoder(batch["rgb_resized"][:, :, 1::2]).shape))
+    assert shapes["fast"][:2] == shapes["fast_dense"][:2]
+    assert shapes["fast"][2][-2:] == (4, 4) and shapes["fast_dense"][2][-2:] == (8, 8)
+    # Sec. 3.2's encoder keeps the thesis's stride under fast_dense (SEC_3_2_ENCODER_STRIDE)
+    assert shapes["fast"][3][-2:] == (2, 2) and shapes["fast_dense"][3][-2:] == (2, 2)
+    assert layers.C3DEncoder(in_channels=3, widths=(1,) * 6, frames=8).pool3.kernel_size \
+        == (2, 2, 2)
+    assert layers.C3DEncoder(in_channels=3, widths=(1,) * 6, frames=8,
+                             spatial_stride=4).pool3.kernel_size == (2, 1, 1)
+    with pytest.raises(ValueError, match="spatial stride"):
+        layers.C3DEncoder(in_channels=3, widths=(1,) * 6, frames=8, spatial_stride=2)
+
+
 def test_branch_subsets_sum_the_branch_outputs():
     model = models.create_multibranch(preset="paper", width=0.0625, resolution=0.25).eval()
     batch = _batch(model.preset, seed=3)

@@ -144,7 +144,8 @@ class RMDN(nn.Module):
         super().__init__()
         self.preset, self.components, self.full_size = preset, components, full_size
         self.encoder = C3DEncoder(in_channels=3, widths=preset.encoder_widths,
-                                  frames=preset.frames_seen, kind=preset.encoder)
+                                  frames=preset.frames_seen, kind=preset.encoder,
+                                  spatial_stride=preset.encoder_stride)
         self.pool = nn.AdaptiveAvgPool2d(FEATURE_POOL)
         self.project = nn.Linear(self.encoder.out_channels * FEATURE_POOL ** 2, hidden)
         self.dropout = nn.Dropout(0.5)

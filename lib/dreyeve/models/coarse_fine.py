@@ -47,6 +47,12 @@ from .layers import (
 from .losses import mse_loss
 from .presets import Preset, get_preset
 
+#: Spatial stride of Sec. 3.2's encoder before pool4, under every preset (also ``fast_dense``,
+#: whose stride 4 serves the multi-branch model): on the ``default`` world a COARSE with stride
+#: 4 (a 6 x 6 map before the decoder at 48-px streams) stalled from its first epoch at a
+#: training MSE of 0.0072, against 0.0054 for the thesis's stride, whichever decoder layer
+#: kept its size (docs/decisions.md, 2026-12-24).
+SEC_3_2_ENCODER_STRIDE = 8
 #: The modes of :func:`create_coarse_fine`.
 COARSE_FINE_MODES = ("coarse", "coarse_fine")
 
@@ -54,14 +60,17 @@ COARSE_FINE_MODES = ("coarse", "coarse_fine")
 class CoarseDecoder(nn.Module):
     """Sec. 3.2's COARSE: encoder to (C, 1, s/16, s/16), then per decoder width a 3x3 conv2D,
     LeakyReLU and x2 bilinear upsampling, then a 1-channel 3x3 conv2D with LeakyReLU.
-    Input (B, 3, 16, s, s) with s a multiple of 16; output (B, 1, s, s)."""
+    Input (B, 3, 16, s, s) with s a multiple of 16; output (B, 1, s, s). The encoder keeps the
+    thesis's stride under every preset (:data:`SEC_3_2_ENCODER_STRIDE`).
+    """
 
     def __init__(self, *, preset: Preset, in_channels: int = 3):
         super().__init__()
         self.preset = preset
+        # the thesis's stride whatever the preset's encoder_stride (see SEC_3_2_ENCODER_STRIDE)
         self.encoder = C3DEncoder(in_channels=in_channels, widths=preset.encoder_widths,
                                   frames=preset.frames_seen, kind=preset.encoder,
-                                  last_spatial_pool=2)
+                                  last_spatial_pool=2, spatial_stride=SEC_3_2_ENCODER_STRIDE)
         layers: list[nn.Module] = []
         previous = self.encoder.out_channels
         for width in preset.decoder_widths:
@@ -144,5 +153,5 @@ def create_coarse_fine(*, mode: str = "coarse_fine", preset: str | Preset = "pap
                                         input_scale=input_scale), mode=mode)
 
 
-__all__ = ["COARSE_FINE_MODES", "CoarseDecoder", "CoarseFine", "create_coarse_fine",
+__all__ = ["COARSE_FINE_MODES", "SEC_3_2_ENCODER_STRIDE", "CoarseDecoder", "CoarseFine", "create_coarse_fine",
            "output_conv"]

@@ -20,6 +20,8 @@ LEAKY_SLOPE = 1e-3
 #: the ReLU outputs alive, so the first gradients reach every layer (a choice of this project;
 #: the thesis does not state its initialisation of these layers).
 OUTPUT_BIAS_INIT = 0.1
+#: Spatial strides of the C3D encoder before pool4 (8: the thesis; 4: pool3 pools time only).
+ENCODER_STRIDES = (8, 4)
 #: Names of the encoder's convolutions, as the original Keras model and C3D call them.
 C3D_LAYER_NAMES = ("conv1", "conv2", "conv3a", "conv3b", "conv4a", "conv4b")
 
@@ -49,13 +51,21 @@ class C3DEncoder(nn.Module):
     conv3a, conv3b, pool3 (2,2,2), conv4a, conv4b, pool4 (T/4, s, s) collapsing time; all
     convolutions 3x3x3, same padding, ReLU (or their (2+1)D separable variant).
 
-    Input (B, C, T, H, W) with T = ``frames`` and H, W multiples of 8 (16 when
-    ``last_spatial_pool`` is 2); output (B, widths[-1], H / 8, W / 8) (or H / 16 ...).
+    ``spatial_stride``: 8 (the thesis) or 4, where pool3 pools time only, (2,1,1): the same
+    layers and weights, a coarse map with twice the cells a side (see :class:`Preset`).
+
+    Input (B, C, T, H, W) with T = ``frames`` and H, W multiples of ``spatial_stride`` (twice
+    that when ``last_spatial_pool`` is 2); output (B, widths[-1], H / stride, W / stride)
+    (or H / (2 stride) ...).
     """
 
     def __init__(self, *, in_channels: int, widths: Sequence[int], frames: int,
-                 kind: str = "c3d", last_spatial_pool: int = 1):
+                 kind: str = "c3d", last_spatial_pool: int = 1,
+                 spatial_stride: int = 8):
         super().__init__()
+        if spatial_stride not in ENCODER_STRIDES:
+            raise ValueError(f"the encoder's spatial stride must be one of {ENCODER_STRIDES}, "
+                             f"got {spatial_stride}")
         if len(widths) != len(C3D_LAYER_NAMES):
             raise ValueError(f"the encoder has {len(C3D_LAYER_NAMES)} convolutions, got "
                              f"{len(widths)} widths")
@@ -74,7 +84,7 @@ class C3DEncoder(nn.Module):
         self.out_channels = previous
         self.pool1 = nn.MaxPool3d((1, 2, 2))
         self.pool2 = nn.MaxPool3d((2, 2, 2))
-        self.pool3 = nn.MaxPool3d((2, 2, 2))
+        self.pool3 = nn.MaxPool3d((2, 2, 2) if spatial_stride == 8 else (2, 1, 1))
         self.pool4 = nn.MaxPool3d((frames // 4, last_spatial_pool, last_spatial_pool))
 
     def forward(self, clip: torch.Tensor) -> torch.Tensor:

@@ -67,7 +67,8 @@ class Coarse(nn.Module):
         super().__init__()
         self.preset = preset
         self.encoder = C3DEncoder(in_channels=in_channels, widths=preset.encoder_widths,
-                                  frames=preset.frames_seen, kind=preset.encoder)
+                                  frames=preset.frames_seen, kind=preset.encoder,
+                                  spatial_stride=preset.encoder_stride)
         self.upsample = BilinearUpsampling()  # the original's <branch>_8x_upsampling
         self.head = output_conv(self.encoder.out_channels)
 
@@ -110,7 +111,8 @@ class Branch(nn.Module):
         return scaled_input(batch[f"{self.modality}_{stream}"], self.modality, self.preset)
 
     def features(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """The last layer's activations on the resized clip (B, C_enc, s / 8, s / 8): the
+        """The last layer's activations on the resized clip (B, C_enc, s / k, s / k), k the
+        preset's ``encoder_stride`` (8 in the thesis): the
         encoder's output, the features of thesis Fig. 3.24's SVM."""
         return self.coarse.encoder(preset_frames(self._input(batch, "resized"), self.preset))
 
@@ -171,7 +173,7 @@ class MultiBranch(nn.Module):
         return normalise_maps(self.forward(batch, crop=False, branches=branches)["full"])[:, 0]
 
     def features(self, batch: Mapping[str, torch.Tensor]) -> torch.Tensor:
-        """The branches' last-layer activations, concatenated (B, 3 C_enc, s / 8, s / 8)."""
+        """The branches' last-layer activations, concatenated (B, 3 C_enc, s / k, s / k)."""
         return torch.cat([b.features(batch) for b in self.branches.values()], dim=1)
 
 

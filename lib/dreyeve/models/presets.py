@@ -4,7 +4,10 @@
 256, 512, 512, a REFINE stack of 32, 16, 8 and 1 channels, 16-frame clips, 112x112 streams and a
 448x448 refined output. ``fast`` is this project's cheaper variant (beyond the thesis): the same
 C3D encoder on every second frame of the clip (8 of 16), half its convolution work.
-``separable`` is the variant tried first, (2+1)D depthwise-separable convolutions in place of every
+``fast_dense`` is ``fast`` with the encoder's stride 4 instead of 8 (pool3 pools time only), so
+small streams keep a coarse map near the thesis's 14 cells a side (12 at 48 px; about 1.6x the
+encoder's work of ``fast`` at the default's width), in the multi-branch model and RMDN; Sec. 3.2's
+network keeps the thesis's stride (:data:`dreyeve.models.coarse_fine.SEC_3_2_ENCODER_STRIDE`). ``separable`` is the variant tried first, (2+1)D depthwise-separable convolutions in place of every
 3x3x3 one, also on every second frame; on the default synthetic world it trained worse than
 ``fast`` at the same steps (notebook 07 and the models issue's notes give the figures), so it is
 kept only to compare.
@@ -42,6 +45,12 @@ class Preset:
     #: from scratch learn several times faster at 1/128 (measured on the ci world, see
     #: notebook 07), so the synthetic profiles set that.
     input_scale: float = 1.0
+    #: spatial downsampling of the C3D encoder before pool4: 8 in the thesis (pool1-3 halve
+    #: space), 4 where pool3 pools time only. At the thesis's 112-px streams 8 leaves a coarse
+    #: map of 14 cells a side; at the synthetic profiles' 48-px streams it leaves 6, and even
+    #: the world's own expected map scores below the mean training map through 8 x 8 cells
+    #: (notebook 07's gap study), so ``fast_dense`` keeps 12. No layer or weight changes.
+    encoder_stride: int = 8
 
     @property
     def frames_seen(self) -> int:
@@ -72,6 +81,7 @@ PRESETS: dict[str, Preset] = {
     "paper": Preset(name="paper", encoder="c3d"),
     "fast": Preset(name="fast", encoder="c3d", frame_stride=2),
     "separable": Preset(name="separable", encoder="separable", frame_stride=2),
+    "fast_dense": Preset(name="fast_dense", encoder="c3d", frame_stride=2, encoder_stride=4),
 }
 
 
