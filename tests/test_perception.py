@@ -168,3 +168,40 @@ def test_simulated_participants_answer_through_the_server(tmp_path):
         exports.append(export[["participant", "trial", "clip_id", "safety", "human"]])
     # deterministic however the requests interleaved
     pd.testing.assert_frame_equal(exports[0], exports[1])
+
+
+def test_a_simulated_session_is_served_from_the_cache_until_an_input_changes(tmp_path,
+                                                                              monkeypatch):
+    from dreyeve.perception import simulate
+
+    from conftest import private_data
+
+    folder = st.demo_stimuli(tmp_path / "stimuli", clips=6, frames=2).folder
+    manifest = st.read_manifest(folder)
+    started = []
+    real_server = simulate.QuestionnaireServer
+
+    def counting_server(*args, **kwargs):
+        started.append(args)
+        return real_server(*args, **kwargs)
+
+    monkeypatch.setattr(simulate, "QuestionnaireServer", counting_server)
+    with private_data(tmp_path / "data"):
+        def session(model, n=3, concurrency=3):
+            return simulate.simulated_answers(folder, manifest, model, n,
+                                              database=tmp_path / "db" / "s.sqlite", seed=1,
+                                              concurrency=concurrency, progress=False)
+
+        answers, sent = session(ResponseModel())
+        assert len(started) == 1 and len(answers) == len(sent) == 15
+        again, sent_again = session(ResponseModel(), concurrency=1)  # interleaving: same key
+        assert len(started) == 1
+        pd.testing.assert_frame_equal(again, answers)
+        pd.testing.assert_frame_equal(sent_again, sent)
+        session(ResponseModel(prediction=0.1))  # another response model: simulated again
+        assert len(started) == 2
+        session(ResponseModel(), n=2)
+        assert len(started) == 3
+        changed = manifest.assign(driver="someone else")
+        assert simulate.session_key(changed, ResponseModel(), 3, seed=1, resend_share=0.05) \
+            != simulate.session_key(manifest, ResponseModel(), 3, seed=1, resend_share=0.05)

@@ -33,6 +33,8 @@ import numpy as np
 import pandas as pd
 
 from ..foveation.stimuli import CENTRAL_BASELINE, GROUND_TRUTH, PREDICTION, SOURCES
+from ..study import cache
+from ..study.atomic import file_sha256
 from ..study.progress import progress_bar
 from .analysis import SCORES
 
@@ -238,6 +240,76 @@ def run_participants(base_url: str, manifest: pd.DataFrame, model: ResponseModel
             "completion_code": p.completion_code} for p in done for a in p.answers]
     return pd.DataFrame(out, columns=["participant", "participant_id", "trial", "clip_id",
                                       "safety", "human", "completion_code"])
+
+
+# --------------------------------------------------------------------------------------------
+# a whole simulated session, cached
+
+#: The questionnaire server's own files: they key :func:`simulated_answers`'s cache with this
+#: module's code, so an edited server or response model simulates again.
+SERVER_FILES = ("apps/questionnaire/server.py", "apps/questionnaire/database.py")
+#: Cached sessions: a dict of two DataFrames, pickled (read back only by the pandas and numpy
+#: versions that wrote it).
+SESSION_CODEC = cache.Codec.from_file_io("pandas-pickle", ".pkl", ("pandas", "numpy"),
+                                         save=lambda value, fh: pd.to_pickle(value, fh),
+                                         load=pd.read_pickle)
+
+
+def session_key(manifest: pd.DataFrame, model: ResponseModel, n: int, *, seed: int,
+                resend_share: float) -> str:
+    """The cache key of a simulated session: the stimulus manifest (every column), the response
+    model, ``n``, ``seed``, ``resend_share``, this module's code and the server's files. The
+    concurrency is not in it: the answers do not depend on how the requests interleave (module
+    docstring), only the wall time does."""
+    from .. import paths
+
+    server = {name: file_sha256(paths.REPO_ROOT / name) for name in SERVER_FILES}
+    table = pd.util.hash_pandas_object(manifest, index=False).to_numpy()
+    return cache.make_key(code=[__name__], manifest=cache.array_digest(table),
+                          manifest_columns=list(map(str, manifest.columns)),
+                          model=asdict(model), n=int(n), seed=int(seed),
+                          resend_share=float(resend_share), server=server)
+
+
+def simulated_answers(stimuli, manifest: pd.DataFrame, model: ResponseModel, n: int, *,
+                      database, seed: int = 0, concurrency: int = 8,
+                      resend_share: float = 0.05, progress: bool = True,
+                      ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """``n`` simulated participants answer the questionnaire server (:func:`run_participants`
+    against a :class:`QuestionnaireServer` on ``stimuli``, a stimulus folder, and a fresh SQLite
+    file ``database``), or, when this session was simulated before with the same inputs
+    (:func:`session_key`), what it gave then, from ``data/cache/perception/sessions``.
+
+    Returns:
+        ``(answers, sent)``: the server's export (:meth:`QuestionnaireServer.export`) and what
+        the participants sent (:func:`run_participants`).
+    """
+    import secrets
+    from pathlib import Path
+
+    def compute() -> dict[str, pd.DataFrame]:
+        path = Path(database)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        for suffix in ("", "-wal", "-shm"):
+            path.with_name(path.name + suffix).unlink(missing_ok=True)
+        with QuestionnaireServer(stimuli, f"sqlite:///{path}",
+                                 admin_token=secrets.token_urlsafe(16), seed=seed) as server:
+            sent = run_participants(server.base_url, manifest, model, n, seed=seed,
+                                    concurrency=concurrency, resend_share=resend_share,
+                                    progress=progress)
+            return {"answers": server.export(), "sent": sent}
+
+    key = session_key(manifest, model, n, seed=seed, resend_share=resend_share)
+    session = cache.cached_value("perception/sessions", key, compute, codec=SESSION_CODEC,
+                                 check=_session_check)
+    return session["answers"], session["sent"]
+
+
+def _session_check(value) -> str | None:
+    if not (isinstance(value, dict) and set(value) == {"answers", "sent"}
+            and all(isinstance(v, pd.DataFrame) for v in value.values())):
+        return "is not a dict of the two tables answers and sent"
+    return None
 
 
 # --------------------------------------------------------------------------------------------
