@@ -130,6 +130,30 @@ def test_ablation_rows_are_the_model_with_branches_disabled(world):
 # Fig. 3.24: actions and the SVM
 
 
+@pytest.mark.slow
+def test_clip_features_are_cached_by_the_weights(world, monkeypatch):
+    ds = world["dataset"]
+    spec = clips.ClipSpec(full_size=32, precrop_size=32, stream_size=16, statistics_step=10,
+                          segmentation_source="oracle")
+    torch.manual_seed(0)
+    model = models.create_multibranch(preset="paper", width=0.0625).eval()
+    samples = [(38, 15), (38, 20), (38, 25)]
+    with private_data(world["data_dir"]):
+        first = model_analysis.clip_features(model, ds, spec, samples, batch_size=2)
+        assert first.shape[0] == 3 and first.dtype == np.float32
+        calls = []
+        real = type(model).features
+        monkeypatch.setattr(type(model), "features",
+                            lambda self, batch: calls.append(1) or real(self, batch))
+        again = model_analysis.clip_features(model, ds, spec, samples, batch_size=3)
+        assert calls == [] and np.array_equal(again, first)  # served; batch size not in the key
+        with torch.no_grad():
+            next(model.parameters()).add_(0.5)  # other weights: computed again
+        moved = model_analysis.clip_features(model, ds, spec, samples, batch_size=2)
+        assert calls and not np.array_equal(moved, first)
+        assert model_analysis.clip_features(model, ds, spec, samples[:2]).shape[0] == 2
+
+
 def test_the_action_rule():
     assert model_analysis.clip_action(["still"] * 9 + ["straight"] * 7, 0.0) == "STILL"
     assert model_analysis.clip_action(["curving"] * 10 + ["straight"] * 6, 12.0) == "RIGHT"

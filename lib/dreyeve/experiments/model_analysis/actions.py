@@ -11,8 +11,10 @@ training and the scoring folds); accuracy and the row-normalised confusion matri
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
+import sys
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -26,6 +28,7 @@ from ... import data
 from ...analysis.trajectory import run_trajectories
 from ...evaluation import protocol as protocol_module
 from ...preprocess.clips import ClipDataset
+from ...study import cache
 from ...study.progress import progress_bar
 from ...training.loop import collate_samples
 
@@ -96,24 +99,58 @@ def balanced_clips(actions: pd.DataFrame, *, max_per_action: int,
     return pd.concat(parts, ignore_index=True)
 
 
+def weights_digest(model: torch.nn.Module) -> str:
+    """Short hash of a network's state (every parameter and buffer, by name, shape, dtype and
+    value)."""
+    digest = hashlib.sha256()
+    for name, tensor in model.state_dict().items():
+        a = tensor.detach().to("cpu").contiguous().numpy()
+        digest.update(f"{name}{a.shape}{a.dtype}".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()[:20]
+
+
 def clip_features(model: torch.nn.Module, dataset: data.Dataset, spec,
                   samples: Sequence[tuple[int, int]], *, batch_size: int = 16,
                   progress: bool = False) -> np.ndarray:
     """(N, D) float32 last-layer activations (``model.features``, unrolled) of the centre-crop,
-    un-mirrored clips ending at ``samples`` = (run, frame) of the test split's runs."""
+    un-mirrored clips ending at ``samples`` = (run, frame) of the test split's runs.
+
+    Cached under ``data/cache/clip_features/``, keyed by the network's weights
+    (:func:`weights_digest`), the clip caches the inputs come from (their keys cover the input
+    files, the segmentation source and the code), the spec, the samples, this module's code and
+    the network's.
+    """
     runs = sorted({r for r, _ in samples})
     clips = ClipDataset(dataset, "test", spec, runs=runs, augment=False)
-    device = next(model.parameters()).device
-    model.eval()
-    out = []
-    with torch.inference_mode():
-        for start in progress_bar(range(0, len(samples), batch_size), desc="activations",
-                                  enabled=progress):
-            part = samples[start:start + batch_size]
-            batch = collate_samples([clips.clip(r, f, crop=spec.centre_crop, mirror=False)
-                                     for r, f in part], device)
-            out.append(model.features(batch).flatten(1).to("cpu", torch.float32).numpy())
-    return np.concatenate(out) if out else np.zeros((0, 0), np.float32)
+    samples = [(int(r), int(f)) for r, f in samples]
+    if not samples:
+        return np.zeros((0, 0), np.float32)
+
+    def compute() -> np.ndarray:
+        device = next(model.parameters()).device
+        model.eval()
+        out = []
+        with torch.inference_mode():
+            for start in progress_bar(range(0, len(samples), batch_size), desc="activations",
+                                      enabled=progress):
+                part = samples[start:start + batch_size]
+                batch = collate_samples([clips.clip(r, f, crop=spec.centre_crop, mirror=False)
+                                         for r, f in part], device)
+                out.append(model.features(batch).flatten(1).to("cpu", torch.float32).numpy())
+        return np.concatenate(out)
+
+    inputs = sorted(entry.path.name for number in runs
+                    for group in clips.caches[number].entries.values()
+                    for entry in group.values())
+    # the network's own module too: an edited forward pass with unchanged weights (the
+    # untrained control's seeded ones) must not serve the old activations
+    key = cache.make_key(code=(sys.modules[__name__], sys.modules[type(model).__module__]),
+                         weights=weights_digest(model),
+                         network=type(model).__name__, spec=spec.as_dict(), inputs=inputs,
+                         samples=samples)
+    return cache.cached_array("clip_features", key, compute, shape=(len(samples), None),
+                              dtype=np.float32, finite=True)
 
 
 @dataclass
