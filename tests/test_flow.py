@@ -3,7 +3,10 @@ estimate measured against it."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
+import pandas as pd
 import pytest
 
 from dreyeve import data
@@ -11,6 +14,8 @@ from dreyeve.data import truth
 from dreyeve.preprocess import flow as F
 from dreyeve.synth import rig, writer
 from dreyeve.synth.render import Camera, car_rotation, intrinsics
+
+from conftest import private_data
 
 WORLD = dict(runs=[2, 38], frames_per_run=30, scale=0.25, seed=0)  # 2: day highway, 38: night
 
@@ -99,9 +104,10 @@ def test_the_world_stores_its_true_flow(world):
     assert 0.3 < fields["valid"].mean() < 1.0
 
 
-def test_estimated_flow_against_the_truth(world):
+def test_estimated_flow_against_the_truth(world, tmp_path):
     """DIS on a daytime highway frame: median end-point error under 1 px at the working size."""
-    errors = F.flow_errors(world)
+    with private_data(tmp_path / "data"):
+        errors = F.flow_errors(world)
     assert set(errors["run"]) == {2, 38}
     day = errors[errors["time_of_day"] != "Night"]
     assert (day["epe_median_px"] < 1.0).all(), day
@@ -115,6 +121,32 @@ def test_estimated_flow_against_the_truth(world):
                             fields["flow"][0].astype(np.float32))[fields["valid"][0]]
     assert np.median(zero) > 2 * day["epe_median_px"].max()
     assert run.n_frames == 30
+
+
+def test_flow_measurements_are_cached_until_the_true_flow_changes(world, tmp_path,
+                                                                    monkeypatch):
+    calls = []
+    real = F.estimate_flow
+    with private_data(tmp_path / "data"):
+        first = F.flow_errors(world, [2])
+        rows = F.error_by_row(world, [2], bands=3)
+        methods = F.compare_methods(world, [F.FlowParams(dis_preset="ultrafast")], [2])
+        monkeypatch.setattr(F, "estimate_flow",
+                            lambda *args, **kwargs: calls.append(1) or real(*args, **kwargs))
+        pd.testing.assert_frame_equal(F.flow_errors(world, [2]), first)
+        pd.testing.assert_frame_equal(F.error_by_row(world, [2], bands=3), rows)
+        # the timings of the first run, and when they were measured
+        pd.testing.assert_frame_equal(
+            F.compare_methods(world, [F.FlowParams(dis_preset="ultrafast")], [2]), methods)
+        assert calls == [] and methods["measured_utc"].str.match(r"\d{4}-\d\d-\d\d").all()
+        F.flow_errors(world, [2], params=F.FlowParams(dis_preset="fast"))  # other settings
+        assert calls
+        calls.clear()
+        path = truth.truth_dir(world.root, 2) / "flow.npz"
+        stat = path.stat()
+        os.utime(path, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))  # rewritten
+        pd.testing.assert_frame_equal(F.flow_errors(world, [2]), first)
+        assert calls  # measured again, not served
 
 
 def test_run_flow_follows_the_convention(world):

@@ -598,3 +598,32 @@ def test_labels_are_sampled_at_the_output_pixels_centres():
     np.testing.assert_array_equal(seg.sample_labels(labels, (2, 3)), labels[np.ix_([1, 4],
                                                                                    [1, 4, 7])])
     assert seg.sample_labels(labels, (6, 9)) is labels
+
+
+def test_quality_against_truth_is_cached_by_the_source_s_version(_pristine_tiny_world,
+                                                                 tmp_path, monkeypatch):
+    from conftest import tiny_world_with_private_data
+
+    with tiny_world_with_private_data(_pristine_tiny_world, tmp_path) as world:
+        ds = world["dataset"]
+        degraded = seg.segmentation_source("degraded", ds.root, seed=1)
+        value, per_class, confusion, frames = seg.quality_against_truth(ds, degraded, step=10)
+        assert frames == 8 and confusion.to_numpy().sum() > 0  # 2 runs x 4 frames
+        predicted = np.concatenate([degraded.labels(n, range(0, 40, 10), (h, w)) for n in ds.runs
+                                    for h, w in [(ds.run(n).video(data.GARMIN_VIDEO).height,
+                                                  ds.run(n).video(data.GARMIN_VIDEO).width)]])
+        oracle = seg.segmentation_source("oracle", ds.root)
+        true = np.concatenate([oracle.labels(n, range(0, 40, 10), predicted.shape[1:])
+                               for n in ds.runs])
+        direct, _ = seg.miou(predicted, true)
+        assert value == pytest.approx(direct)
+        calls = []
+        real = type(degraded).labels
+        monkeypatch.setattr(type(degraded), "labels",
+                            lambda self, *a, **k: calls.append(1) or real(self, *a, **k))
+        again = seg.quality_against_truth(ds, degraded, step=10)
+        assert calls == [] and again[0] == value and again[3] == frames
+        assert again[2].equals(confusion) and confusion.columns.name == "predicted"
+        other = seg.segmentation_source("degraded", ds.root, seed=2)  # another version
+        seg.quality_against_truth(ds, other, step=10)
+        assert calls  # measured, not served

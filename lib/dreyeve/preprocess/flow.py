@@ -19,6 +19,7 @@ colour by :func:`colour_to_flow`; the vectors themselves are kept by the caches 
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
@@ -28,6 +29,7 @@ import pandas as pd
 
 from .. import data
 from ..data import truth
+from ..study import cache
 from ..study.progress import progress_bar
 
 FLOW_METHODS = ("dis", "farneback")
@@ -252,19 +254,45 @@ def endpoint_error(estimate: np.ndarray, true: np.ndarray) -> np.ndarray:
                           axis=-1)
 
 
+def _truth_flow_key(dataset: data.Dataset, runs: Iterable[int] | None, **parts) -> str:
+    """Cache key of a measurement against the true flow: the dataset's identity, the runs, each
+    run's ``flow.npz`` (name, size, modification time), ``parts``, this module's code and the
+    OpenCV version (its flow estimators)."""
+    if not truth.truth_available(dataset.root):
+        raise data.DatasetMissingError(
+            f"{dataset.root}: no truth folder; the flow error needs the synthetic world")
+    numbers = [int(n) for n in (dataset.runs if runs is None else runs)]
+    files = []
+    for number in numbers:
+        path = truth.truth_dir(dataset.root, number) / "flow.npz"
+        stat = path.stat() if path.is_file() else None
+        files.append(f"{number}:{stat.st_size}:{stat.st_mtime_ns}" if stat else f"{number}:-")
+    return cache.make_key(code=(sys.modules[__name__],), dataset=dataset.identity()["sha256"],
+                          runs=numbers, truth_flow=files,
+                          libraries=cache.library_versions(("opencv-python-headless",)), **parts)
+
+
 def flow_errors(dataset: data.Dataset, runs: Iterable[int] | None = None, *,
                 params: FlowParams = FlowParams(), progress: bool = False) -> pd.DataFrame:
     """End-point error of the estimated flow against the synthetic world's true motion field, on
-    every frame the truth holds a field for, at the roof video's resolution.
+    every frame the truth holds a field for, at the roof video's resolution. Cached under
+    ``data/cache/flow/errors/`` (key: :func:`_truth_flow_key` with ``params``).
 
     Returns:
         One row per frame: ``run, frame`` (the later frame of the pair), ``landscape,
         time_of_day, weather``, ``epe_median_px``, ``epe_p95_px``, ``epe_mean_px``,
         ``valid_share`` (pixels with an exact true motion).
     """
-    if not truth.truth_available(dataset.root):
-        raise data.DatasetMissingError(
-            f"{dataset.root}: no truth folder; the flow error needs the synthetic world")
+    key = _truth_flow_key(dataset, runs, params=asdict(params))
+    return cache.cached_table("flow/errors", key,
+                              lambda: _flow_errors(dataset, runs, params=params,
+                                                   progress=progress),
+                              columns=["run", "frame", "epe_median_px"])
+
+
+def _flow_errors(dataset: data.Dataset, runs: Iterable[int] | None = None, *,
+                 params: FlowParams = FlowParams(), progress: bool = False) -> pd.DataFrame:
+    """:func:`flow_errors`, computed."""
     rows = []
     for number in progress_bar(list(dataset.runs if runs is None else runs), desc="flow error",
                                enabled=progress):
@@ -303,7 +331,16 @@ def error_by_row(dataset: data.Dataset, runs: Iterable[int] | None = None, *, ba
                  params: FlowParams = FlowParams()) -> pd.DataFrame:
     """Median EPE and median true flow magnitude (px) per horizontal band of image rows, pooled
     over every true flow field of ``runs``: columns ``row_centre, epe_median_px,
-    true_magnitude_px, pixels``."""
+    true_magnitude_px, pixels``. Cached under ``data/cache/flow/error_by_row/``."""
+    key = _truth_flow_key(dataset, runs, params=asdict(params), bands=int(bands))
+    return cache.cached_table("flow/error_by_row", key,
+                              lambda: _error_by_row(dataset, runs, bands=bands, params=params),
+                              columns=["row_centre", "epe_median_px"])
+
+
+def _error_by_row(dataset: data.Dataset, runs: Iterable[int] | None, *, bands: int,
+                  params: FlowParams) -> pd.DataFrame:
+    """:func:`error_by_row`, computed."""
     errors: list[list[np.ndarray]] = [[] for _ in range(bands)]
     magnitudes: list[list[np.ndarray]] = [[] for _ in range(bands)]
     height = 0
@@ -339,14 +376,27 @@ def compare_methods(dataset: data.Dataset, candidates: Iterable[FlowParams],
     Returns: one row per candidate: ``method, dis_preset, epe_median_px`` (median over frames of
     the per-frame median), ``epe_p95_px``, ``day_epe_median_px`` (frames not at night),
     ``ms_per_frame`` (wall time per frame pair at the video's resolution on this machine,
-    decoding the two frames included).
+    decoding the two frames included), ``measured_utc`` (when: the table is cached under
+    ``data/cache/flow/methods/``, so a rerun shows the first run's timings).
     """
-    import time
+    candidates = list(candidates)
+    key = _truth_flow_key(dataset, runs, candidates=[asdict(c) for c in candidates])
+    return cache.cached_table("flow/methods", key,
+                              lambda: _compare_methods(dataset, candidates, runs),
+                              columns=["method", "epe_median_px", "ms_per_frame"])
 
+
+def _compare_methods(dataset: data.Dataset, candidates: list[FlowParams],
+                     runs: Iterable[int] | None) -> pd.DataFrame:
+    """:func:`compare_methods`, computed (the errors too: a cached table would time nothing)."""
+    import time
+    from datetime import datetime, timezone
+
+    measured = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M")
     rows = []
     for params in candidates:
         started = time.perf_counter()
-        errors = flow_errors(dataset, runs, params=params)
+        errors = _flow_errors(dataset, runs, params=params)
         elapsed = time.perf_counter() - started
         day = errors[errors["time_of_day"] != "Night"]
         rows.append({"method": params.method,
@@ -354,5 +404,6 @@ def compare_methods(dataset: data.Dataset, candidates: Iterable[FlowParams],
                      "epe_median_px": float(errors["epe_median_px"].median()),
                      "epe_p95_px": float(errors["epe_p95_px"].median()),
                      "day_epe_median_px": float(day["epe_median_px"].median()),
-                     "ms_per_frame": 1000 * elapsed / max(len(errors), 1)})
+                     "ms_per_frame": 1000 * elapsed / max(len(errors), 1),
+                     "measured_utc": measured})
     return pd.DataFrame(rows)

@@ -3,10 +3,13 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pandas as pd
 
 from ... import data
+from ...study import cache
 from ...data import CITYSCAPES_CLASSES
 from .interface import _N_CLASSES, ProbabilitySource
 from .sources import segmentation_source
@@ -63,20 +66,34 @@ def miou(pred_labels: np.ndarray, true_labels: np.ndarray) -> tuple[float, pd.Se
 def quality_against_truth(dataset: data.Dataset, source: ProbabilitySource, *,
                           step: int = 25) -> tuple[float, pd.Series, pd.DataFrame, int]:
     """A source's labels against the synthetic world's truth on every ``step``-th frame of every
-    run, at the roof video's resolution.
+    run, at the roof video's resolution. The confusion matrix is cached under
+    ``data/cache/segmentation/quality/``, keyed by the dataset's identity, the source's
+    :attr:`~ProbabilitySource.version` and the oracle's (they cover the truth labels), ``step``
+    and this module's code.
 
     Returns:
         mIoU, per-class IoU (:func:`miou`), the confusion matrix (:func:`confusion_matrix`) and
         the number of frames compared.
     """
     truth_source = segmentation_source("oracle", dataset.root)
-    predicted, true = [], []
-    for number in dataset.runs:
-        run = dataset.run(number)
-        video = run.video(data.GARMIN_VIDEO)
-        frames = list(range(0, run.n_frames, step))
-        predicted.append(source.labels(number, frames, (video.height, video.width)))
-        true.append(truth_source.labels(number, frames, (video.height, video.width)))
-    predicted, true = np.concatenate(predicted), np.concatenate(true)
-    mean_iou, per_class = miou(predicted, true)
-    return mean_iou, per_class, confusion_matrix(predicted, true), len(true)
+    key = cache.make_key(code=(sys.modules[__name__],), dataset=dataset.identity()["sha256"],
+                         runs=[int(n) for n in dataset.runs], source=source.version,
+                         truth=truth_source.version, step=int(step))
+
+    def compute() -> pd.DataFrame:
+        predicted, true = [], []
+        for number in dataset.runs:
+            run = dataset.run(number)
+            video = run.video(data.GARMIN_VIDEO)
+            frames = list(range(0, run.n_frames, step))
+            predicted.append(source.labels(number, frames, (video.height, video.width)))
+            true.append(truth_source.labels(number, frames, (video.height, video.width)))
+        predicted, true = np.concatenate(predicted), np.concatenate(true)
+        # the frame count travels as a column beside the matrix (every row holds it)
+        return confusion_matrix(predicted, true).assign(frames=len(true))
+
+    table = cache.cached_table("segmentation/quality", key, compute, columns=["frames"])
+    confusion = table.drop(columns=["frames"])
+    confusion.columns.name = "predicted"
+    per_class = iou_from_confusion(confusion)
+    return float(per_class.mean(skipna=True)), per_class, confusion, int(table["frames"].iloc[0])
