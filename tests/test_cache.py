@@ -545,3 +545,20 @@ def test_evaluation_key(release, asked):
     assert len(set(changed.values())) == len(changed), changed
     (release / data.MISSING_GT_FILE).write_text("1\t0\n38\t20\n")  # the dataset changed
     assert _evaluation_key(asked, release, pred, flat) != base
+
+
+def test_an_object_array_s_digest_is_its_items_not_their_addresses():
+    import subprocess
+    import sys
+
+    names = np.array(["seq_a", "seq_b", "seq_a"], dtype=object)
+    here = cache.array_digest(names)
+    program = ("import numpy as np; from dreyeve.study import cache; "
+               "junk = [str(i) * 3 for i in range(1000)]; "  # other addresses than here
+               "print(cache.array_digest(np.array(['seq_a', 'seq_b', 'seq_a'], dtype=object)))")
+    there = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True,
+                           check=True).stdout.strip()
+    assert here == there
+    assert cache.array_digest(np.array(["seq_a", "seq_b", "seq_b"], dtype=object)) != here
+    copied = np.array([str(s) + "" for s in ["seq_a", "seq_b", "seq_a"]], dtype=object)
+    assert cache.array_digest(copied) == here  # equal strings at other addresses

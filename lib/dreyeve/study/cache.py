@@ -154,8 +154,12 @@ def library_versions(names: Sequence[str]) -> dict[str, str]:
 
 
 def array_digest(array: np.ndarray) -> str:
-    """Short hash of an array's shape, dtype and bytes."""
+    """Short hash of an array's shape, dtype and bytes. An array of Python objects (strings
+    read from a table, say) is hashed by its items' text: its bytes are pointers, which differ
+    from process to process."""
     a = np.ascontiguousarray(array)
+    if a.dtype.hasobject:
+        a = np.ascontiguousarray(a.astype(str))
     digest = hashlib.sha256(f"{a.shape}{a.dtype}".encode())
     digest.update(a.tobytes())
     return digest.hexdigest()[:16]
