@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 from dataclasses import replace
 from pathlib import Path
@@ -12,6 +13,7 @@ import pandas as pd
 import pytest
 
 from dreyeve import data, synth
+from dreyeve.data import truth
 from dreyeve.evaluation import metrics
 from dreyeve.fixmaps import drifts, homography, pipeline, registration, render, truth_checks
 
@@ -435,6 +437,28 @@ def validation(world_ds) -> dict[str, pd.DataFrame]:
                               replace(pipeline.GazeParams(), roof_homographies="direct"),
                               workers=1, progress=False)
     return truth_checks.validate(world_ds, progress=False)
+
+
+@pytest.mark.slow
+def test_a_run_s_validation_is_read_back_until_its_truth_changes(world_ds, validation,
+                                                                 monkeypatch):
+    calls = []
+    real = truth_checks.maps_vs_oracle
+    monkeypatch.setattr(truth_checks, "maps_vs_oracle",
+                        lambda *a, **k: calls.append(a[1]) or real(*a, **k))
+    again = truth_checks.validate(world_ds, progress=False)
+    assert calls == []  # every run read back, none computed (and no cluster started)
+    for name in ("errors", "maps", "registration_error", "drift_detection"):
+        pd.testing.assert_frame_equal(again[name], validation[name])
+    number = WORLD_RUNS[0]
+    gaze = next(p for p in truth.truth_dir(world_ds.root, number).iterdir() if p.is_file())
+    stat = gaze.stat()
+    os.utime(gaze, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))  # rewritten
+    try:
+        truth_checks.validate(world_ds, [number], progress=False)
+        assert calls == [number]  # that run validated again, in this process (one task)
+    finally:
+        os.utime(gaze, ns=(stat.st_atime_ns, stat.st_mtime_ns))
 
 
 def test_world_cache_is_private(world_ds, world_cache):

@@ -170,6 +170,7 @@ def test_simulated_participants_answer_through_the_server(tmp_path):
     pd.testing.assert_frame_equal(exports[0], exports[1])
 
 
+@pytest.mark.slow
 def test_a_simulated_session_is_served_from_the_cache_until_an_input_changes(tmp_path,
                                                                               monkeypatch):
     from dreyeve.perception import simulate

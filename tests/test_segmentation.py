@@ -600,6 +600,7 @@ def test_labels_are_sampled_at_the_output_pixels_centres():
     assert seg.sample_labels(labels, (6, 9)) is labels
 
 
+@pytest.mark.slow
 def test_quality_against_truth_is_cached_by_the_source_s_version(_pristine_tiny_world,
                                                                  tmp_path, monkeypatch):
     from conftest import tiny_world_with_private_data

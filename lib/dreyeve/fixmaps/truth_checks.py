@@ -8,14 +8,17 @@ truth and run on real data too.
 
 from __future__ import annotations
 
-from dataclasses import replace
+import sys
+from dataclasses import asdict, replace
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from .. import data
 from ..data import subsequence_mask
-from ..data.truth import load_run_truth
+from ..data.truth import load_run_truth, truth_dir
+from ..study import cache
 from ..evaluation import metrics
 from ..study.parallel import map_jobs
 from . import drifts, homography, pipeline
@@ -181,20 +184,61 @@ def drift_detection_table(results: list[dict[str, object]]) -> pd.DataFrame:
     return pd.DataFrame([pooled], index=pd.Index(["all runs"], name="scope"))
 
 
+#: Cached per-run validations (:func:`_validate_run`): a tuple of tables, pickled (read back
+#: only by the pandas and numpy versions that wrote it).
+_VALIDATION_CODEC = cache.Codec.from_file_io("pandas-pickle", ".pkl", ("pandas", "numpy"),
+                                             save=lambda value, fh: pd.to_pickle(value, fh),
+                                             load=pd.read_pickle)
+
+
+def _validation_key(dataset: data.Dataset, number: int, params: pipeline.GazeParams,
+                    map_step: int, with_transfer: bool) -> str:
+    """Cache key of one run's validation: the run's input files (as its registration's key
+    has them), every file of its truth folder (name, size, modification time), the settings
+    and this module's code (which covers the pipeline's)."""
+    run = dataset.run(number)
+    folder = truth_dir(dataset.root, number)
+    files = sorted(f"{p.name}:{p.stat().st_size}:{p.stat().st_mtime_ns}"
+                   for p in folder.iterdir() if p.is_file()) if folder.is_dir() else []
+    return cache.make_key(code=(sys.modules[__name__],), run=int(number),
+                          registration=pipeline.registration_key(run, params), truth=files,
+                          params=asdict(params), map_step=int(map_step),
+                          with_transfer=bool(with_transfer))
+
+
+def _validation_path(dataset: data.Dataset, number: int, params: pipeline.GazeParams,
+                     map_step: int, with_transfer: bool) -> Path:
+    return cache.entry_file("gaze/validation",
+                            _validation_key(dataset, number, params, map_step, with_transfer),
+                            _VALIDATION_CODEC)
+
+
 def _validate_run(root: str, number: int, params: pipeline.GazeParams, map_step: int,
                   with_transfer: bool) -> tuple[int, tuple]:
-    """The per-run parts of :func:`validate` (one task of the parallel backend)."""
+    """The per-run parts of :func:`validate` (one task of the parallel backend), cached under
+    ``data/cache/gaze/validation/`` (:func:`_validation_key`)."""
     dataset = data.open_dataset(root)
     try:
-        reg = pipeline.registration_for(dataset.run(number), params)
-        transfer = (roof_transfer_errors(dataset, number, params=params)
-                    if with_transfer and reg.n_frames > params.window + 5 else None)
-        return number, (projection_errors(dataset, number, params),
-                        pd.DataFrame({"run": number, "failed": ~reg.etg_ok}), transfer,
-                        maps_vs_oracle(dataset, number, step=map_step, params=params),
-                        drift_agreement(dataset, number, params=params))
+        def compute() -> tuple:
+            reg = pipeline.registration_for(dataset.run(number), params)
+            transfer = (roof_transfer_errors(dataset, number, params=params)
+                        if with_transfer and reg.n_frames > params.window + 5 else None)
+            return (projection_errors(dataset, number, params),
+                    pd.DataFrame({"run": number, "failed": ~reg.etg_ok}), transfer,
+                    maps_vs_oracle(dataset, number, step=map_step, params=params),
+                    drift_agreement(dataset, number, params=params))
+
+        key = _validation_key(dataset, number, params, map_step, with_transfer)
+        return number, cache.cached_value("gaze/validation", key, compute,
+                                          codec=_VALIDATION_CODEC, check=_validation_check)
     finally:
         dataset.close()
+
+
+def _validation_check(value) -> str | None:
+    if not (isinstance(value, tuple) and len(value) == 5):
+        return "is not the five parts of a run's validation"
+    return None
 
 
 def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
@@ -218,7 +262,11 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
                               progress=progress)
     jobs = [(str(dataset.root), number, params, map_step, number in by_landscape)
             for number in runs]
-    checked = dict(map_jobs(_validate_run, jobs, desc="validating", progress=progress))
+    # the runs validated before are read here; only the others become tasks of the backend
+    done = [job for job in jobs if _validation_path(dataset, *job[1:]).is_file()]
+    checked = dict(_validate_run(*job) for job in done)
+    checked.update(map_jobs(_validate_run, [job for job in jobs if job not in done],
+                            desc="validating", progress=progress))
     errors, failed, transfer, maps, drift_results = [], [], [], [], []
     for number in runs:  # run order, whatever order the tasks finished in
         run_errors, run_failed, run_transfer, run_maps, run_drift = checked[number]
