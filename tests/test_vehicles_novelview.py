@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
+import pandas as pd
 import pytest
 
 from vehicles.meshes import KEYPOINT_NAMES, PLANES, ModelSettings, plane_indices
@@ -252,6 +253,30 @@ def test_icn_fit_is_cached_and_reloaded(tmp_path, renders, monkeypatch):
 
         monkeypatch.setattr(train_mod, "fit_icn", refuse)
         again, curve2, snaps2 = train_mod.icn(vs, {"sedan": cad}, sk, intr, s, progress=False)
+        # the outputs of Table 4.5's methods: computed once, then read back, until a network
+        # changes
+        from vehicles.novelview import evaluate as evaluate_mod
+
+        pairs = pd.DataFrame({"model_id": 1, "family": "sedan", "src": [0, 0, 1],
+                              "tgt": [1, 2, 3], "src_azimuth": views["a"][0],
+                              "azimuth": [views[n][0] for n in ("b", "left", "right")],
+                              "elevation": 10.0})
+        target_sketches = sk[pairs["tgt"].to_numpy()]
+        nets = {"ours": net}
+        outputs = evaluate_mod.generate(["patches", "ours"], nets, vs, pairs, {"sedan": cad},
+                                        target_sketches, intr)
+        assert {k: v.shape for k, v in outputs.items()} == {"patches": (3, size, size, 3),
+                                                           "ours": (3, size, size, 3)}
+        computed = []
+        real_generate = evaluate_mod._generate
+        monkeypatch.setattr(evaluate_mod, "_generate",
+                            lambda *a, **k: computed.append(1) or real_generate(*a, **k))
+        again_out = evaluate_mod.generate(["patches", "ours"], nets, vs, pairs, {"sedan": cad},
+                                          target_sketches, intr, chunk=2)
+        assert computed == [] and all(np.array_equal(again_out[m], outputs[m]) for m in outputs)
+        evaluate_mod.generate(["patches", "ours"], {"ours": snaps2[1]}, vs, pairs,
+                              {"sedan": cad}, target_sketches, intr)  # other weights
+        assert computed == [1]
     assert len(curve) == 2 and curve == curve2 and set(snaps2) == {1}
     for a, b in zip(net.state_dict().values(), again.state_dict().values(), strict=True):
         assert torch.equal(a, b)

@@ -18,9 +18,10 @@ import numpy as np
 import pandas as pd
 
 from dreyeve.study import statements as decide
+from dreyeve.study.cache import array_digest, cached_value, make_key
 
 from ..scenes.rigs import TABLE_4_5_AZIMUTHS
-from . import metrics
+from . import code_version, metrics
 from .data import (
                    WHITE_LAB,
                    Ablation,
@@ -123,6 +124,25 @@ def patches_only(inputs: np.ndarray, masks: np.ndarray) -> np.ndarray:
     return from_lab(out)
 
 
+def _net_digest(net) -> str:
+    """Short hash of a network's weights (every tensor of its state, by name and value)."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for name, tensor in net.state_dict().items():
+        a = tensor.detach().cpu().contiguous().numpy()
+        digest.update(f"{name}{a.shape}{a.dtype}".encode())
+        digest.update(a.tobytes())
+    return digest.hexdigest()[:20]
+
+
+def _cad_digest(cad: Cad) -> str:
+    return array_digest(np.concatenate([np.asarray(cad.model.vertices, np.float64).ravel(),
+                                        np.asarray(cad.model.keypoints, np.float64).ravel(),
+                                        np.asarray(cad.centre, np.float64).ravel(),
+                                        [float(cad.length)]]))
+
+
 def generate(methods: list[str], nets: dict, views: Views, pairs: pd.DataFrame,
              cads: dict[str, Cad], target_sketches: np.ndarray, intr, *, chunk: int = 256,
              retrieved_sketches: np.ndarray | None = None) -> dict[str, np.ndarray]:
@@ -131,7 +151,42 @@ def generate(methods: list[str], nets: dict, views: Views, pairs: pd.DataFrame,
     alone need none). The seeds are built once per symmetry setting and a method's ablation
     zeroes its channels (as its training did). ``ours_retrieved`` runs ``nets["ours"]`` with the
     CAD of ``pairs["retrieved"]`` (a key of ``cads``) and its sketches
-    ``retrieved_sketches``."""
+    ``retrieved_sketches``.
+
+    Cached under ``data/cache/novelview/outputs/``, keyed by the methods, their networks'
+    weights, the views, the pairs, the CADs, both sets of sketches, the camera and this room's
+    code (``chunk`` only bounds the memory of a computation, not its result).
+    """
+    from .train import STATE_CODEC, views_digest
+
+    used = sorted({"ours" if m == "ours_retrieved" else m for m in methods} & set(nets))
+    key = make_key(code=code_version(), kind="outputs", methods=list(methods),
+                   nets={m: _net_digest(nets[m]) for m in used}, views=views_digest(views),
+                   pairs=array_digest(pd.util.hash_pandas_object(pairs, index=False)
+                                      .to_numpy()),
+                   cads={name: _cad_digest(cad) for name, cad in sorted(cads.items())},
+                   target_sketches=array_digest(np.asarray(target_sketches)),
+                   retrieved_sketches="" if retrieved_sketches is None
+                   else array_digest(np.asarray(retrieved_sketches)), intr=repr(intr))
+
+    def check(value) -> str | None:
+        if not isinstance(value, dict) or set(value) != set(methods):
+            return "does not hold one output per method"
+        if any(v.dtype != np.uint8 or len(v) != len(pairs) for v in value.values()):
+            return f"does not hold {len(pairs)} uint8 images per method"
+        return None
+
+    return cached_value("novelview/outputs", key,
+                        lambda: _generate(methods, nets, views, pairs, cads, target_sketches,
+                                          intr, chunk=chunk,
+                                          retrieved_sketches=retrieved_sketches),
+                        codec=STATE_CODEC, check=check)
+
+
+def _generate(methods: list[str], nets: dict, views: Views, pairs: pd.DataFrame,
+              cads: dict[str, Cad], target_sketches: np.ndarray, intr, *, chunk: int = 256,
+              retrieved_sketches: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """:func:`generate`, computed."""
     from .train import run_encdec, run_icn
 
     out: dict[str, list[np.ndarray]] = {m: [] for m in methods}
