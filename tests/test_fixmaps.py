@@ -461,6 +461,20 @@ def test_a_run_s_validation_is_read_back_until_its_truth_changes(world_ds, valid
         os.utime(gaze, ns=(stat.st_atime_ns, stat.st_mtime_ns))
 
 
+@pytest.mark.slow
+def test_the_equalisation_ablation_is_read_back(world_ds, monkeypatch):
+    first = truth_checks.equalisation_ablation(world_ds, [WORLD_RUNS[1]], step=10)
+    assert set(first.columns.get_level_values("equalise")) == {False, True}
+    calls = []
+    real = homography.register
+    monkeypatch.setattr(homography, "register", lambda *a, **k: calls.append(1) or real(*a, **k))
+    pd.testing.assert_frame_equal(
+        truth_checks.equalisation_ablation(world_ds, [WORLD_RUNS[1]], step=10), first)
+    assert calls == []
+    truth_checks.equalisation_ablation(world_ds, [WORLD_RUNS[1]], step=20)  # other frames
+    assert calls
+
+
 def test_world_cache_is_private(world_ds, world_cache):
     pipeline.registration_for(world_ds.run(2))
     assert pipeline.registration_path(world_ds.run(2)).is_relative_to(world_cache)

@@ -297,7 +297,19 @@ def validate(dataset: data.Dataset, runs: list[int] | None = None, *,
 def equalisation_ablation(dataset: data.Dataset, runs: list[int], *, step: int = 5,
                           params: pipeline.GazeParams = pipeline.GazeParams()) -> pd.DataFrame:
     """ETG -> roof registration on every ``step``-th frame of ``runs`` with the original
-    settings and with CLAHE equalisation before SIFT: failed share and median inliers."""
+    settings and with CLAHE equalisation before SIFT: failed share and median inliers. Cached
+    under ``data/cache/gaze/equalisation/`` (key: each run's input files as its registration's
+    key has them, ``step``, the settings, this module's code)."""
+    key = cache.make_key(code=(sys.modules[__name__],), step=int(step), params=asdict(params),
+                         runs=[pipeline.registration_key(dataset.run(n), params) for n in runs])
+    return cache.cached_table("gaze/equalisation", key,
+                              lambda: _equalisation_ablation(dataset, runs, step=step,
+                                                             params=params))
+
+
+def _equalisation_ablation(dataset: data.Dataset, runs: list[int], *, step: int,
+                           params: pipeline.GazeParams) -> pd.DataFrame:
+    """:func:`equalisation_ablation`, computed."""
     rows = []
     for number in runs:
         run = dataset.run(number)
