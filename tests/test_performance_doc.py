@@ -33,6 +33,18 @@ def test_page_reads_each_duration_from_the_manifest(tmp_path):
     assert "manifest.json" in page and "0123456789" in page
 
 
+def test_the_manifests_given_replace_the_reports_folder_s(tmp_path):
+    reports = tmp_path / "reports"
+    _manifest(reports / "default", "default", {"07_multibranch": 9.0})  # a cached rerun's
+    _manifest(tmp_path / "kept", "default", {"07_multibranch": 690.0})  # the run from nothing
+    runs = performance.read_manifests(reports, [tmp_path / "kept" / "manifest.json"])
+    assert [(r.profile, r.duration_s) for r in runs] == [("default", 690.0)]
+    page = performance.write_page(tmp_path / "docs" / "performance.md", reports_dir=reports,
+                                  outputs_dir=tmp_path / "none",
+                                  manifests=[tmp_path / "kept" / "manifest.json"])
+    assert "11.50" in page.read_text() and "| 0.15 |" not in page.read_text()
+
+
 def test_a_broken_manifest_is_named(tmp_path):
     (tmp_path / "ci").mkdir()
     (tmp_path / "ci" / "manifest.json").write_text("{\n  'not json'\n}")

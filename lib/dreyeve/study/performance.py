@@ -98,11 +98,13 @@ def _relative(path: Path) -> str:
         return str(path)
 
 
-def read_manifests(reports_dir: Path = paths.REPORTS_DIR) -> list[NotebookRun]:
-    """Every notebook entry of every ``<reports_dir>/<profile>/manifest.json``, by profile then
-    notebook. A manifest that is not JSON raises naming the file."""
+def read_manifests(reports_dir: Path = paths.REPORTS_DIR,
+                   files: list[Path] | None = None) -> list[NotebookRun]:
+    """Every notebook entry of every ``<reports_dir>/<profile>/manifest.json`` (or of the
+    manifest ``files`` given), by profile then notebook. A manifest that is not JSON raises
+    naming the file."""
     runs = []
-    for manifest in sorted(reports_dir.glob("*/manifest.json")):
+    for manifest in sorted(files) if files else sorted(reports_dir.glob("*/manifest.json")):
         try:
             record = json.loads(manifest.read_text(encoding="utf-8"))
         except json.JSONDecodeError as exc:
@@ -354,10 +356,12 @@ def render(runs: list[NotebookRun], benchmarks: list[BenchmarkOutput], *,
 
 
 def write_page(page: Path = PERFORMANCE_PAGE, *, reports_dir: Path = paths.REPORTS_DIR,
-               outputs_dir: Path = BENCHMARK_OUTPUTS) -> Path:
-    """Render the records under ``reports_dir`` and ``outputs_dir`` into ``page`` (atomically)."""
+               outputs_dir: Path = BENCHMARK_OUTPUTS,
+               manifests: list[Path] | None = None) -> Path:
+    """Render the records under ``reports_dir`` (or the ``manifests`` given) and
+    ``outputs_dir`` into ``page`` (atomically)."""
     generated = dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
-    text = render(read_manifests(reports_dir), read_benchmarks(outputs_dir),
+    text = render(read_manifests(reports_dir, manifests), read_benchmarks(outputs_dir),
                   generated_at=generated)
     page.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(page, text + "\n")
@@ -372,12 +376,16 @@ def main(argv: list[str] | None = None) -> int:
                              "after the script are passed to it)")
     parser.add_argument("--page", type=Path, default=PERFORMANCE_PAGE,
                         help="the page to write (default: docs/performance.md)")
+    parser.add_argument("--manifest", type=Path, action="append", metavar="PATH",
+                        help="a run's manifest to show (repeatable; default: every "
+                             "reports/<profile>/manifest.json), e.g. a copy kept of a run "
+                             "from nothing")
     args, rest = parser.parse_known_args(argv)
     if args.record:
         return record_benchmark(args.record, rest).returncode
     if rest:
         parser.error(f"unexpected arguments: {' '.join(rest)}")
-    print(f"wrote {_relative(write_page(args.page))}")
+    print(f"wrote {_relative(write_page(args.page, manifests=args.manifest))}")
     return 0
 
 
