@@ -18,8 +18,8 @@ import pandas as pd
 from .. import data
 from ..data import subsequence_mask
 from ..data.truth import load_run_truth, truth_dir
-from ..study import cache
 from ..evaluation import metrics
+from ..study import cache
 from ..study.parallel import map_jobs
 from . import drifts, homography, pipeline
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import sys
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
 
 import cv2
 import numpy as np
@@ -390,9 +391,8 @@ def _compare_methods(dataset: data.Dataset, candidates: list[FlowParams],
                      runs: Iterable[int] | None) -> pd.DataFrame:
     """:func:`compare_methods`, computed (the errors too: a cached table would time nothing)."""
     import time
-    from datetime import datetime, timezone
 
-    measured = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M")
+    measured = datetime.now(UTC).strftime("%Y-%m-%d %H:%M")
     rows = []
     for params in candidates:
         started = time.perf_counter()

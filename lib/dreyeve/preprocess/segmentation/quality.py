@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 
 from ... import data
-from ...study import cache
 from ...data import CITYSCAPES_CLASSES
+from ...study import cache
 from .interface import _N_CLASSES, ProbabilitySource
 from .sources import segmentation_source
 
