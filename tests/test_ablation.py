@@ -167,21 +167,34 @@ def _clips(n_per: int, runs: int) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def test_the_svm_reads_separable_actions_and_not_noise():
+def test_the_svm_reads_separable_actions_and_not_noise(tmp_path, monkeypatch):
     rng = np.random.default_rng(0)
     clips_ = _clips(6, 4)
     codes = clips_["action"].map({a: i for i, a in enumerate(model_analysis.ACTIONS)}).to_numpy()
     features = np.eye(4)[codes] * 3 + rng.normal(0, 0.3, (len(clips_), 4))
     features = np.hstack([features, rng.normal(0, 1, (len(clips_), 20))])
-    good = model_analysis.action_svm(features, clips_, folds=4)
-    assert good.accuracy > 0.95 and good.binomial_p < 1e-6 and good.folds == 4
-    np.testing.assert_allclose(good.confusion.sum(axis=1), 1.0)
-    assert list(good.confusion.index) == list(model_analysis.ACTIONS)
-    noise = model_analysis.action_svm(rng.normal(0, 1, features.shape), clips_, folds=4)
-    assert noise.accuracy < 0.5 and noise.binomial_p > 0.01
-    assert noise.chance == pytest.approx(0.25)
-    one_run = model_analysis.action_svm(features, clips_.assign(run=0))
-    assert math.isnan(one_run.accuracy) and one_run.notes
+    with private_data(tmp_path / "data"):
+        good = model_analysis.action_svm(features, clips_, folds=4)
+        assert good.accuracy > 0.95 and good.binomial_p < 1e-6 and good.folds == 4
+        np.testing.assert_allclose(good.confusion.sum(axis=1), 1.0)
+        assert list(good.confusion.index) == list(model_analysis.ACTIONS)
+        noise = model_analysis.action_svm(rng.normal(0, 1, features.shape), clips_, folds=4)
+        assert noise.accuracy < 0.5 and noise.binomial_p > 0.01
+        assert noise.chance == pytest.approx(0.25)
+        one_run = model_analysis.action_svm(features, clips_.assign(run=0))
+        assert math.isnan(one_run.accuracy) and one_run.notes
+        # the fits are read back for the same features and labels, and made for others
+        from sklearn.svm import LinearSVC
+
+        fits = []
+        real_fit = LinearSVC.fit
+        monkeypatch.setattr(LinearSVC, "fit",
+                            lambda self, *a, **k: fits.append(1) or real_fit(self, *a, **k))
+        again = model_analysis.action_svm(features, clips_, folds=4)
+        assert fits == [] and again.accuracy == good.accuracy
+        pd.testing.assert_frame_equal(again.predictions, good.predictions)
+        model_analysis.action_svm(features * 2, clips_, folds=4)
+        assert fits
 
 
 def test_balanced_clips_keep_the_same_count_of_every_action():

@@ -172,7 +172,8 @@ def action_svm(features: np.ndarray, clips: pd.DataFrame, *, C: float = 1.0, fol
     """A linear SVM (``LinearSVC(C)`` after standardising each feature on the training folds)
     classifying ``clips["action"]`` from ``features`` (N, D), scored by cross-validation grouped
     by run (``GroupKFold`` with min(``folds``, runs) folds): every clip is predicted by an SVM
-    that saw no clip of its run."""
+    that saw no clip of its run. The folds' predictions are cached under
+    ``data/cache/action_svm/``."""
     from sklearn.model_selection import GroupKFold
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
@@ -189,7 +190,6 @@ def action_svm(features: np.ndarray, clips: pd.DataFrame, *, C: float = 1.0, fol
         return ActionSVM(math.nan, math.nan, empty, empty, clips.assign(predicted=""), 0,
                          math.nan, notes)
     k = min(folds, n_groups)
-    predicted = np.empty(len(labels), dtype=object)
     splits = list(GroupKFold(n_splits=k).split(features, labels, groups))
 
     def fold(split: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
@@ -200,13 +200,25 @@ def action_svm(features: np.ndarray, clips: pd.DataFrame, *, C: float = 1.0, fol
         svm.fit(features[train], labels[train])
         return svm.predict(features[test])
 
-    # liblinear releases the GIL: the folds fit side by side in threads (each fold's SVM is
-    # the same whatever runs beside it)
-    with ThreadPoolExecutor(max(1, min(k, os.cpu_count() or 1))) as pool:
-        for (train, test), fold_predictions in zip(splits, pool.map(fold, splits), strict=True):
-            if len(set(labels[train])) < 2:
-                notes.append("a fold's training clips held one action only")
-            predicted[test] = fold_predictions
+    def compute() -> pd.DataFrame:
+        out = np.empty(len(labels), dtype=object)
+        # liblinear releases the GIL: the folds fit side by side in threads (each fold's SVM is
+        # the same whatever runs beside it)
+        with ThreadPoolExecutor(max(1, min(k, os.cpu_count() or 1))) as pool:
+            for (_, test), fold_predictions in zip(splits, pool.map(fold, splits), strict=True):
+                out[test] = fold_predictions
+        return pd.DataFrame({"predicted": out.astype(str)})
+
+    # the fits are cached: keyed by the features, the labels, the folds, the settings, this
+    # module's code and scikit-learn's version
+    key = cache.make_key(code=(sys.modules[__name__],), features=cache.array_digest(features),
+                         labels=list(map(str, labels)), groups=list(map(str, groups)), C=C,
+                         folds=k, seed=seed, libraries=cache.library_versions(("scikit-learn",)))
+    predicted = cache.cached_table("action_svm", key, compute,
+                                   columns=["predicted"])["predicted"].to_numpy(dtype=object)
+    for train, _ in splits:
+        if len(set(labels[train])) < 2:
+            notes.append("a fold's training clips held one action only")
     counts = pd.crosstab(pd.Series(labels, name="true"), pd.Series(predicted, name="predicted"))
     counts = counts.reindex(index=present, columns=present, fill_value=0)
     confusion = counts.div(counts.sum(axis=1).replace(0, np.nan), axis=0)
