@@ -283,3 +283,43 @@ def test_icn_fit_is_cached_and_reloaded(tmp_path, renders, monkeypatch):
     assert any(not torch.equal(a, b) for a, b in zip(net.state_dict().values(),
                                                      snaps2[1].state_dict().values(),
                                                      strict=True))
+
+
+def test_scores_are_cached_by_the_images_and_the_feature_network(tmp_path, monkeypatch):
+    import torch
+
+    from vehicles.novelview import evaluate
+    from vehicles.novelview.nets import FeatureNet
+
+    from conftest import private_data
+
+    rng = np.random.default_rng(0)
+    true = rng.integers(0, 256, (5, 32, 32, 3), dtype=np.uint8)
+    outputs = {"ours": np.clip(true.astype(int) + rng.integers(-30, 30, true.shape), 0, 255)
+               .astype(np.uint8), "patches": true[::-1].copy()}
+    torch.manual_seed(0)
+    features = FeatureNet(width=4).eval()
+    with private_data(tmp_path / "data"):
+        first = evaluate.score_outputs(outputs, true, features)
+        assert set(first) == {"ours", "patches"} and all(len(t) == 5 for t in first.values())
+        direct = evaluate.score(outputs["ours"], true, lambda im: _feature_acts(features, im))
+        pd.testing.assert_frame_equal(first["ours"], direct)
+        calls = []
+        real = evaluate.score
+        monkeypatch.setattr(evaluate, "score", lambda *a: calls.append(1) or real(*a))
+        again = evaluate.score_outputs(outputs, true, features)
+        assert calls == []
+        for m in outputs:
+            pd.testing.assert_frame_equal(again[m], first[m])
+        with torch.no_grad():
+            next(features.parameters()).add_(0.5)  # other weights: scored again
+        evaluate.score_outputs(outputs, true, features)
+        assert calls == [1, 1]
+        evaluate.score_outputs({"ours": true}, true, features)  # other images: scored again
+        assert calls == [1, 1, 1]
+
+
+def _feature_acts(features, images):
+    from vehicles.novelview.train import activations
+
+    return activations(features, images)

@@ -20,8 +20,9 @@ Conventions:
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import cv2
 import numpy as np
@@ -30,7 +31,8 @@ from scipy import stats as sps
 
 from .. import data, thesis
 from ..data import CITYSCAPES_CLASSES, LANDSCAPES
-from ..study import statements
+from ..study import cache, statements
+from ..study.pickle_codec import PICKLE_CODEC
 from ..study.progress import progress_bar
 from ..viz import normalise_max
 from .segmentation import SegmentationSource
@@ -264,9 +266,39 @@ def collect(dataset: data.Dataset, *, size: tuple[int, int], frame_step: int,
     (height, width) px; ``map_source``: ``"release"`` (``video_saliency.avi``) or
     ``"pipeline"`` (:func:`dreyeve.fixmaps.pipeline.fixation_maps` with ``gaze_params``, a
     :class:`dreyeve.fixmaps.pipeline.GazeParams`; default: the pipeline's defaults).
+
+    Cached under ``data/cache/attention/``, keyed by the dataset's identity (its files' names,
+    sizes and times), every argument (the segmentation by its source's ``version``, which
+    covers its files; the gaze parameters field by field) and this module's code, which covers
+    the pipeline's when the maps are the pipeline's.
     """
     size = (int(size[0]), int(size[1]))
-    runs = list(dataset.runs if runs is None else runs)
+    runs = [int(n) for n in (dataset.runs if runs is None else runs)]
+    key = cache.make_key(
+        code=(sys.modules[__name__],), dataset=dataset.identity()["sha256"], size=list(size),
+        frame_step=int(frame_step), map_source=map_source, runs=runs,
+        segmentation=None if segmentation is None else segmentation.probability_source.version,
+        speed_edges=[float(e) for e in speed_edges], thresholds=[float(t) for t in thresholds],
+        gaze_params=None if map_source != "pipeline" or gaze_params is None
+        else asdict(gaze_params))
+
+    def check(value) -> str | None:
+        if not isinstance(value, AttentionData) or value.size != size:
+            return f"is not the attention data of {size[0]} x {size[1]} maps"
+        return None
+
+    return cache.cached_value(
+        "attention", key, lambda: _collect(dataset, size, frame_step, map_source, runs,
+                                           segmentation, speed_edges, thresholds, progress,
+                                           gaze_params),
+        codec=PICKLE_CODEC, check=check)
+
+
+def _collect(dataset: data.Dataset, size: tuple[int, int], frame_step: int, map_source: str,
+             runs: list[int], segmentation: SegmentationSource | None,
+             speed_edges: Sequence[float], thresholds: Sequence[float], progress: bool,
+             gaze_params) -> AttentionData:
+    """:func:`collect`, computed."""
     traj = run_trajectories(dataset, runs)
     missing = dataset.missing_gt()
     names = speed_bin_names(speed_edges)

@@ -9,6 +9,7 @@ each evaluated through :func:`dreyeve.evaluation.protocol.evaluate` by a
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
@@ -23,7 +24,8 @@ from ..analysis.trajectory import run_trajectories
 from ..evaluation import protocol as protocol_module
 from ..models.builders import parameter_count
 from ..preprocess.clips import ClipDataset, ClipSpec
-from ..study import statements
+from ..study import cache, statements
+from ..study.pickle_codec import PICKLE_CODEC
 from ..training.loop import collate
 from ..training.predictor import ModelPredictor
 from ..training.store import TrainedModel
@@ -236,10 +238,39 @@ def speed_range_maps(dataset: data.Dataset, predictor: ModelPredictor, *, size: 
     ``det_sigma`` of each mean map (px^4 at ``size``), and the shares of pixels with
     precision errors (max-normalised prediction above the ground truth by more than
     ``threshold``) and recall errors (below it by more than ``threshold``).
+
+    Cached under ``data/cache/speed_ranges/``, keyed by the dataset's identity (its files'
+    names, sizes and times), the predictor's name and ``version`` (its weights), ``size``,
+    the runs, ``edges``, ``threshold`` and this module's code: notebooks 07 and 09 average the
+    same model's maps.
     """
+    runs = list(runs if runs is not None else protocol_module.Protocol().select_runs(dataset))
+    size = (int(size[0]), int(size[1]))
+    key = cache.make_key(code=(sys.modules[__name__],), dataset=dataset.identity()["sha256"],
+                         predictor=predictor.name, version=predictor.version, size=list(size),
+                         runs=[int(r) for r in runs], edges=[float(e) for e in edges],
+                         threshold=float(threshold))
+    n_bins = len(attention.speed_bin_names(edges))
+
+    def check(value) -> str | None:
+        if not (isinstance(value, tuple) and len(value) == 3
+                and all(isinstance(v, np.ndarray) and v.shape == (n_bins, *size)
+                        for v in value[:2]) and isinstance(value[2], pd.DataFrame)):
+            return f"is not two ({n_bins}, {size[0]}, {size[1]}) arrays and a table"
+        return None
+
+    return cache.cached_value("speed_ranges", key,
+                              lambda: _speed_range_maps(dataset, predictor, size, runs, edges,
+                                                        threshold, progress),
+                              codec=PICKLE_CODEC, check=check)
+
+
+def _speed_range_maps(dataset: data.Dataset, predictor: ModelPredictor, size: tuple[int, int],
+                      runs: list[int], edges: Sequence[float], threshold: float,
+                      progress: bool) -> tuple[np.ndarray, np.ndarray, pd.DataFrame]:
+    """:func:`speed_range_maps`, computed."""
     from ..study.progress import progress_bar
 
-    runs = list(runs if runs is not None else protocol_module.Protocol().select_runs(dataset))
     speeds = run_trajectories(dataset, runs).set_index(["run", "frame"])["speed_kmh"]
     names = attention.speed_bin_names(edges)
     pred_sum = np.zeros((len(names), *size))

@@ -21,6 +21,7 @@ from ..data.truth import load_run_truth, truth_dir
 from ..evaluation import metrics
 from ..study import cache
 from ..study.parallel import map_jobs
+from ..study.pickle_codec import PICKLE_CODEC
 from . import drifts, homography, pipeline
 
 
@@ -184,11 +185,8 @@ def drift_detection_table(results: list[dict[str, object]]) -> pd.DataFrame:
     return pd.DataFrame([pooled], index=pd.Index(["all runs"], name="scope"))
 
 
-#: Cached per-run validations (:func:`_validate_run`): a tuple of tables, pickled (read back
-#: only by the pandas and numpy versions that wrote it).
-_VALIDATION_CODEC = cache.Codec.from_file_io("pandas-pickle", ".pkl", ("pandas", "numpy"),
-                                             save=lambda value, fh: pd.to_pickle(value, fh),
-                                             load=pd.read_pickle)
+#: Cached per-run validations (:func:`_validate_run`): a tuple of tables, pickled.
+_VALIDATION_CODEC = PICKLE_CODEC
 
 
 def _validation_key(dataset: data.Dataset, number: int, params: pipeline.GazeParams,

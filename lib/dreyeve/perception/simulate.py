@@ -35,6 +35,7 @@ import pandas as pd
 from ..foveation.stimuli import CENTRAL_BASELINE, GROUND_TRUTH, PREDICTION, SOURCES
 from ..study import cache
 from ..study.atomic import file_sha256
+from ..study.pickle_codec import PICKLE_CODEC
 from ..study.progress import progress_bar
 from .analysis import SCORES
 
@@ -248,11 +249,8 @@ def run_participants(base_url: str, manifest: pd.DataFrame, model: ResponseModel
 #: The questionnaire server's own files: they key :func:`simulated_answers`'s cache with this
 #: module's code, so an edited server or response model simulates again.
 SERVER_FILES = ("apps/questionnaire/server.py", "apps/questionnaire/database.py")
-#: Cached sessions: a dict of two DataFrames, pickled (read back only by the pandas and numpy
-#: versions that wrote it).
-SESSION_CODEC = cache.Codec.from_file_io("pandas-pickle", ".pkl", ("pandas", "numpy"),
-                                         save=lambda value, fh: pd.to_pickle(value, fh),
-                                         load=pd.read_pickle)
+#: Cached sessions: a dict of two DataFrames, pickled.
+SESSION_CODEC = PICKLE_CODEC
 
 
 def session_key(manifest: pd.DataFrame, model: ResponseModel, n: int, *, seed: int,

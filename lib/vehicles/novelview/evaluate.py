@@ -263,6 +263,35 @@ def score(pred: np.ndarray, true: np.ndarray, feature_acts) -> pd.DataFrame:
                                                                    feature_acts(true))})
 
 
+def score_outputs(outputs: dict[str, np.ndarray], true: np.ndarray, features) -> dict[str, pd.DataFrame]:
+    """:func:`score` of each method's outputs against ``true`` (``(N, S, S, 3)`` uint8 RGB
+    each), the perceptual distance on ``features``' activations (:func:`.train.activations`).
+
+    Cached under ``data/cache/novelview/scores/``, keyed by every output image, the true
+    images, the feature network's weights and this room's code.
+    """
+    from dreyeve.study.pickle_codec import PICKLE_CODEC
+
+    from .train import activations
+
+    key = make_key(code=code_version(), kind="scores",
+                   outputs={m: array_digest(np.asarray(v)) for m, v in sorted(outputs.items())},
+                   true=array_digest(np.asarray(true)), features=_net_digest(features))
+
+    def compute() -> dict[str, pd.DataFrame]:
+        return {m: score(v, true, lambda images: activations(features, images))
+                for m, v in outputs.items()}
+
+    def check(value) -> str | None:
+        if not isinstance(value, dict) or set(value) != set(outputs):
+            return "does not hold one table per method"
+        if any(len(t) != len(true) for t in value.values()):
+            return f"does not hold {len(true)} rows per method"
+        return None
+
+    return cached_value("novelview/scores", key, compute, codec=PICKLE_CODEC, check=check)
+
+
 def model_means(per_pair: pd.DataFrame, metric: str) -> pd.DataFrame:
     """``metric`` averaged per (method, azimuth, model): a table ``(method, azimuth) x model``."""
     return per_pair.pivot_table(index=["method", "azimuth"], columns="model_id",

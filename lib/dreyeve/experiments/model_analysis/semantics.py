@@ -13,7 +13,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import sys
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
@@ -24,6 +25,8 @@ from ...analysis import attention
 from ...analysis.segmentation import SegmentationSource
 from ...data import CITYSCAPES_CLASSES, truth
 from ...evaluation import protocol as protocol_module
+from ...study import cache
+from ...study.pickle_codec import PICKLE_CODEC
 from ...study.progress import progress_bar
 
 # --------------------------------------------------------------------------------------------
@@ -85,8 +88,35 @@ def semantic_pass(dataset: data.Dataset, predictor, segmentation: SegmentationSo
     class histograms of the predicted and of the ground-truth map (:func:`dreyeve.analysis.
     attention.class_histograms` on the labels of ``segmentation`` at ``size``), the per-driver
     class-group shares and, on the synthetic world (``with_truth``: default when ``_truth/``
-    exists), the classes under the true gaze samples of the same frames."""
+    exists), the classes under the true gaze samples of the same frames.
+
+    Cached under ``data/cache/semantic_pass/``, keyed by the dataset's identity (its files'
+    names, sizes and times; the truth folder is written with them), the predictor's name and
+    ``version`` (its weights), the segmentation source's ``version`` (it covers its files),
+    the settings and this module's code."""
     with_truth = truth.truth_available(dataset.root) if with_truth is None else with_truth
+    size = (int(size[0]), int(size[1]))
+    key = cache.make_key(code=(sys.modules[__name__],), dataset=dataset.identity()["sha256"],
+                         predictor=predictor.name, version=predictor.version,
+                         segmentation=segmentation.probability_source.version, size=list(size),
+                         frame_step=int(frame_step), protocol=asdict(test_protocol),
+                         with_truth=bool(with_truth))
+
+    def check(value) -> str | None:
+        return None if isinstance(value, SemanticPass) else "is not a semantic pass"
+
+    return cache.cached_value("semantic_pass", key,
+                              lambda: _semantic_pass(dataset, predictor, segmentation, size,
+                                                     frame_step, test_protocol, with_truth,
+                                                     progress),
+                              codec=PICKLE_CODEC, check=check)
+
+
+def _semantic_pass(dataset: data.Dataset, predictor, segmentation: SegmentationSource,
+                   size: tuple[int, int], frame_step: int,
+                   test_protocol: protocol_module.Protocol, with_truth: bool,
+                   progress: bool) -> SemanticPass:
+    """:func:`semantic_pass`, computed."""
     n_classes = len(CITYSCAPES_CLASSES)
     counts = {"prediction": np.zeros((len(attention.THRESHOLDS), n_classes), np.int64),
               "ground_truth": np.zeros((len(attention.THRESHOLDS), n_classes), np.int64)}

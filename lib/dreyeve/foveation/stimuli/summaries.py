@@ -3,16 +3,19 @@ ratio of thesis Sec. 3.4.3, and the sources compared on the same frames."""
 
 from __future__ import annotations
 
+import sys
+
 import pandas as pd
 
 from ... import data
+from ...study import cache
 from ..constants import (
     TOP_FIXATIONS,
 )
 from ..fixations import top_fixations
 from ..resmap import clip_kept_resolution, kept_resolution, resolution_map
 from .settings import GROUND_TRUTH, PREDICTION, SOURCES
-from .sources import empty_map, map_or_none
+from .sources import empty_map, map_or_none, predictor_id
 
 # --------------------------------------------------------------------------------------------
 # summaries
@@ -48,7 +51,26 @@ def paired_kept_resolution(dataset: data.Dataset, manifest: pd.DataFrame, predic
         size: (height, width) of the maps (the stimuli's frame size).
     Returns:
         One row per clip, one column per source (mean kept resolution over the frames).
+
+    Cached under ``data/cache/kept_resolution_paired/``, keyed by the dataset's identity (its
+    files' names, sizes and times), the clips (id, run, first frame, length), each
+    predictor's name and ``version``, ``size``, ``step``, ``k`` and this module's code.
     """
+    clips = manifest[["clip_id", "run", "start", "frames"]]
+    key = cache.make_key(
+        code=(sys.modules[__name__],), dataset=dataset.identity()["sha256"],
+        clips=cache.array_digest(pd.util.hash_pandas_object(clips, index=False).to_numpy()),
+        predictors={source: predictor_id(p) for source, p in predictors.items()},
+        size=[int(size[0]), int(size[1])], step=int(step), k=int(k))
+    return cache.cached_table("kept_resolution_paired", key,
+                              lambda: _paired_kept_resolution(dataset, manifest, predictors,
+                                                              size, step, k),
+                              columns=list(predictors))
+
+
+def _paired_kept_resolution(dataset: data.Dataset, manifest: pd.DataFrame, predictors: dict,
+                            size: tuple[int, int], step: int, k: int) -> pd.DataFrame:
+    """:func:`paired_kept_resolution`, computed."""
     rows = []
     for clip in manifest.itertuples(index=False):
         run = dataset.run(int(clip.run))
