@@ -292,7 +292,7 @@ def test_the_ceiling_beats_the_mean_map(ci_reports):
     correlates better with its gaze than the other runs' average does); the gap shares are 1 at
     the ceiling and 0 at the baseline by definition."""
     out, _ = ci_reports
-    gap = _table(out, "tab_gap_to_ceiling")
+    gap = _table(out, "gap_to_ceiling")
     assert gap.at["expected_map", "cc_lo"] > gap.at["mean_train_gt", "cc_hi"]
     assert gap.at["expected_map", "kld"] < gap.at["mean_train_gt", "kld"]
     assert gap.at["expected_map", "cc_gap_share"] == pytest.approx(1.0)

@@ -173,7 +173,7 @@ NAMED_TABLES = {
     "fig_3_22_speed_ranges": ["speed_range_kmh", "frames", "det_sigma_prediction",
                               "precision_error_share", "recall_error_share"],
     "sec_3_3_statements": ["claim", "thesis", "ours", "interval", "holds"],
-    "tab_model_efficiency": ["model", "preset", "params", "clips_per_s", "cc", "kld"],
+    "model_efficiency": ["model", "preset", "params", "clips_per_s", "cc", "kld"],
     "fig_3_26_confusion": ["truth", "human", "machine", "answers"],
     "fig_3_28_safety": ["subset", "source", "score", "count", "share", "answers"],
     "fig_3_29_composition": ["score", "TP", "TN", "FP", "FN", "n"],
@@ -199,7 +199,7 @@ NAMED_TABLES = {
     "fig_3_24_actions": ["run", "frame", "action", "heading_change_deg", "speed_kmh"],
     "fig_3_24_action_svm": ["features_of", "clips", "actions", "accuracy", "chance",
                             "binomial_p", "thesis_accuracy"],
-    "tab_gap_to_ceiling": ["model", "kind", "cc", "cc_gap_share", "kld", "kld_gap_share"],
+    "gap_to_ceiling": ["model", "kind", "cc", "cc_gap_share", "kld", "kld_gap_share"],
     "truth_driver_preferences": ["driver", "group", "ground_truth", "prediction", "true_gaze"],
     "truth_driver_summary": ["group", "drivers", "tau_prediction_vs_truth", "sign_agreement"],
     "model_analysis_statements": ["claim", "thesis", "ours", "holds"],
@@ -257,7 +257,7 @@ REQUIRED_VALUES = {
     "learning_curves_sec_3_2": ["model", "step", "loss", "lr"],
     "learning_curves_sec_3_3": ["model", "step", "loss", "lr"],
     "sec_3_3_statements": ["claim", "ours", "holds"],
-    "tab_model_efficiency": ["params", "clips_per_s", "cc", "kld"],
+    "model_efficiency": ["params", "clips_per_s", "cc", "kld"],
     "fig_3_26_confusion": ["human", "machine"],
     "fig_3_29_composition": ["n"],
     "kept_resolution_ratio": ["ours"],
@@ -275,7 +275,7 @@ REQUIRED_VALUES = {
     "fig_3_23_kendall": ["kendall_tau"],
     "fig_3_24_actions": ["action", "speed_kmh"],
     "fig_3_24_action_svm": ["clips", "accuracy", "chance"],
-    "tab_gap_to_ceiling": ["cc", "kld"],
+    "gap_to_ceiling": ["cc", "kld"],
     "truth_driver_preferences": ["ground_truth", "prediction", "true_gaze"],
     "model_analysis_statements": ["claim", "ours", "holds"],
     "vehicle_world_statistics": ["models", "triangles_min", "pose_images", "turntable_images"],
@@ -360,7 +360,7 @@ def test_model_tables_hold_trained_models(ci_reports):
     curves = pd.read_csv(out / "tables" / "learning_curves_sec_3_3.csv")
     assert {"branch_rgb", "branch_flow", "branch_seg", "multibranch"} <= set(curves["model"])
     assert curves["val_loss"].notna().any()  # validation at epoch ends
-    efficiency = pd.read_csv(out / "tables" / "tab_model_efficiency.csv", index_col=0)
+    efficiency = pd.read_csv(out / "tables" / "model_efficiency.csv", index_col=0)
     assert efficiency.loc["multi_branch_fast", "preset"] == "fast"  # same layers, half the frames
     assert efficiency.loc["multi_branch_fast", "params"] <= efficiency.loc["multi_branch", "params"]
     executed = (out / "07_multibranch.ipynb").read_text()

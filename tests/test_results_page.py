@@ -49,7 +49,7 @@ def reports(tmp_path):
     write_csv(out, "tab_3_8", {"model": ["a", "b"], "cc": [0.4926, -0.07342],
                                "cc_lo": [0.344, -0.0949], "cc_hi": [0.5672, -0.0437],
                                "cc_thesis": [0.51, 2.0]})
-    write_csv(out, "tab_gap_to_ceiling", {"model": ["a"], "cc_gap_share": [0.0]})
+    write_csv(out, "gap_to_ceiling", {"model": ["a"], "cc_gap_share": [0.0]})
     write_csv(out, "metrics_statements", {"claim": ["a beats b"], "thesis": ["0.56 vs 0.55"],
                                           "ours": ["0.49 vs -0.07"], "holds": [True]})
     write_csv(out, "tab_4_1_vehicles", {"vehicle": ["car"], "ap": [0.7]})
@@ -58,7 +58,7 @@ def reports(tmp_path):
         "Runs": ["run_statistics"], "Claims": ["overview_statements"]})
     write_notebook(out, "03_metrics", {
         "The models": ["tab_3_8_models"], "Every model": ["tab_3_8"],
-        "The gap": ["tab_gap_to_ceiling"], "Claims": ["metrics_statements"]})
+        "The gap": ["gap_to_ceiling"], "Claims": ["metrics_statements"]})
     write_notebook(out, "11_vehicles", {"Detection": ["tab_4_1_vehicles"]})
     manifest = {"profile": "ci", "dataset": {"synthetic": True}, "updated_at": "now",
                 "notebooks": {name: {"status": "ok", "duration_s": 125.0,
@@ -76,7 +76,7 @@ def test_the_page_leads_with_the_claims_then_the_headline_tables_by_chapter(repo
         "runs are long",  # ... the one that does not hold in full,
         "The 2 that hold",  # the others collapsed
         "tables/tab_3_8.csv",  # then the headline tables: the fullest Table 3.8
-        "tables/tab_gap_to_ceiling.csv",
+        "tables/gap_to_ceiling.csv",
         "The other thesis tables",  # then the rest, in thesis order
         "tables/tab_3_1_summary.csv",
         "tables/tab_3_3_3_4_design.csv",
@@ -106,7 +106,7 @@ def test_long_tables_collapse_into_one_line_that_says_what_they_hold(reports):
 
 def test_intervals_stand_under_their_value_and_thesis_columns_beside_ours(reports):
     page = results.render_index(*reports)
-    section = page[page.index("tables/tab_3_8.csv"):page.index("tables/tab_gap_to_ceiling.csv")]
+    section = page[page.index("tables/tab_3_8.csv"):page.index("tables/gap_to_ceiling.csv")]
     assert "cc_lo" not in section and "cc_hi" not in section
     assert "cc <span class='ci'>[95% CI]</span></th><th class='thesis'>cc_thesis</th>" in section
     assert "0.493<br><span class='ci'>[0.344, 0.567]</span>" in section
@@ -143,7 +143,7 @@ def test_numbers_are_shown_to_their_precision():
     ("tab_3_3_3_4_design", "Tables 3.3, 3.4", [(3, 3), (3, 4)]),
     ("tab_3_10", "Table 3.10", [(3, 10)]),
     ("tab_4_2_detection", "Table 4.2", [(4, 2)]),
-    ("tab_gap_to_ceiling", None, []),
+    ("gap_to_ceiling", None, []),
 ])
 def test_thesis_tables_are_named_by_chapter_and_number(name, item, numbers):
     assert results.thesis_item(name) == item

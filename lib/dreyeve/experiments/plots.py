@@ -124,7 +124,7 @@ def clip_and_prediction(sample: Mapping[str, object], prediction: np.ndarray, *,
 
 
 def efficiency(table: pd.DataFrame, *, target_rate: float):
-    """CC against clips/s (log scale) per model of ``tab_model_efficiency``, the real-time
+    """CC against clips/s (log scale) per model of ``model_efficiency``, the real-time
     target as a vertical line."""
     import matplotlib.pyplot as plt
 

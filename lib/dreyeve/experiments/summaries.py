@@ -347,7 +347,7 @@ def inference_rate(model: torch.nn.Module, dataset: data.Dataset, spec: ClipSpec
 
 def efficiency_row(name: str, trained: TrainedModel, per_frame: pd.DataFrame,
                    clips_per_s: float) -> dict[str, Any]:
-    """One row of ``tab_model_efficiency.csv``: preset, params, clips_per_s, cc, kld."""
+    """One row of ``model_efficiency.csv``: preset, params, clips_per_s, cc, kld."""
     return {"model": name, "preset": trained.settings.get("preset"),
             "width": trained.settings.get("width"),
             "params": parameter_count(trained.model), "clips_per_s": clips_per_s,

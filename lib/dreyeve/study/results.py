@@ -178,7 +178,7 @@ CHAPTERS: tuple[tuple[int, int, str], ...] = (
 )
 #: Tables that lead their chapter's results, by name (``tab_3_6`` also stands for
 #: ``tab_3_6_*``: the one of them with the most rows leads, the others follow with the rest).
-HEADLINE_TABLES: tuple[str, ...] = ("tab_3_6", "tab_3_8", "tab_3_9", "tab_gap_to_ceiling", "tab_4_2")
+HEADLINE_TABLES: tuple[str, ...] = ("tab_3_6", "tab_3_8", "tab_3_9", "gap_to_ceiling", "tab_4_2")
 #: Tables longer than this are collapsed into one line that opens them.
 COLLAPSE_ROWS = 12
 #: Significant digits of a column's largest value; the column's other values get as many
