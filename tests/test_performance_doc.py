@@ -45,6 +45,18 @@ def test_the_manifests_given_replace_the_reports_folder_s(tmp_path):
     assert "11.50" in page.read_text() and "| 0.15 |" not in page.read_text()
 
 
+def test_two_manifests_of_a_profile_get_a_table_each(tmp_path):
+    _manifest(tmp_path / "nothing", "default", {"02_fixation_maps": 360.0, "07_multibranch": 690.0})
+    _manifest(tmp_path / "cached", "default", {"02_fixation_maps": 9.0, "07_multibranch": 12.0})
+    runs = performance.read_manifests(tmp_path, [tmp_path / "nothing" / "manifest.json",
+                                                 tmp_path / "cached" / "manifest.json"])
+    page = performance.render(runs, [], generated_at="now")
+    assert page.count("### `default`, `manifest.json`") == 2
+    assert "**17.50**" in page and "**0.35**" in page  # 1050 s and 21 s, each run on its own
+    assert page.index("cached/manifest.json") < page.index("| 0.15 |") < page.index(
+        "nothing/manifest.json") < page.index("| 6.00 |")
+
+
 def test_a_broken_manifest_is_named(tmp_path):
     (tmp_path / "ci").mkdir()
     (tmp_path / "ci" / "manifest.json").write_text("{\n  'not json'\n}")

@@ -325,12 +325,16 @@ def render(runs: list[NotebookRun], benchmarks: list[BenchmarkOutput], *,
     if not runs:
         out += ["No run has been recorded here yet (`make reproduce` writes "
                 "`reports/<profile>/manifest.json`).", ""]
-    for profile in sorted({r.profile for r in runs}):
-        rows = [r for r in runs if r.profile == profile]
+    # one table per manifest: a profile may show a run from nothing beside a cached rerun
+    sections = sorted({(r.profile, r.manifest) for r in runs},
+                      key=lambda pm: (pm[0], str(pm[1])))
+    for profile, manifest in sections:
+        rows = [r for r in runs if r.profile == profile and r.manifest == manifest]
         commits = sorted({r.git_commit[:10] for r in rows if r.git_commit})
         total = sum(r.duration_s or 0.0 for r in rows)
-        out += [f"### `{profile}`", "",
-                f"From `{_relative(rows[0].manifest)}` (code at commit "
+        several = sum(1 for p, _ in sections if p == profile) > 1
+        out += [f"### `{profile}`" + (f", `{manifest.name}`" if several else ""), "",
+                f"From `{_relative(manifest)}` (code at commit "
                 f"{', '.join(commits) or 'unknown'}; each notebook's last run).", "",
                 "| notebook | status | started (UTC) | minutes |", "|---|---|---|---|"]
         out += [f"| `{r.notebook}` | {r.status} | {r.started_at[:19].replace('T', ' ')} | "
