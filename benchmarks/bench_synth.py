@@ -12,8 +12,10 @@ count, alternating which goes first over ``--rounds`` rounds (the best of each i
 frames/s (garmin frames, each with its 1.2 glasses frames, labels, truth and oracle map) of
 both, their ratio, the CPU time of each generation (user + system of its process and workers,
 imports and cluster start included: on a machine shared with other jobs it moves less than the
-wall time), and whether every file of the two samples is byte-identical (sha256 of each file;
-the differing files are listed). ``--workers 1`` generates in the measuring process itself (no
+wall time), and, when both write the same ``SYNTH_VERSION``, whether every file of the two
+samples is byte-identical (sha256 of each file; the differing files are listed; exit status 1
+if any differs). A baseline of an older version writes other files by design (the version's
+notes in ``synth/writer.py`` say what changed), so only the timings compare. ``--workers 1`` generates in the measuring process itself (no
 cluster, imports before the clock starts): the steady rate of the renderer. Then the projected wall time of the default profile
 (74 runs x 300 frames at the same scale and worker count, the measured rate applied to the
 default's frame count) and the cost of a call on the finished root (which writes nothing:
@@ -31,7 +33,6 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 from timing import best_time
@@ -53,7 +54,7 @@ a = json.loads(sys.argv[1])
 t0 = time.perf_counter()
 synth.generate(Path(a["root"]), runs=a["runs"], frames_per_run=a["frames"], scale=a["scale"], seed=0,
                workers=a["workers"], progress=False)
-print(json.dumps({"wall": time.perf_counter() - t0, "lib": synth.__file__}))
+print(json.dumps({"wall": time.perf_counter() - t0, "lib": synth.__file__, "version": synth.SYNTH_VERSION}))
 """
 
 
@@ -62,10 +63,10 @@ def _cpu_of_children() -> float:
     return use.ru_utime + use.ru_stime
 
 
-def _generate(lib: Path, root: Path, runs, frames, scale, workers) -> tuple[float, float]:
-    """Wall time (s) of generating the sample into ``root`` with the package in ``lib``, and the
+def _generate(lib: Path, root: Path, runs, frames, scale, workers) -> tuple[float, float, str]:
+    """Wall time (s) of generating the sample into ``root`` with the package in ``lib``, the
     CPU time (s, user + system) of the process that did it and of its workers, imports and
-    cluster start included."""
+    cluster start included, and the generator's SYNTH_VERSION."""
     env = dict(os.environ, PYTHONPATH=str(lib))
     arg = json.dumps({"root": str(root), "runs": runs, "frames": frames, "scale": scale, "workers": workers})
     cpu0 = _cpu_of_children()
@@ -75,7 +76,7 @@ def _generate(lib: Path, root: Path, runs, frames, scale, workers) -> tuple[floa
     res = json.loads(out.strip().splitlines()[-1])
     if not res["lib"].startswith(str(lib)):
         raise RuntimeError(f"bench_synth.py: the generator was imported from {res['lib']}, not {lib}")
-    return res["wall"], cpu
+    return res["wall"], cpu, res["version"]
 
 
 def _digests(root: Path) -> dict[str, str]:
@@ -109,10 +110,11 @@ def main(argv=None) -> int:
         libs = {"old": old_lib / "lib", "new": REPO / "lib"}
         walls = {"old": [], "new": []}
         cpus = {"old": [], "new": []}
+        versions = {}
         for r in range(a.rounds):
             for which in (("old", "new") if r % 2 == 0 else ("new", "old")):
                 root = tmp / f"{which}{r}"
-                wall, cpu = _generate(libs[which], root, runs, a.frames, a.scale, a.workers)
+                wall, cpu, versions[which] = _generate(libs[which], root, runs, a.frames, a.scale, a.workers)
                 walls[which].append(wall)
                 cpus[which].append(cpu)
         old_d, new_d = _digests(tmp / "old0"), _digests(tmp / "new0")
@@ -138,7 +140,12 @@ def main(argv=None) -> int:
     print(f"CPU time (all processes, imports and cluster start included; steadier than wall time "
           f"on a shared machine): baseline {cpu_old:.1f} s, this tree {cpu_new:.1f} s, "
           f"{cpu_old / cpu_new:.2f}x")
-    if differ:
+    same_version = versions["old"] == versions["new"]
+    if not same_version:
+        print(f"files: generator {versions['old']} (baseline) against {versions['new']} (this tree): a new "
+              f"version changes the files by design (writer.SYNTH_VERSION's notes), so they are not compared; "
+              f"{len(differ)} of {len(old_d | new_d)} differ")
+    elif differ:
         print(f"files byte-identical: NO ({len(differ)} of {len(old_d | new_d)} differ: {', '.join(differ[:10])})")
     else:
         print(f"files byte-identical: yes (all {len(new_d)} files, sha256)")
@@ -146,7 +153,7 @@ def main(argv=None) -> int:
           f"{default_frames / rate:.0f} s = {default_frames / rate / 60:.1f} min (baseline {default_frames / rate_old / 60:.1f} min)")
     print(f"a call on the finished root (nothing to do): {1000 * up_to_date:.1f} ms "
           f"(best of {a.repeats})")
-    return 0 if not differ else 1
+    return 0 if not differ or not same_version else 1
 
 
 if __name__ == "__main__":

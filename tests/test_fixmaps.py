@@ -482,16 +482,19 @@ def test_world_cache_is_private(world_ds, world_cache):
 
 
 #: Bounds on :func:`truth_checks.registration_error_table` rows: (median px, p95 px,
-#: failed share at most, registered samples at least). Measured on this world:
-#: Highway (run 2) median 1.23, p95 7.61, no failed frame, 96 of 96 samples registered;
-#: Night downtown (run 38) median 10.63, p95 19.94, 7 of 40 frames failed (0.175), 79 samples;
-#: overall median 4.24, p95 15.98, failed 0.0875, 175 samples.
+#: failed share at most, registered samples at least). Measured on this world (generator 1.4):
+#: Highway (run 2) median 1.36, p95 10.14, 1 of 40 frames failed (0.025), 94 of 96 samples
+#: registered; Night downtown (run 38) median 10.58, p95 22.51, 8 of 40 frames failed (0.2), 76
+#: samples; overall median 6.68, p95 20.86, failed 0.1125, 170 samples. The bounds hold one
+#: world, not the method: the tails move with the sensor noise's draw alone. Generator 1.3's
+#: world gave Highway 1.23 / 7.61 px with no frame failed; the same scenes with two other noise
+#: draws 1.69 / 8.41 and 1.57 / 8.98 px, and Downtown p95 40.2 and 17.2 px.
 REGISTRATION_BOUNDS = {
-    "landscape=Highway": (1.6, 9.0, 0.0, 96),
-    "time_of_day=Morning": (1.6, 9.0, 0.0, 96),
-    "landscape=Downtown": (12.0, 22.0, 0.2, 75),
-    "time_of_day=Night": (12.0, 22.0, 0.2, 75),
-    "overall": (5.0, 17.5, 0.1, 171),
+    "landscape=Highway": (1.6, 12.0, 0.025, 94),
+    "time_of_day=Morning": (1.6, 12.0, 0.025, 94),
+    "landscape=Downtown": (12.0, 25.0, 0.225, 72),
+    "time_of_day=Night": (12.0, 25.0, 0.225, 72),
+    "overall": (7.5, 23.0, 0.125, 165),
 }
 
 
@@ -516,11 +519,11 @@ def test_registration_error_against_the_truth(world_ds, validation):
     table = validation["registration_error"]
     assert set(REGISTRATION_BOUNDS) <= set(table.index)
     assert registration_violations(table) == []
-    # the written (noisy) samples: measured median 2.24 / 10.42 px, p95 7.53 / 20.32 px
+    # the written (noisy) samples: measured median 2.19 / 11.23 px, p95 9.49 / 23.18 px
     assert table.loc["landscape=Highway", "median_measured_px"] < 2.8
-    assert table.loc["landscape=Highway", "p95_measured_px"] < 9.0
-    assert table.loc["landscape=Downtown", "median_measured_px"] < 12.0
-    assert table.loc["landscape=Downtown", "p95_measured_px"] < 23.0
+    assert table.loc["landscape=Highway", "p95_measured_px"] < 11.0
+    assert table.loc["landscape=Downtown", "median_measured_px"] < 12.5
+    assert table.loc["landscape=Downtown", "p95_measured_px"] < 26.0
     # the table is the one the per-sample errors and the registrations give
     errors = pd.concat([truth_checks.projection_errors(world_ds, r) for r in WORLD_RUNS],
                        ignore_index=True)
@@ -537,10 +540,10 @@ def test_registration_error_against_the_truth(world_ds, validation):
 
 
 #: :data:`REGISTRATION_BOUNDS` at the profiles' settings (:data:`PROFILE_REGISTRATION`: the
-#: roof video shrunk to 190 rows, CLAHE, 500 features). Measured on this world: Highway median
-#: 1.52, p95 21.3, no failed frame, 96 samples; Night downtown median 11.55, p95 17.1, no
-#: failed frame (CLAHE registers the 7 night frames the original's settings lose), 96 samples;
-#: overall median 9.26, p95 20.5.
+#: roof video shrunk to 190 rows, CLAHE, 500 features). Measured on this world (generator 1.4):
+#: Highway median 1.22, p95 9.04, no failed frame, 96 samples; Night downtown median 11.08, p95
+#: 14.56, no failed frame (CLAHE registers the 8 night frames the original's settings lose), 96
+#: samples; overall median 7.94, p95 14.14 (1.3's world: 1.52 / 21.3, 11.55 / 17.1, 9.26 / 20.5).
 PROFILE_REGISTRATION_BOUNDS = {
     "landscape=Highway": (2.0, 24.0, 0.0, 96),
     "time_of_day=Morning": (2.0, 24.0, 0.0, 96),
@@ -554,7 +557,7 @@ def test_registration_error_against_the_truth_at_the_profiles_settings(world_ds)
     """The registration-vs-truth table at the settings every profile runs (the test above runs
     the original's 540 rows, where the 270-row roof video is used as it is and no point is
     mapped back from a shrunk frame): a point left in the shrunk frame's pixels, a wrong scale,
-    or CLAHE switched off (7 night frames failing) breaks the bounds. A sub-pixel bias of the
+    or CLAHE switched off (8 night frames failing) breaks the bounds. A sub-pixel bias of the
     back-mapping hides in these errors (0.21 px moves the Highway median from 1.52 to 1.62):
     the blob and texture tests above pin that."""
     settings = pipeline.profile_gaze_params(True, 500, 190)
@@ -583,14 +586,17 @@ def test_roof_homography_modes_against_the_truth(validation):
     for offset in (1, 2, 4, 8):
         assert table.loc[offset, "binary"] == table.loc[offset, "direct"]
     assert table.loc[1, "composed"] == table.loc[1, "binary"]  # the same consecutive link
-    # Measured median errors (px), pooled over both runs: composed 0.21 .. 1.28,
-    # binary 0.20 .. 0.87, direct 0.20 .. 1.71 (largest at 12 frames).
-    assert table["binary"].max() < 1.0
+    # Measured median errors (px), pooled over both runs: composed 0.18 .. 1.00,
+    # binary 0.18 .. 1.05, direct 0.18 .. 1.09 (largest at 12 frames).
+    assert table["binary"].max() < 1.25
     assert table["composed"].max() < 1.4
     assert table["direct"].max() < 2.0
-    # binary (the default) beats the consecutive chain at every offset past 1
-    # (measured 0.205 vs 0.267 at 2, 0.868 vs 1.278 at 12)
-    assert (table.loc[2:, "binary"] < table.loc[2:, "composed"]).all()
+    # binary (the default) beats the consecutive chain from 2 to 6 frames apart (measured 0.180
+    # vs 0.241 at 2, 0.428 vs 0.631 at 6) and on average over the offsets (0.507 against 0.538
+    # composed, 0.564 direct). Past 6 the chain was the better on this world (0.745 vs 0.872 at
+    # 8); on generator 1.3's binary won at every offset (0.868 vs 1.278 at 12).
+    assert (table.loc[2:6, "binary"] < table.loc[2:6, "composed"]).all()
+    assert table["binary"].mean() < min(table["composed"].mean(), table["direct"].mean())
 
 
 def test_pipeline_maps_against_the_oracle(world_ds, validation):
@@ -599,12 +605,14 @@ def test_pipeline_maps_against_the_oracle(world_ds, validation):
         r: list(range(0, 40, 5)) for r in WORLD_RUNS}
     assert np.isfinite(maps[["cc", "kld"]].to_numpy()).all()
     by_run = maps.groupby("run")[["cc", "kld"]].agg(["mean", "min"])
-    # Measured: run 2 CC mean 0.953 (min 0.881), KLD mean 0.113; run 38 CC mean 0.709
-    # (min 0.598), KLD mean 0.670.
-    assert by_run.loc[2, ("cc", "mean")] > 0.93 and by_run.loc[2, ("cc", "min")] > 0.85
-    assert by_run.loc[2, ("kld", "mean")] < 0.14
-    assert by_run.loc[38, ("cc", "mean")] > 0.68 and by_run.loc[38, ("cc", "min")] > 0.57
-    assert by_run.loc[38, ("kld", "mean")] < 0.75
+    # Measured (generator 1.4): run 2 CC mean 0.885 (min 0.828), KLD mean 0.252; run 38 CC
+    # mean 0.667 (min 0.542), KLD mean 0.968. (1.3's world: 0.953 (0.881), 0.113; 0.709 (0.598),
+    # 0.670: run 2's frame 8 now fails to register and frame 20 misses by 29 px, which the
+    # maps of frames 10-30 share through the Eq. 3.1 window.)
+    assert by_run.loc[2, ("cc", "mean")] > 0.86 and by_run.loc[2, ("cc", "min")] > 0.80
+    assert by_run.loc[2, ("kld", "mean")] < 0.29
+    assert by_run.loc[38, ("cc", "mean")] > 0.64 and by_run.loc[38, ("cc", "min")] > 0.51
+    assert by_run.loc[38, ("kld", "mean")] < 1.05
     split = validation["pipeline_vs_oracle"]
     assert split.loc["train", "cc_mean"] == pytest.approx(by_run.loc[2, ("cc", "mean")])
     assert split.loc["test", "cc_mean"] == pytest.approx(by_run.loc[38, ("cc", "mean")])
@@ -636,7 +644,8 @@ def test_drifts_on_the_pipeline_maps_follow_the_oracle(world_ds, validation):
         oracle = np.stack([m for _, m in run.saliency_frames()]).astype(np.float32)
         oracle_cc = drifts.cc_to_mean(oracle)
         assert np.isfinite(result["cc"]).all() and np.nanmin(oracle_cc) > 0.6
-        # measured |pipeline - oracle| CC: median 0.006 / 0.033, max 0.031 / 0.131
+        # measured |pipeline - oracle| CC: median 0.021 / 0.041, max 0.059 / 0.136 (1.3's
+        # world: 0.006 / 0.033, 0.031 / 0.131); the oracle's minimum 0.976 / 0.620
         diff = np.abs(result["cc"] - oracle_cc)
         assert np.median(diff) < 0.05 and diff.max() < 0.16
         assert not result["detected"].any() and not result["annotated"].any()
@@ -651,7 +660,10 @@ def test_lower_bound_drops_gaze_below_the_road(world, world_ds, tmp_path):
     reg = pipeline.registration_for(run)
     clean = pipeline.project_samples(run, reg)
     assert clean.bound_y == pytest.approx(0.70 * 270) and clean.dropped_below_bound == 0
-    assert len(clean.points) == 96 and clean.points[:, 1].max() < 140  # measured 131.9
+    gaze = run.gaze()
+    assert gaze["x"].notna().all()  # no blink in run 2's 40 frames
+    registered = reg.etg_ok[gaze["frame_gar"].to_numpy()]  # frame 8 fails to register
+    assert len(clean.points) == registered.sum() == 94 and clean.points[:, 1].max() < 140  # measured 134.7
 
     root = tmp_path / "bonnet"
     shutil.copytree(world, root, ignore=shutil.ignore_patterns("_truth"))
@@ -676,21 +688,21 @@ def test_lower_bound_drops_gaze_below_the_road(world, world_ds, tmp_path):
     assert projected.dropped_below_bound == len(moved)
     assert projected.bound_y == pytest.approx(0.70 * 270)
     assert projected.points[:, 1].max() < 140
-    kept = np.ones(96, bool)
-    kept[moved] = False  # every written sample of run 2 is registered (none is NaN here)
-    np.testing.assert_allclose(projected.points, clean.points[kept])
+    kept = registered.copy()
+    kept[moved] = False
+    np.testing.assert_allclose(projected.points, clean.points[kept[registered]])
 
 
 def test_registration_summary_and_lower_bounds(world_ds):
     summary = pipeline.registration_summary(world_ds)
     assert list(summary.index) == list(WORLD_RUNS)
-    assert summary.loc[2, "etg_failed_share"] == 0
-    assert summary.loc[38, "etg_failed_share"] == pytest.approx(7 / 40)
+    assert summary.loc[2, "etg_failed_share"] == pytest.approx(1 / 40)  # generator 1.3's world: 0
+    assert summary.loc[38, "etg_failed_share"] == pytest.approx(8 / 40)  # 1.3's: 7 / 40
     assert (summary["roof_link_failed_share"] == 0).all()
-    # run 2: median + 6 MADs is above the clip, run 38's (measured 209.4) below it
+    # run 2: median + 6 MADs is above the clip, run 38's (measured 209.7) below it
     assert summary.loc[2, "lower_bound_fraction"] == pytest.approx(0.70)
     assert 0.70 < summary.loc[38, "lower_bound_fraction"] < 0.80
-    assert summary.loc[38, "samples_unregistered"] == 17
+    assert summary.loc[38, "samples_unregistered"] == 20  # 1.3's world: 17
     assert (summary["samples_below_bound"] == 0).all()
 
 

@@ -190,7 +190,7 @@ def test_sift_registers_glasses_to_roof(sift_world, max_height):
         glasses = run.etg_frame(int(fr["etg_frame_of_gar"][t]))
         est = homography.register(homography.detect(glasses, params),
                                   homography.detect(roof, params), params)
-        assert est.ok and est.inliers >= 10, (t, est.matches, est.inliers)  # measured >= 12
+        assert est.ok and est.inliers >= 8, (t, est.matches, est.inliers)  # measured >= 9 (generator 1.4; 12 on 1.3)
         probe_errors.append(np.linalg.norm(homography.apply(est.H, probe)
                                            - homography.apply(fr["H_etg_to_roof"][t], probe),
                                            axis=1).mean())

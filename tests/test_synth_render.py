@@ -1,10 +1,12 @@
-"""The synthetic world's drawing against the drawing it replaced, byte for byte.
+"""The synthetic world's drawing against the drawing it replaced.
 
-The previous path (one box and one quad at a time, the commit before the batched drawing) is
-kept below as a reference, verbatim but for its names; the rendered images, labels, depths and
-visible objects of both must be the same bytes, by day and at night, roof and glasses views
-(with the car's interior). ``benchmarks/bench_synth.py`` checks every file of a generated sample
-against the previous commit's.
+The previous path (one box and one quad at a time through OpenCV's polygon fills and
+perspective warps, the commit before the batched drawing) is kept below as a reference,
+verbatim but for its names. Since generator 1.4 the boxes are drawn by one compiled pass
+(:mod:`dreyeve.synth.raster`) whose pixel coverage differs from OpenCV's at polygon edges, so
+the two must agree closely rather than byte for byte: the same visible objects with the same
+bounds, labels and depths on all but a few pixels in a thousand, images within a small mean
+difference, by day and at night, roof and glasses views (with the car's interior).
 """
 
 from __future__ import annotations
@@ -13,13 +15,26 @@ import cv2
 import numpy as np
 import pytest
 
-from dreyeve.synth import rig
 from dreyeve.synth import render as R
+from dreyeve.synth import rig
 from dreyeve.synth.motion import simulate_motion
-from dreyeve.synth.world import build_world
-from dreyeve.synth.render import (NEAR, SKY, TEX_PX_PER_M, _FACES, _SUN, _boxes_in_view, _clip_near,
-                                  _mean_color, _merge, _render_ground, _render_sky, look_of, textures,
-                                  Rays)
+from dreyeve.synth.raster import BOX_FACES as _FACES
+from dreyeve.synth.render import (
+    _SUN,
+    NEAR,
+    SKY,
+    TEX_PX_PER_M,
+    Camera,
+    Rays,
+    _boxes_in_view,
+    _mean_color,
+    _merge,
+    _render_ground,
+    _render_sky,
+    look_of,
+    textures,
+)
+from dreyeve.synth.world import World, build_world
 
 # ------------------------------------------------------------ the previous drawing (reference)
 
@@ -170,6 +185,21 @@ def _ref_draw_lamps(img, cam, quad_c, front):
                 cv2.circle(img, (int(round(u)), int(round(v))), r, col, -1)
 
 
+def _clip_near(pc: np.ndarray) -> np.ndarray:
+    """Clip a polygon (N, 3) camera coords against z >= NEAR (Sutherland-Hodgman)."""
+    out = []
+    n = len(pc)
+    for i in range(n):
+        a, b = pc[i], pc[(i + 1) % n]
+        ina, inb = a[2] >= NEAR, b[2] >= NEAR
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (NEAR - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out)
+
+
 def _ref_draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissive=False, flat=False,
                uv=None, lo=None, hi=None):
     """Texture-map one planar quad (camera-frame corners (4, 3): top-left, top-right,
@@ -231,16 +261,22 @@ def _ref_draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissi
 # ------------------------------------------------------------------------------------ tests
 
 
-def _same(a, b) -> bool:
-    return a is None and b is None or (a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes())
+def _agreement(new, old) -> dict:
+    """Shares of pixels where the new and the reference drawings agree."""
+    out = {"image": float((np.abs(new[0] - old[0]).max(-1) < 0.02).mean()),
+           "image_mean_abs": float(np.abs(new[0] - old[0]).mean()),
+           "depth": float((np.abs(new[2] - old[2]) <= 1e-3 * np.abs(old[2])).mean())}
+    if old[1] is not None:
+        out["labels"] = float((new[1] == old[1]).mean())
+    return out
 
 
 @pytest.mark.parametrize("run", [2, 13])  # Highway morning cloudy; Downtown night rainy
-def test_drawing_equals_the_previous_byte_for_byte(run):
+def test_drawing_agrees_with_the_previous(run):
     n = 6
     motion = simulate_motion(run, n, 5)
     world = build_world(motion, 5)
-    roof_size, etg_size = rig.sizes(0.1)
+    roof_size, etg_size = rig.sizes(0.25)
     drawn = 0
     for f in range(n):
         t = f / 25.0
@@ -248,12 +284,18 @@ def test_drawing_equals_the_previous_byte_for_byte(run):
         vis_new, vis_old = [], []
         new = R.render_view(world, cam, t, visible=vis_new)
         old = _ref_render_view(world, cam, t, visible=vis_old)
-        assert all(_same(a, b) for a, b in zip(new, old)), f"run {run} roof frame {f}"
-        assert vis_new == vis_old
+        agree = _agreement(new, old)
+        # Measured: labels and depths differ on at most 0.1 % and 0.16 % of the pixels, images
+        # by more than 0.02 on 0.14 %.
+        assert agree["labels"] > 0.997 and agree["depth"] > 0.996 and agree["image"] > 0.995, (run, f, agree)
+        assert agree["image_mean_abs"] < 0.002, (run, f, agree)
+        assert [v[:2] for v in vis_new] == [v[:2] for v in vis_old]
+        assert np.allclose([v[2:] for v in vis_new], [v[2:] for v in vis_old], rtol=0, atol=1e-9)
         drawn += len(vis_new)
         cam = rig.etg_camera(motion, t, 0.1 * f - 0.2, -0.05, 0.02, etg_size)
         quads = rig.interior_quads(motion, t)
         new = R.render_view(world, cam, t, labels=False, extra_quads=quads)
         old = _ref_render_view(world, cam, t, labels=False, extra_quads=quads)
-        assert all(_same(a, b) for a, b in zip(new, old)), f"run {run} glasses frame {f}"
+        agree = _agreement(new, old)
+        assert agree["depth"] > 0.994 and agree["image"] > 0.994 and agree["image_mean_abs"] < 0.002, (run, f, agree)
     assert drawn > 0  # objects were in view: the box paths ran

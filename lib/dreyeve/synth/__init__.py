@@ -11,7 +11,8 @@ inclusive garmin frames) and ``missing_gt.txt`` (``run<TAB>frame``, 0-based). Si
 
 Modules: ``design`` (the 74-run table), ``motion`` (ego motion, road), ``world`` (boxes,
 agents, ground raster), ``driver`` (attention model), ``rig`` (cameras, interior), ``render``
-(rasteriser), ``writer`` (files, resume, parallel), ``expected`` (each frame's expected oracle
+(rasteriser), ``raster`` (its compiled drawing pass: the boxes' geometry and fills, numba),
+``sensor`` (the cameras' sensor noise), ``writer`` (files, resume, parallel), ``expected`` (each frame's expected oracle
 map under the driver model, by Monte Carlo over gaze draws: the ceiling of notebook 09), ``check`` (a plain read-back of the files),
 ``plots`` (notebook figures). The truth folder is read by :mod:`dreyeve.data.truth`; the
 trajectory rule (still / straight / curving) is the analysis's,

@@ -1,4 +1,5 @@
-"""Rasteriser of the synthetic world: ground by per-pixel ray casting, boxes by textured quads.
+"""Rasteriser of the synthetic world: ground by per-pixel ray casting, boxes by textured quads
+(gathered into one drawing list per view and drawn by one compiled pass, :mod:`.raster`).
 
 Cameras follow the OpenCV convention: camera x right, y down, z forward; ``R`` maps world to
 camera coordinates, ``C`` is the centre in world metres, ``K`` the 3x3 intrinsics in pixels of
@@ -14,6 +15,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from . import raster
 from .world import MATERIALS, SKY, World
 
 TEX_PX_PER_M = 16.0
@@ -439,13 +441,7 @@ def render_view(world: World, cam: Camera, t: float, *, labels: bool = True, hea
         _render_sky(img, cam, look, tex, norms_all, az_all, dz_all, ground_all, rows_sky)
 
     boxes = _merge(world.boxes, world.agent_boxes(t))
-    _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible)
-    if extra_quads:
-        quad = _QuadDrawer(img, lab, depth, cam)
-        for q in extra_quads:
-            pc = (q["corners"] - cam.C) @ cam.R.T
-            quad.draw(pc, tex[q["tex"]], np.array(q["color"], np.float32), q.get("cls", 255),
-                      (q["size"][0], q["size"][1]), emissive=False)
+    _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible, extra_quads)
     _tint(img, look)
     return img, lab, depth
 
@@ -471,10 +467,7 @@ def _merge(a: dict, b: dict) -> dict:
     return out
 
 
-# Box corners: 0..3 front face (top-left, top-right, bottom-right, bottom-left seen from the front),
-# 4..7 the same at the back. Faces as corner lists (top-left, top-right, bottom-right, bottom-left
-# as seen from outside), with their dimensions (which box sizes span u and v).
-_FACES = np.array(((0, 1, 2, 3), (5, 4, 7, 6), (4, 0, 3, 7), (1, 5, 6, 2), (4, 5, 1, 0)))
+# The boxes' corners and faces: raster.BOX_FACES.
 _SUN = np.array([0.4, -0.5, 0.77])
 
 
@@ -504,246 +497,127 @@ def _boxes_in_view(cam, boxes, world):
     return idx[np.argsort(-dist[idx], kind="stable")], dist, zc, radius
 
 
-def _draw_silhouette(img, lab, depth, hull, col, cls: int, z: float) -> None:
-    """A box as one flat convex silhouette ``hull`` (the convex hull of its 8 projected corners,
-    1/16 px) in the colour ``col`` (3 floats) and class ``cls``, at camera depth ``z``."""
-    cv2.fillConvexPoly(img, hull, col, lineType=cv2.LINE_8, shift=4)
-    if lab is not None:
-        cv2.fillConvexPoly(lab, hull, cls, lineType=cv2.LINE_8, shift=4)
-    cv2.fillConvexPoly(depth, hull, z, lineType=cv2.LINE_8, shift=4)
-
-
-def _note_visible(visible, oid, cls, lo, hi, dist) -> None:
-    if hi[0] > lo[0] and hi[1] > lo[1]:
-        visible.append((oid, cls, lo[0], lo[1], hi[0], hi[1], dist))
-
-
-def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None):
-    """Draw the boxes in view, farthest first (painter's order). Everything that does not
-    depend on what was drawn before (corners, faces, shading, pixel bounds, lamp positions) is
-    computed once for all boxes with numpy; the loop only issues the drawing calls, in the
-    order and with the values of one box at a time."""
+def _draw_boxes(img, lab, depth, cam, boxes, world, t, look, visible=None, extra_quads=None):
+    """Draw the boxes in view, farthest first (painter's order), then ``extra_quads`` in their
+    order: everything is gathered into one drawing list (:class:`raster.Primitives`) and drawn
+    by one compiled call (:func:`raster.draw`)."""
+    parts = []
     culled = _boxes_in_view(cam, boxes, world)
-    if culled is None:
-        return
+    if culled is not None:
+        parts.append(_box_primitives(cam, boxes, world, t, look, culled, visible))
+    if extra_quads:
+        table = _texture_table()
+        pcs = np.stack([(q["corners"] - cam.C) @ cam.R.T for q in extra_quads])
+        parts.append(_quad_primitives(
+            cam, pcs, np.array([table.ids[q["tex"]] for q in extra_quads]),
+            np.array([q["color"] for q in extra_quads], np.float32), np.array([q.get("cls", 255) for q in extra_quads]),
+            np.array([q["size"] for q in extra_quads], float), np.zeros(len(extra_quads), bool)))
+    if parts:
+        raster.draw(img, lab, depth, raster.Primitives.concat(parts), _atlas())
+
+
+_FLAT_MAX_PX = 150  # faces whose pixel rectangle holds at most this many pixels are drawn flat
+_LAMP_COLOR = np.array(((6.0, 6.0, 5.0), (5.0, 0.3, 0.2)))  # head lamps (front face), tail lamps (back)
+
+
+def _box_primitives(cam, boxes, world, t, look, culled, visible):
+    """The drawing list (:class:`raster.Primitives`) of the boxes in view (``culled``, from
+    :func:`_boxes_in_view`), from one compiled call (:func:`raster.box_primitives`); appends the
+    visible objects' boxes to ``visible`` if it is a list."""
     idx, dist, zc, radius = culled
-    tex = textures()
-    f = cam.K[0, 0]
     h, w = cam.size
-    yaw = boxes["yaw"][idx]
-    c, s_ = np.cos(yaw), np.sin(yaw)
-    fwd = np.stack([s_, c, np.zeros_like(c)], -1)
-    right = np.stack([c, -s_, np.zeros_like(c)], -1)
-    L, W, H = boxes["L"][idx, None], boxes["W"][idx, None], boxes["H"][idx, None]
-    base = np.stack([boxes["x"][idx], boxes["y"][idx], boxes["z0"][idx]], -1)
-    up = np.zeros_like(base)
-    up[:, 2] = H[:, 0]
-    fl = base + fwd * L / 2 - right * W / 2
-    fr = base + fwd * L / 2 + right * W / 2
-    bl = base - fwd * L / 2 - right * W / 2
-    br = base - fwd * L / 2 + right * W / 2
-    corners = np.stack([fl + up, fr + up, fr, fl, bl + up, br + up, br, bl], 1)  # (m, 8, 3)
-    pc = (corners - cam.C) @ cam.R.T
-    zup = np.zeros_like(fwd)
-    zup[:, 2] = 1.0
-    normals = np.stack([fwd, -fwd, -right, right, zup], 1)  # (m, 5, 3)
-    facing = np.einsum("mfk,mfk->mf", normals, corners[:, _FACES[:, 0]] - cam.C) < 0
-    shade = 0.75 + 0.25 * (normals @ _SUN)
-    shade[:, 4] = 1.05
-    dims = np.stack([np.concatenate([W, H], 1), np.concatenate([W, H], 1), np.concatenate([L, H], 1),
-                     np.concatenate([L, H], 1), np.concatenate([W, L], 1)], 1)
-    proj_r = radius[idx] * f / np.maximum(dist[idx], 1e-3)
-    in_front = (pc[:, :, 2] > NEAR).all(1)
-    uv_all = pc[:, :, :2] / np.maximum(pc[:, :, 2:3], NEAR) * (cam.K[0, 0], cam.K[1, 1]) + (cam.K[0, 2], cam.K[1, 2])
-    small_a = (proj_r < 6.0) & in_front  # drawn as one flat silhouette
-    big = np.flatnonzero(~small_a)  # drawn face by face
-    sm = np.flatnonzero(small_a)
-    face_pc = pc[:, _FACES]  # (m, 5, 4, 3)
-    cls_all = boxes["cls"][idx].tolist()
-    lamps = {}
-    if look.night:
-        veh = [j for j, c_j in enumerate(cls_all) if c_j in (13, 14, 15)]
-        if veh:
-            lamps = dict(zip(veh, _lamp_table(cam, face_pc[veh])))
-    names = boxes["tex"]
-    idx_l = idx.tolist()
-    oid_all = boxes["oid"][idx].tolist()
-    # Resolved texture names (traffic lights by their state at t), textures and emission.
-    rnames = []
-    for j, i in enumerate(idx_l):
-        name = names[i]
-        if name == "light":
-            name = f"light_{world.light_state(int(oid_all[j]), t)}"
-        rnames.append(name)
-    textures_ = [tex[name] for name in rnames]
-    emit_l = [look.night and (name.startswith("light") or name.startswith("sign")) for name in rnames]
-    emit_gain = np.where(emit_l, 4.0, 1.0)
     table = _texture_table()
-    tid = np.array([table.ids[name] for name in rnames], dtype=np.intp)
-    means = table.means[tid]  # (m, 3) float32, _mean_color of each box's texture
-
-    # Boxes drawn face by face (the first axis runs over ``big``). Each face's pixel rectangle
-    # (x0, y0, x1, y1), its corners relative to it in 1/16 px and its mean depth, the gain
-    # (float32 colour times float64 shade, x4 when emissive), the flat colour (texture mean
-    # times gain) and the texture's perspective map into the rectangle, as _QuadDrawer.draw
-    # computes them one face at a time (valid for faces in front of the camera).
-    # (Rectangles clamped to -1..w / h before the integer cast: a face clamped there is empty
-    # either way.)
-    face_uv = uv_all[big][:, _FACES]  # (b, 5, 4, 2)
-    face_lo = face_uv.min(2)
-    face_hi = face_uv.max(2)
-    rect = np.concatenate([np.clip(np.trunc(face_lo), 0, (w, h)), np.clip(np.trunc(face_hi) + 2, -1, (w, h))], -1)
-    with np.errstate(invalid="ignore", over="ignore"):
-        rect_i = rect.astype(np.int64)
-        face_pts = np.round((face_uv - rect_i[:, :, None, :2]) * 16).astype(np.int32, order="C")
-    bpc = face_pc[big]
-    fz = bpc[..., 2]
-    face_zmean = (((fz[..., 0] + fz[..., 1]) + fz[..., 2]) + fz[..., 3]) * 0.25
-    colors32 = boxes["color"][idx[big]].astype(np.float32)
-    face_gain = colors32[:, None, :] * shade[big][:, :, None]  # (b, 5, 3)
-    gain = face_gain * emit_gain[big][:, None, None]
-    flat_col = means[big][:, None, :] * gain
-    bdims = dims[big]
-    th = table.heights[tid[big]][:, None]
-    tw = table.widths[tid[big]][:, None]
-    whole = (th <= 64) | (tw <= 64)  # small textures (cars, signs, people) span the whole face
-    u_px = np.where(whole, tw - 1, np.minimum(tw - 1, np.maximum(2.0, bdims[..., 0] * TEX_PX_PER_M)))
-    v_px = np.where(whole, th - 1, np.minimum(th - 1, np.maximum(2.0, bdims[..., 1] * TEX_PX_PER_M)))
-    B = np.empty(bpc.shape[:2] + (3, 3))
-    origin = bpc[:, :, 0]
-    B[..., 0] = (bpc[:, :, 1] - origin) / u_px[..., None]
-    B[..., 1] = (bpc[:, :, 3] - origin) / v_px[..., None]
-    B[..., 2] = origin
-    warp = cam.K @ B  # (b, 5, 3, 3)
-    warp[..., 0, :] -= rect_i[..., 0, None] * warp[..., 2, :]
-    warp[..., 1, :] -= rect_i[..., 1, None] * warp[..., 2, :]
-    # The faces fill_known draws (facing, of a box in front, rectangle not empty), in drawing
-    # order (box by box, faces in order), with the values it takes as Python numbers: only
-    # these are converted.
-    front_big = in_front[big]
-    drawn = facing[big] & front_big[:, None] & (rect_i[..., 2] - rect_i[..., 0] >= 1) & (
-        rect_i[..., 3] - rect_i[..., 1] >= 1)
-    n_drawn = drawn.sum(1).tolist()
-    rect_d = rect_i[drawn].tolist()
-    top_d = (np.nonzero(drawn)[1] == 4).tolist()
-    pts_d = face_pts[drawn]
-    zmean_d = face_zmean[drawn].tolist()
-    flat_d = flat_col[drawn].tolist()
-    gain_d = gain[drawn].tolist()
-    warp_d = warp[drawn]
-
-    # Small boxes' silhouettes (the first axis runs over ``sm``): corners in 1/16 px and the flat
-    # colour (texture mean times the box colour times 0.85, x4 when emissive).
-    sil_pts = np.round(uv_all[sm] * 16).astype(np.int32)
-    sil_col = ((means[sm] * boxes["color"][idx[sm]] * 0.85) * emit_gain[sm][:, None]).tolist()
-    sil_z = zc[idx[sm]].tolist()
-
+    names = boxes["tex"]
+    oid = boxes["oid"]
+    # Texture of each box in view (traffic lights by their state at t); lights and signs glow
+    # at night (x4), and vehicles carry lamps.
+    tid = np.zeros(len(names), np.int64)
+    tid[idx] = [table.ids[names[i] if names[i] != "light" else f"light_{world.light_state(int(oid[i]), t)}"]
+                for i in idx.tolist()]
+    cls_all = boxes["cls"]
+    gain_mult = np.ones(len(names))
+    lamps = np.zeros(len(names), bool)
+    if look.night:
+        gain_mult[idx] = np.where(table.glows[tid[idx]], 4.0, 1.0)
+        lamps[idx] = np.isin(cls_all[idx], (13, 14, 15))
+    m = idx.size
+    prim = raster.Primitives.empty(9 * m)
+    bounds = np.empty((m, 4))
+    n = raster.box_primitives(
+        idx, boxes["x"], boxes["y"], boxes["z0"], boxes["L"], boxes["W"], boxes["H"], boxes["yaw"],
+        np.ascontiguousarray(boxes["color"], float), tid, gain_mult, lamps, zc, dist, radius, cls_all,
+        cam.K, cam.R, cam.C, h, w, NEAR, _FLAT_MAX_PX, TEX_PX_PER_M, _SUN, _LAMP_COLOR, table.means,
+        table.heights, table.widths, prim.kind, prim.verts, prim.nverts, prim.cls, prim.z, prim.color, prim.tex,
+        prim.inv, bounds)
     # Boxes of object classes (>= 5 but vegetation and terrain) enter ``visible`` with their
     # corners' pixel bounds clipped to the image, and their distance.
-    box_bounds = {}
     if visible is not None:
-        cls_a = boxes["cls"][idx]
-        obj = np.flatnonzero((cls_a >= 5) & (cls_a != 8) & (cls_a != 9))
-        lo_ = np.clip(uv_all[obj].min(1), 0, (w - 1, h - 1)).tolist()
-        hi_ = np.clip(uv_all[obj].max(1), 0, (w - 1, h - 1)).tolist()
-        box_bounds = dict(zip(obj.tolist(), zip(lo_, hi_, dist[idx[obj]].tolist())))
-    small = small_a.tolist()
-    lit_small = (proj_r > 1.5).tolist()
-    in_front_l = in_front.tolist()
-    facing_big = facing[big].tolist()
-    drawn_l = drawn.tolist()
-    quad = _QuadDrawer(img, lab, depth, cam)
-    kb = ks = q = 0  # positions in ``big``, ``sm`` and the drawn faces
-    for j in range(len(idx_l)):
-        cls = int(cls_all[j])
-        if small[j]:
-            # Small box: one flat silhouette instead of textured faces.
-            _draw_silhouette(img, lab, depth, cv2.convexHull(sil_pts[ks]), sil_col[ks], cls, sil_z[ks])
-            ks += 1
-            if visible is not None and cls >= 5 and cls not in (8, 9):
-                _note_visible(visible, int(oid_all[j]), cls, *box_bounds[j])
-            if look.night and cls in (13, 14, 15) and lit_small[j]:
-                for fi in (0, 1):
-                    if facing[j, fi]:
-                        _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
-            continue
-        k = kb
-        kb += 1
-        texture = textures_[j]
-        if visible is not None and cls >= 5 and cls not in (8, 9):
-            _note_visible(visible, int(oid_all[j]), cls, *box_bounds[j])
-        front = in_front_l[j]
-        lamps_j = look.night and cls in (13, 14, 15)
-        if front and not lamps_j:  # the faces drawn, nothing between them
-            q0, q = q, q + n_drawn[k]
-            for i in range(q0, q):
-                x0, y0, x1, y1 = rect_d[i]
-                quad.fill_known(texture, cls, top_d[i], x0, y0, x1, y1, pts_d[i], zmean_d[i], flat_d[i],
-                                gain_d[i], warp_d[i])
-            continue
-        for fi in [fi for fi in range(5) if facing_big[k][fi]]:
-            if front:
-                if drawn_l[k][fi]:
-                    x0, y0, x1, y1 = rect_d[q]
-                    quad.fill_known(texture, cls, top_d[q], x0, y0, x1, y1, pts_d[q], zmean_d[q], flat_d[q],
-                                    gain_d[q], warp_d[q])
-                    q += 1
-            else:
-                quad.draw(face_pc[j, fi], texture, face_gain[k, fi], cls, bdims[k, fi], emissive=emit_l[j],
-                          flat=(fi == 4))
-            if lamps_j and fi < 2:
-                _draw_lamp_pair(img, lamps[j][fi], front=(fi == 0))
+        cls_v = cls_all[idx]
+        shown = np.flatnonzero((cls_v >= 5) & (cls_v != 8) & (cls_v != 9) & (bounds[:, 2] > bounds[:, 0])
+                               & (bounds[:, 3] > bounds[:, 1]))
+        for j, b in zip(shown.tolist(), bounds[shown].tolist(), strict=True):
+            i = int(idx[j])
+            visible.append((int(oid[i]), int(cls_all[i]), b[0], b[1], b[2], b[3], float(dist[i])))
+    return raster.Primitives(*(a[:n] for a in (prim.kind, prim.verts, prim.nverts, prim.cls, prim.z, prim.color,
+                                               prim.tex, prim.inv)))
 
 
-def _lamp_table(cam, face_pc: np.ndarray) -> list:
-    """Head (white, front face) or tail (red, back face) lamps near the lower corners of a
-    vehicle face: for faces 0 and 1 of every box (``face_pc`` (m, 5, 4, 3) camera coords), per
-    box, per face, a list of (u, v, r) (pixel centre and radius, ints) of the lamps in front of
-    the camera and near the image."""
-    a, c_, d = face_pc[:, :2, 0], face_pc[:, :2, 2], face_pc[:, :2, 3]
-    out = []
-    for p in (d + (c_ - d) * 0.15 + (a - d) * 0.3, d + (c_ - d) * 0.85 + (a - d) * 0.3):  # (m, 2, 3)
-        pz = p[..., 2]
-        ok = pz > NEAR
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = cam.K[0, 0] * p[..., 0] / pz + cam.K[0, 2]
-            v = cam.K[1, 1] * p[..., 1] / pz + cam.K[1, 2]
-            rr = cam.K[0, 0] * 0.12 / pz
-        ok &= (-5 < u) & (u < cam.size[1] + 5) & (-5 < v) & (v < cam.size[0] + 5)
-        out.append((ok.tolist(), u.tolist(), v.tolist(), rr.tolist()))
-    table = []
-    for j in range(face_pc.shape[0]):
-        per_face = []
-        for fi in range(2):
-            lamps = []
-            for ok, u, v, rr in out:
-                if ok[j][fi]:
-                    lamps.append((int(round(u[j][fi])), int(round(v[j][fi])), max(1, int(round(rr[j][fi])))))
-            per_face.append(lamps)
-        table.append(per_face)
-    return table
+def _texture_maps(K, quads, dims_m, tex_h, tex_w) -> np.ndarray:
+    """(q, 3, 3) image -> texture maps (homographies up to scale) of quads (q, 4, 3) camera
+    coordinates (top-left, top-right, bottom-right, bottom-left) of sizes ``dims_m`` (q, 2) m, for
+    textures of (tex_h, tex_w) (q,) px: small textures (cars, signs, people; a side of at most
+    64 px) span the whole face, the others repeat every TEX_PX_PER_M pixels per metre."""
+    dims_m = np.asarray(dims_m, float).reshape(-1, 2)
+    whole = (tex_h <= 64) | (tex_w <= 64)
+    u_px = np.where(whole, tex_w - 1, np.minimum(tex_w - 1, np.maximum(2.0, dims_m[:, 0] * TEX_PX_PER_M)))
+    v_px = np.where(whole, tex_h - 1, np.minimum(tex_h - 1, np.maximum(2.0, dims_m[:, 1] * TEX_PX_PER_M)))
+    origin = quads[:, 0]
+    B = np.empty((len(quads), 3, 3))
+    B[..., 0] = (quads[:, 1] - origin) / u_px[:, None]
+    B[..., 1] = (quads[:, 3] - origin) / v_px[:, None]
+    B[..., 2] = origin
+    M = K @ B  # texture pixel -> image pixel
+    # The adjugate is the inverse up to scale, which the division by the third row cancels;
+    # its columns are the cross products of M's rows.
+    r0, r1, r2 = M[:, 0], M[:, 1], M[:, 2]
+    adj = np.empty_like(M)
+    for col, (a, b) in enumerate(((r1, r2), (r2, r0), (r0, r1))):
+        adj[:, 0, col] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+        adj[:, 1, col] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+        adj[:, 2, col] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return adj
 
 
-def _draw_lamp_pair(img, lamps, front) -> None:
-    """Draw one face's lamps (from :func:`_lamp_table`): white at the front, red at the back."""
-    col = (6.0, 6.0, 5.0) if front else (5.0, 0.3, 0.2)
-    for u, v, r in lamps:
-        cv2.circle(img, (u, v), r, col, -1)
-
-
-def _clip_near(pc: np.ndarray) -> np.ndarray:
-    """Clip a polygon (N, 3) camera coords against z >= NEAR (Sutherland-Hodgman)."""
-    out = []
+def _quad_primitives(cam, pc, tex_id, gain, cls, dims_m, flat):
+    """Planar quads (camera coordinates (q, 4, 3): top-left, top-right, bottom-right,
+    bottom-left) as a drawing list (:class:`raster.Primitives`), in their order, without the
+    quads wholly off screen or behind the camera (:func:`raster.quads_to_polygons`, which clips
+    quads reaching behind the near plane there). ``tex_id`` (q,) the
+    textures, ``gain`` (q, 3) float32 the colour gains, ``cls`` (q,) the classes, ``dims_m``
+    (q, 2) the sizes (m), ``flat`` (q,) bool: drawn flat (texture mean times gain), as is any
+    quad whose pixel rectangle holds at most _FLAT_MAX_PX pixels."""
+    h, w = cam.size
+    table = _texture_table()
     n = len(pc)
-    for i in range(n):
-        a, b = pc[i], pc[(i + 1) % n]
-        ina, inb = a[2] >= NEAR, b[2] >= NEAR
-        if ina:
-            out.append(a)
-        if ina != inb:
-            t = (NEAR - a[2]) / (b[2] - a[2])
-            out.append(a + t * (b - a))
-    return np.array(out)
+    verts = np.empty((n, raster.MAX_VERTICES, 2))
+    nverts = np.zeros(n, np.int64)
+    flat_all = np.zeros(n, bool)
+    keep = raster.quads_to_polygons(np.ascontiguousarray(pc, float), cam.K, h, w, NEAR, _FLAT_MAX_PX,
+                                    np.asarray(flat, bool), verts, nverts, flat_all)
+    kept = np.flatnonzero(keep)
+    t_ = np.asarray(tex_id)[kept]
+    g = np.asarray(gain, np.float32)[kept]
+    is_flat = flat_all[kept]
+    prim = raster.Primitives.empty(kept.size)
+    prim.kind[:] = np.where(is_flat, raster.POLYGON_FLAT, raster.POLYGON_TEXTURED)
+    prim.verts[:] = verts[kept]
+    prim.nverts[:] = nverts[kept]
+    prim.cls[:] = np.asarray(cls)[kept]
+    prim.z[:] = pc[kept, :, 2].mean(1)
+    prim.color[:] = np.where(is_flat[:, None], table.means[t_] * g, g)
+    prim.tex[:] = t_
+    prim.inv[:] = _texture_maps(cam.K, pc[kept], np.asarray(dims_m)[kept], table.heights[t_], table.widths[t_])
+    return prim
 
 
 _MEANS: dict = {}
@@ -758,6 +632,7 @@ class _TextureTable:
     means: np.ndarray
     heights: np.ndarray
     widths: np.ndarray
+    glows: np.ndarray  # (n,) bool: lights and signs, emissive at night
 
 
 @lru_cache(maxsize=1)
@@ -767,7 +642,14 @@ def _texture_table() -> _TextureTable:
     return _TextureTable({name: i for i, name in enumerate(names)},
                          np.stack([_mean_color(tex[name]) for name in names]),
                          np.array([tex[name].shape[0] for name in names], dtype=np.int64),
-                         np.array([tex[name].shape[1] for name in names], dtype=np.int64))
+                         np.array([tex[name].shape[1] for name in names], dtype=np.int64),
+                         np.array([name.startswith(("light", "sign")) for name in names]))
+
+
+@lru_cache(maxsize=1)
+def _atlas() -> raster.Atlas:
+    """Every texture packed for :func:`raster.draw`, indexed as in :func:`_texture_table`."""
+    return raster.pack_atlas(list(textures().values()))
 
 
 def _mean_color(texture: np.ndarray) -> np.ndarray:
@@ -775,111 +657,6 @@ def _mean_color(texture: np.ndarray) -> np.ndarray:
     if key not in _MEANS:
         _MEANS[key] = np.broadcast_to(texture.reshape(-1, texture.shape[-1] if texture.ndim == 3 else 1).mean(0), (3,))
     return _MEANS[key]
-
-
-class _QuadDrawer:
-    """Draws planar quads into one view's img / lab / depth (see :func:`_draw_quad`), holding
-    what stays the same from quad to quad: the camera's constants and a mask buffer."""
-
-    def __init__(self, img, lab, depth, cam):
-        self.img, self.lab, self.depth = img, lab, depth
-        self.K = cam.K
-        self.h, self.w = cam.size
-        self._mask = np.empty((self.h, self.w), np.uint8)
-
-    def draw(self, pc, texture, color, cls, dims_m, emissive=False, flat=False, uv=None, lo=None, hi=None):
-        K = self.K
-        if uv is None:
-            z = pc[:, 2]
-            if max(z[0], z[1], z[2], z[3]) < NEAR:
-                return
-            poly = _clip_near(pc) if min(z[0], z[1], z[2], z[3]) < NEAR else pc
-            if len(poly) < 3:
-                return
-            uv = poly[:, :2] / poly[:, 2:3] * (K[0, 0], K[1, 1]) + (K[0, 2], K[1, 2])
-            lo = uv.min(0)
-            hi = uv.max(0)
-        h, w = self.h, self.w
-        lo0, lo1 = lo.tolist()
-        hi0, hi1 = hi.tolist()
-        x0 = max(int(lo0), 0)
-        y0 = max(int(lo1), 0)
-        x1 = min(int(hi0) + 2, w)
-        y1 = min(int(hi1) + 2, h)
-        if x1 - x0 < 1 or y1 - y0 < 1:
-            return
-        pts = np.round((uv - (x0, y0)) * 16).astype(np.int32)
-        z0, z1, z2, z3 = pc[:, 2].tolist()
-        self.fill(pc, texture, color, cls, dims_m, emissive, flat, x0, y0, x1, y1, pts,
-                  (z0 + z1 + z2 + z3) * 0.25)
-
-    def fill(self, pc, texture, color, cls, dims_m, emissive, flat, x0, y0, x1, y1, pts, zmean):
-        """Draw a quad whose pixel rectangle (x0..x1, y0..y1, not empty), corners relative to
-        it (``pts``, 1/16 px) and mean depth are known."""
-        K = self.K
-        rw, rh = x1 - x0, y1 - y0
-        gain = color * (4.0 if emissive else 1.0)
-        if self.lab is not None:
-            cv2.fillConvexPoly(self.lab[y0:y1, x0:x1], pts, int(cls), lineType=cv2.LINE_8, shift=4)
-        cv2.fillConvexPoly(self.depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
-        if flat or rw * rh <= 150:
-            c0, c1, c2 = (_mean_color(texture) * gain).tolist()
-            cv2.fillConvexPoly(self.img[y0:y1, x0:x1], pts, (c0, c1, c2), lineType=cv2.LINE_8, shift=4)
-            return
-        mask = self._mask[:rh, :rw]
-        mask.fill(0)
-        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
-        wm, hm = dims_m
-        th, tw = texture.shape[:2]
-        if th <= 64 or tw <= 64:
-            u_px, v_px = tw - 1, th - 1  # small textures (cars, signs, people) span the whole face
-        else:
-            u_px = min(tw - 1, max(2.0, wm * TEX_PX_PER_M))
-            v_px = min(th - 1, max(2.0, hm * TEX_PX_PER_M))
-        origin = pc[0]
-        B = np.empty((3, 3))
-        B[:, 0] = (pc[1] - origin) / u_px
-        B[:, 1] = (pc[3] - origin) / v_px
-        B[:, 2] = origin
-        M = K @ B
-        M[0] -= x0 * M[2]
-        M[1] -= y0 * M[2]
-        patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        if patch.ndim == 2:
-            patch = cv2.merge([patch, patch, patch])
-        g0, g1, g2 = gain.tolist()
-        patch = cv2.multiply(patch, (g0, g1, g2, 0.0))
-        cv2.copyTo(patch, mask, self.img[y0:y1, x0:x1])
-
-
-    def fill_known(self, texture, cls, flat, x0, y0, x1, y1, pts, zmean, flat_col, gain, M):
-        """:meth:`fill` with the flat colour, the gain (lists of 3 floats) and the perspective
-        map ``M`` (3, 3) of the texture into the rectangle already computed."""
-        rw, rh = x1 - x0, y1 - y0
-        if self.lab is not None:
-            cv2.fillConvexPoly(self.lab[y0:y1, x0:x1], pts, cls, lineType=cv2.LINE_8, shift=4)
-        cv2.fillConvexPoly(self.depth[y0:y1, x0:x1], pts, zmean, lineType=cv2.LINE_8, shift=4)
-        if flat or rw * rh <= 150:
-            cv2.fillConvexPoly(self.img[y0:y1, x0:x1], pts, flat_col, lineType=cv2.LINE_8, shift=4)
-            return
-        mask = self._mask[:rh, :rw]
-        mask.fill(0)
-        cv2.fillConvexPoly(mask, pts, 255, lineType=cv2.LINE_8, shift=4)
-        patch = cv2.warpPerspective(texture, M, (rw, rh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
-        if patch.ndim == 2:
-            patch = cv2.merge([patch, patch, patch])
-        patch = cv2.multiply(patch, (gain[0], gain[1], gain[2], 0.0))
-        cv2.copyTo(patch, mask, self.img[y0:y1, x0:x1])
-
-
-def _draw_quad(img, lab, depth, cam, pc, texture, color, cls, dims_m, emissive=False, flat=False,
-               uv=None, lo=None, hi=None):
-    """Texture-map one planar quad (camera-frame corners (4, 3): top-left, top-right,
-    bottom-right, bottom-left) into img / lab / depth, painter's order (no depth test).
-    Small or ``flat`` quads get the texture's mean colour instead of the texture. ``uv``, ``lo``,
-    ``hi``: the corners' pixels and their bounds, when the caller has them (all z >= NEAR)."""
-    _QuadDrawer(img, lab, depth, cam).draw(pc, texture, color, cls, dims_m, emissive=emissive, flat=flat,
-                                           uv=uv, lo=lo, hi=hi)
 
 
 def to_uint8(img: np.ndarray, gain: float = 1.0, gamma: float = 1 / 2.2) -> np.ndarray:

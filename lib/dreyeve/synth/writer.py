@@ -32,11 +32,15 @@ from .design import DESIGN, design_of, design_text
 from .driver import n_etg_frames, simulate_gaze
 from .motion import rng_for, simulate_motion, speed_course_text
 from .render import render_view, to_uint8
+from .sensor import add_noise
 from .world import build_world
 
 #: Version of the generator; part of every run's ``.complete`` marker.
 #: 1.2: sizes in ``meta.json`` are (height, width). 1.3: true optical flow in ``flow.npz``.
-SYNTH_VERSION = "1.3"
+#: 1.4: boxes drawn by one compiled pass (``raster``: pixel coverage within a pixel of the old
+#: OpenCV fills), the sensor noise drawn by ``sensor`` (its distribution unchanged, another
+#: random stream), the fixation-map video in grey JPEGs, the truth's npz at zlib level 1.
+SYNTH_VERSION = "1.4"
 #: The truth holds the roof camera's true motion field for frames f with f % every == offset.
 TRUE_FLOW_EVERY, TRUE_FLOW_OFFSET = 50, 25
 
@@ -56,6 +60,9 @@ def _params(run: int, frames_per_run: int, scale: float, seed: int) -> dict:
 # ---------------------------------------------------------------------------------- file helpers
 
 
+NPZ_COMPRESSLEVEL = 1  # zlib's fastest: labels take 2x the space of level 6 in 1/3 of the time
+
+
 def save_npz(path: Path, **arrays) -> None:
     """Compressed npz with fixed zip timestamps, so equal arrays give byte-identical files."""
     buf = io.BytesIO()
@@ -65,7 +72,7 @@ def save_npz(path: Path, **arrays) -> None:
             info.compress_type = zipfile.ZIP_DEFLATED
             a = io.BytesIO()
             np.lib.format.write_array(a, np.asanyarray(arr), allow_pickle=False)
-            zf.writestr(info, a.getvalue())
+            zf.writestr(info, a.getvalue(), compresslevel=NPZ_COMPRESSLEVEL)
     _write_bytes(path, buf.getvalue())
 
 
@@ -78,17 +85,21 @@ def _write_text(path: Path, text: str) -> None:
 
 
 class _Video:
-    """MJPG AVI writer of RGB frames (intra-only, so seeking is exact)."""
+    """MJPG AVI writer of RGB frames, or of grey frames (one-channel JPEGs, which readers
+    decode to three equal channels) when ``grey`` (intra-only, so seeking is exact)."""
 
-    def __init__(self, path: Path, fps: float, size: tuple[int, int]):
+    def __init__(self, path: Path, fps: float, size: tuple[int, int], grey: bool = False):
         height, width = size
         self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), fps,
-                                      (width, height))
+                                      (width, height), isColor=not grey)
         if not self.writer.isOpened():
             raise RuntimeError(f"cannot open a video writer for {path}")
 
     def write_rgb(self, rgb: np.ndarray) -> None:
         self.writer.write(cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+
+    def write_grey(self, grey: np.ndarray) -> None:
+        self.writer.write(grey)
 
     def close(self) -> None:
         self.writer.release()
@@ -188,7 +199,7 @@ def true_forward_flow(cam0, cam1, depth: np.ndarray) -> tuple[np.ndarray, np.nda
     return flow, valid
 
 
-def _post_roof(img, look_night, rain, rng):
+def _post_roof(img, look_night, rain, rng, rng_noise):
     rgb = to_uint8(img, gain=1.0 if not look_night else 2.2)
     if rain:
         h, w = rgb.shape[:2]
@@ -200,27 +211,18 @@ def _post_roof(img, look_night, rain, rng):
         for xi, yi, li in zip(x, y, ln, strict=True):
             cv2.line(streaks, (int(xi), int(yi)), (int(xi) + 1, int(yi + li)), 255, 1)
         rgb = cv2.addWeighted(rgb, 1.0, cv2.merge([streaks] * 3), 0.12, 0)
-    return _add_noise(rgb, 1.5 if not look_night else 3.0)
-
-
-def _add_noise(rgb: np.ndarray, sigma: float) -> np.ndarray:
-    """Gaussian sensor noise from OpenCV's generator (seeded per run, so deterministic)."""
-    noise = np.empty(rgb.shape, np.int16)
-    cv2.randn(noise, 0, sigma)
-    noise += rgb  # clip(rgb + noise, 0, 255) in int16
-    np.clip(noise, 0, 255, out=noise)
-    return noise.astype(np.uint8)
+    return add_noise(rgb, 1.5 if not look_night else 3.0, rng_noise)
 
 
 # ETG colour response: a little warmer and less saturated, its own gamma and noise.
 _ETG_COLOR = np.array([[0.92, 0.10, 0.02], [0.05, 0.88, 0.07], [0.02, 0.10, 0.80]], np.float32)
 
 
-def _post_etg(img, gain, rng):
-    x = np.clip(img @ _ETG_COLOR.T * gain, 0, 1)
+def _post_etg(img, gain, rng_noise):
+    x = cv2.transform(img, _ETG_COLOR * np.float32(gain))  # (img @ _ETG_COLOR.T) * gain; to_uint8 clips
     rgb = to_uint8(x, gamma=1 / 1.9).astype(np.float32)
     rgb = cv2.GaussianBlur(rgb, (3, 3), 0.6).astype(np.uint8)
-    return _add_noise(rgb, 3.0)
+    return add_noise(rgb, 3.0, rng_noise)
 
 
 @dataclass
@@ -238,7 +240,7 @@ class _RoofPass:
 
 
 def _render_roof(world, motion, n: int, roof_size: tuple[int, int], *, night: bool, rain: bool,
-                 rng_post, out_dir: Path) -> _RoofPass:
+                 rng_post, rng_noise, out_dir: Path) -> _RoofPass:
     """Render the roof camera's ``n`` frames into ``video_garmin.avi`` and ``mean_frame.png``;
     keep the labels, depths, visible objects and the sampled true motion fields."""
     cams = [rig.roof_camera(motion, f / GARMIN_FPS, roof_size) for f in range(n)]
@@ -255,7 +257,7 @@ def _render_roof(world, motion, n: int, roof_size: tuple[int, int], *, night: bo
             with np.errstate(over="ignore"):  # beyond float16: inf, read as not valid
                 roof.flows.append(field_.astype(np.float16))
             roof.flow_valid.append(valid)
-        rgb = _post_roof(img, night, rain, rng_post)
+        rgb = _post_roof(img, night, rain, rng_post, rng_noise)
         video.write_rgb(rgb)
         mean_acc += rgb
         roof.labels[f] = lab
@@ -267,7 +269,7 @@ def _render_roof(world, motion, n: int, roof_size: tuple[int, int], *, night: bo
 
 
 def _render_glasses(world, motion, gaze, n: int, etg_size: tuple[int, int], *, night: bool,
-                    rng_post, out_dir: Path) -> tuple[list, np.ndarray, dict]:
+                    rng_noise, out_dir: Path) -> tuple[list, np.ndarray, dict]:
     """Render the glasses camera (auto exposure, the car's interior) into ``video_etg.avi``.
 
     Returns:
@@ -292,7 +294,7 @@ def _render_glasses(world, motion, gaze, n: int, etg_size: tuple[int, int], *, n
         mean = float(np.mean(img)) + 1e-3
         target = 0.22 if not night else 0.06
         gain = float(np.clip(0.85 * gain + 0.15 * (target / mean), 0.5, 6.0))
-        video.write_rgb(_post_etg(img, gain, rng_post))
+        video.write_rgb(_post_etg(img, gain, rng_noise))
         if i in need:
             points_for_gar[i] = (grid_etg, _backproject(cam, grid_etg, depth))
     video.close()
@@ -347,7 +349,7 @@ def _write_fixation_maps(out_dir: Path, gaze, roof_cams: list, n: int, roof_size
     """The oracle fixation maps into ``video_saliency.avi`` and ``mean_gt.png``; returns the
     frames without any gaze point in their window (``missing_gt.txt``)."""
     half = MAP_WINDOW_FRAMES // 2
-    video = _Video(out_dir / "video_saliency.avi", GARMIN_FPS, roof_size)
+    video = _Video(out_dir / "video_saliency.avi", GARMIN_FPS, roof_size, grey=True)
     by_frame = samples_by_frame(gaze, n)
     missing = []
     gt_acc = np.zeros(roof_size, np.float64)
@@ -359,7 +361,7 @@ def _write_fixation_maps(out_dir: Path, gaze, roof_cams: list, n: int, roof_size
         else:
             g8 = np.round(m * 255).astype(np.uint8)
         gt_acc += g8
-        video.write_rgb(cv2.merge([g8, g8, g8]))
+        video.write_grey(g8)
     video.close()
     mean_gt = gt_acc / max(n, 1)
     mean_gt = mean_gt / max(mean_gt.max(), 1e-9) * 255
@@ -453,7 +455,6 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     # worker process of a generation).
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
-    cv2.setRNGSeed(int(rng_for(seed, run, "cv2").integers(2**31 - 1)))
     out_dir.mkdir(parents=True, exist_ok=True)
     truth_dir.mkdir(parents=True, exist_ok=True)
     des = design_of(run)
@@ -464,12 +465,13 @@ def generate_run(run: int, out_dir: Path, truth_dir: Path, *, frames_per_run: in
     gaze = simulate_gaze(world, seed, roof_size)
     night = des.time_of_day == "Night"
     rain = des.weather == "Rainy"
-    rng_post = rng_for(seed, run, "post")
+    rng_post = rng_for(seed, run, "post")  # rain streaks
+    rng_noise = rng_for(seed, run, "noise")  # sensor noise, roof frames then glasses frames
 
     roof = _render_roof(world, motion, n, roof_size, night=night, rain=rain, rng_post=rng_post,
-                        out_dir=out_dir)
+                        rng_noise=rng_noise, out_dir=out_dir)
     etg_cams, etg_of_gar, etg_points_for_gar = _render_glasses(
-        world, motion, gaze, n, etg_size, night=night, rng_post=rng_post, out_dir=out_dir)
+        world, motion, gaze, n, etg_size, night=night, rng_noise=rng_noise, out_dir=out_dir)
     projected = _project_gaze(gaze, etg_cams, roof.cams)
     written, event = _write_gaze_file(out_dir, gaze, projected[1])
     _write_text(out_dir / "speed_course_coord.txt", speed_course_text(motion))
