@@ -1,7 +1,7 @@
 """Generation speed of the synthetic world against a previous commit's, and whether its files
 are byte-identical; the projected time of the default profile.
 
-    .venv/bin/python benchmarks/bench_synth.py [--frames 100] [--workers 2] [--scale 0.25]
+    .venv/bin/python benchmarks/bench_synth.py [--frames 300] [--workers 2] [--scale 0.25]
         [--baseline a438b8f] [--rounds 1]
 
 Generates a sample of runs covering the three landscapes, day and night, dry and rainy, into a
@@ -86,7 +86,10 @@ def _digests(root: Path) -> dict[str, str]:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--frames", type=int, default=100)
+    # The default profile's frames per run: a generate call pays a fixed cost (the local
+    # cluster, each worker's imports and compiled-code load, about 1.5 s), which shorter runs
+    # over-weight (at 100 frames: 1.78x where 300 gave 2.07x, the same session).
+    p.add_argument("--frames", type=int, default=300)
     p.add_argument("--scale", type=float, default=0.25)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--runs", default=",".join(map(str, SAMPLE_RUNS)))
